@@ -1,0 +1,156 @@
+"""Typed configuration of the door-opening environment: the one home of its numbers."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import HandleType, OpeningType
+from mjxdoor.scene import PhysicsConfig
+
+ANY_OPENING = "any"
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+  """Weights of the named reward terms (SPEC §4); each raw term is logged under its name."""
+
+  opening: float = 10.0
+  """w_opn, per radian of door opening this step."""
+  passing: float = 5.0
+  """w_pss, per unit of progress of the base's passing potential (m, and rad of heading)."""
+  obstacle: float = 0.5
+  """w_obs, on the obstacle-proximity penalty in [−1, 0]."""
+  collision: float = 10.0
+  """w_col, on −1 for any self- or robot–obstacle collision (the episode then ends)."""
+  effort: float = 0.2
+  """w_eff, on the normalised joint-effort penalty in [−1, 0]."""
+  joint_limit: float = 0.2
+  """w_pos, on the joint-position-near-limit penalty in [−1, 0]."""
+  action: float = 0.05
+  """w_act, on the action-magnitude penalty in [−1, 0]."""
+  heading_weight: float = 0.5
+  """Metres of passing potential per radian of heading error to the wall normal."""
+  obstacle_safe_distance: float = 0.3
+  """Clearance (m) between the base footprint and the closest LiDAR return below which the
+  obstacle penalty starts."""
+  pass_goal_distance: float = 1.0
+  """The passing goal lies this far (m) beyond the wall on the doorway's centre line."""
+  limit_power: int = 8
+  """Power of the joint-limit penalty: flat in mid-range, steep at the limit."""
+
+  def __post_init__(self):
+    for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action"):
+      if getattr(self, f) < 0:
+        raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
+    if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
+      raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
+    if self.limit_power < 2 or self.limit_power % 2:
+      raise ValueError(f"limit_power must be an even integer >= 2, got {self.limit_power}")
+
+
+@dataclass(frozen=True)
+class DoorEnvConfig:
+  """The ST4 learning environment: handle grasped and unlatched; open the door and pass."""
+
+  opening: str = OpeningType.PUSH_CCW.value
+  """Opening type, or ``"any"`` to draw one per episode."""
+  handle: str = HandleType.LEVER.value
+  width_range: tuple[float, float] = rs.DOOR_WIDTH_RANGE
+  """Door width (m) drawn uniformly at every reset."""
+  yaw_range: tuple[float, float] = (-0.3, 0.3)
+  """Initial base yaw (rad) drawn uniformly at every reset."""
+  episode_steps: int = 100
+  """Step limit (truncation)."""
+  control_dt: float = 0.2
+  """Control period (s); a whole number of physics steps."""
+  lidar_rays_per_sector: int = 2
+  """Beams per 9° sector; the observation keeps each sector's closest return."""
+  lidar_noise_std: float = rs.LIDAR_NOISE_STD
+  closer_torque: float = 0.0
+  hinge_damping: float = rs.HINGE_DAMPING
+  hinge_friction: float = rs.HINGE_FRICTION
+  success_width: float = rs.ROBOT_WIDTH
+  """Clear width (m) that counts as open: the robot's width."""
+  open_angle: float = math.pi / 2
+  """Door angle (rad) that ends the episode."""
+  reward: RewardConfig = field(default_factory=RewardConfig)
+  physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+  def __post_init__(self):
+    valid = [t.value for t in OpeningType] + [ANY_OPENING]
+    if self.opening not in valid:
+      raise ValueError(f"unknown opening {self.opening!r}; choose one of {valid}")
+    HandleType.parse(self.handle)
+    lo, hi = self.width_range
+    if not (0 < lo <= hi):
+      raise ValueError(f"width_range {self.width_range}: need 0 < min <= max")
+    if lo < 0.7 or hi > 2.0:
+      raise ValueError(f"width_range {self.width_range}: the robot (0.66 m wide) needs doors "
+                       "of 0.7 m and more; the scene supports up to 2.0 m")
+    ylo, yhi = self.yaw_range
+    if not (ylo <= yhi):
+      raise ValueError(f"yaw_range {self.yaw_range}: need min <= max")
+    if max(abs(ylo), abs(yhi)) > math.pi:
+      raise ValueError(f"yaw_range {self.yaw_range}: |yaw| must be <= pi")
+    if self.episode_steps < 1:
+      raise ValueError(f"episode_steps {self.episode_steps} must be >= 1")
+    n = self.control_dt / self.physics.timestep
+    if self.control_dt <= 0 or abs(n - round(n)) > 1e-6 or round(n) < 1:
+      raise ValueError(f"control_dt {self.control_dt} must be a positive multiple of the "
+                       f"physics timestep {self.physics.timestep}")
+    if self.lidar_rays_per_sector < 1:
+      raise ValueError("lidar_rays_per_sector must be >= 1")
+    if self.lidar_noise_std < 0:
+      raise ValueError("lidar_noise_std must be >= 0")
+    if self.closer_torque < 0 or self.hinge_damping < 0 or self.hinge_friction < 0:
+      raise ValueError("closer_torque, hinge_damping and hinge_friction must be >= 0")
+    if not 0 < self.success_width < lo:
+      raise ValueError(f"success_width {self.success_width} must lie in (0, min width {lo})")
+    if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
+      raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
+
+  @property
+  def substeps(self) -> int:
+    return int(round(self.control_dt / self.physics.timestep))
+
+  @property
+  def openings(self) -> tuple[OpeningType, ...]:
+    if self.opening == ANY_OPENING:
+      return tuple(OpeningType)
+    return (OpeningType(self.opening),)
+
+
+def _field_types(cls) -> dict[str, dataclasses.Field]:
+  return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def apply_overrides(cfg: Any, overrides: Mapping[str, Any]) -> Any:
+  """Return ``cfg`` with overrides applied; nested fields as ``"reward.opening"`` or dicts.
+
+  Unknown keys raise ``ValueError`` naming the valid ones; values are validated by the
+  dataclasses' own checks.
+  """
+  fields = _field_types(type(cfg))
+  changes: dict[str, Any] = {}
+  nested: dict[str, dict[str, Any]] = {}
+  for key, value in overrides.items():
+    head, _, rest = key.partition(".")
+    if head not in fields:
+      raise ValueError(f"unknown config key {key!r} for {type(cfg).__name__}; valid keys: "
+                       f"{sorted(fields)}")
+    sub = getattr(cfg, head)
+    if rest or (dataclasses.is_dataclass(sub) and isinstance(value, Mapping)):
+      if not dataclasses.is_dataclass(sub):
+        raise ValueError(f"config key {head!r} has no sub-keys (got {key!r})")
+      items = {rest: value} if rest else dict(value)
+      nested.setdefault(head, {}).update(items)
+    else:
+      if isinstance(value, list):
+        value = tuple(value)
+      changes[head] = value
+  for head, items in nested.items():
+    changes[head] = apply_overrides(getattr(cfg, head), items)
+  return dataclasses.replace(cfg, **changes)

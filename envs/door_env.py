@@ -1,0 +1,329 @@
+"""ST4 door opening and passing as a brax ``Env`` on MJX (SPEC §4).
+
+One environment instance simulates one world; batch it with ``jax.vmap``. The door width,
+the base's initial yaw and (for ``opening="any"``) the opening type are drawn at every reset
+and kept in ``state.info``; the width-dependent model fields are rebuilt from them inside
+``step`` (``_world_model``), so one batch holds many different doors at once.
+"""
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from envs import rewards
+from envs.config import DoorEnvConfig
+from mjxdoor import kinematics, scene
+from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import HandleType
+from mjxdoor.onboard import layout, lidar, spatial
+
+
+class DoorEnv(Env):
+  """Open the door (handle already grasped and unlatched) and pass through it."""
+
+  def __init__(self, config: DoorEnvConfig = DoorEnvConfig()):
+    self._cfg = config
+    self._handle = HandleType.parse(config.handle)
+    first = config.openings[0]
+    scene_cfg = scene.SceneConfig(
+        width=float(np.mean(config.width_range)), opening=first, handle=self._handle,
+        latched=False, grasped=True, finger_joints=False, closer_torque=config.closer_torque,
+        hinge_damping=config.hinge_damping, hinge_friction=config.hinge_friction,
+        physics=config.physics)
+    mj_model = scene.load_model(scene_cfg)
+    # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
+    mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    self.mj_model = mj_model
+    self._mjx_model = mjx.put_model(mj_model)
+    self._ids = _Ids(mj_model)
+    self._grasp_qpos, ee_pos = _grasp_posture(mj_model)
+    self._ee_in_base = jnp.asarray(ee_pos)
+    self._psi_table = jnp.asarray([[o.psi_x, o.psi_y] for o in config.openings], jnp.float32)
+    self._beam_angles = lidar.beam_angles(config.lidar_rays_per_sector)
+    self._footprint = jnp.asarray(
+        lidar.sector_min(lidar.footprint_ranges(self._beam_angles)[None],
+                         self._beam_angles)[0])
+    limited = [j for j in rs.GEN3_JOINTS if j.limit is not None]
+    self._limited_idx = jnp.asarray([rs.GEN3_JOINTS.index(j) for j in limited])
+    self._limits = jnp.asarray([j.limit for j in limited])
+    self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
+    self._action_scale = jnp.asarray(layout.ACTION_SCALE)
+    self._data0 = mjx.make_data(self._mjx_model)
+
+  # ------------------------------------------------------------------ brax Env API
+  @property
+  def config(self) -> DoorEnvConfig:
+    return self._cfg
+
+  @property
+  def observation_size(self) -> int:
+    return layout.OBS_SIZE
+
+  @property
+  def action_size(self) -> int:
+    return layout.ACTION_SIZE
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
+
+  @property
+  def dt(self) -> float:
+    return self._cfg.control_dt
+
+  @property
+  def mjx_model(self) -> mjx.Model:
+    return self._mjx_model
+
+  def reset(self, rng: jax.Array) -> State:
+    cfg = self._cfg
+    rng, k_w, k_y, k_o, k_obs = jax.random.split(rng, 5)
+    width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
+    yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
+    psi = self._psi_table[jax.random.randint(k_o, (), 0, self._psi_table.shape[0])]
+    return self.reset_to(rng, width, yaw, psi, k_obs)
+
+  def reset_to(self, rng, width, yaw, psi, obs_key=None) -> State:
+    """Reset to a given door ``width`` (m), base ``yaw`` (rad) and signs ``psi`` = (ψx, ψy)."""
+    with jax.named_scope("reset"):
+      ids = self._ids
+      width, yaw = jnp.asarray(width, jnp.float32), jnp.asarray(yaw, jnp.float32)
+      psi = jnp.asarray(psi, jnp.float32)
+      identity = jnp.asarray([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+      m = self._world_model(width, psi, identity)
+      # The base stands so that the hand, in its grasp posture, is at the handle.
+      target = (jnp.stack(scene.door_layout(width, psi[0], psi[1])["hinge"])
+                + jnp.stack(scene.door_layout(width, psi[0], psi[1])["handle_pos"])
+                + jnp.stack(scene.grasp_point_in_handle(self._handle, psi[1])))
+      base_xy = target[:2] - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base[:2]
+      qpos = (self._data0.qpos.at[ids.base_qpos].set(jnp.stack([base_xy[0], base_xy[1], yaw]))
+              .at[ids.arm_qpos].set(self._grasp_qpos))
+      d = self._data0.replace(qpos=qpos)
+      d = mjx.kinematics(m, d)
+      # "Grasp where the hand is": the weld holds today's relative pose, whatever the yaw.
+      relpose = spatial.weld_relpose(
+          d.xpos[ids.handle_body], d.xmat[ids.handle_body], d.xquat[ids.handle_body],
+          d.xpos[ids.gripper_body], d.xmat[ids.gripper_body], d.xquat[ids.gripper_body],
+          jnp.asarray(self.mj_model.eq_data[ids.grasp_eq, 0:3]), jnp)
+      m = self._world_model(width, psi, relpose)
+      d = mjx.forward(m, d)
+    info = {
+        "rng": rng,
+        "width": width,
+        "yaw0": yaw,
+        "psi": psi,
+        "relpose": relpose,
+        "step": jnp.zeros((), jnp.int32),
+        "base_cmd": jnp.zeros(2),
+        "prev_angle": jnp.zeros(()),
+        "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
+        "success": jnp.zeros((), bool),
+        "time_to_open": jnp.zeros(()),
+        "truncation": jnp.zeros(()),
+        "nonfinite": jnp.zeros(()),
+    }
+    obs_key = jax.random.fold_in(rng, 1) if obs_key is None else obs_key
+    obs, _ = self._observation(m, d, obs_key)
+    zero = jnp.zeros(())
+    metrics = {f"reward/{k}": zero for k in rewards.TERMS}
+    metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
+    return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    cfg, ids, info = self._cfg, self._ids, state.info
+    m = self._world_model(info["width"], info["psi"], info["relpose"])
+    action = jnp.clip(action, -1.0, 1.0)
+    cmd = action * self._action_scale
+    with jax.named_scope("physics"):
+      d, base_cmd, collided = self._simulate(m, state.pipeline_state, cmd, info["base_cmd"])
+    finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
+    # A world whose physics blew up keeps its last finite state and ends; it is reset by the
+    # auto-reset wrapper and counted, so it never poisons the batch.
+    d = jax.tree.map(lambda new, old: jnp.where(finite, new, old), d, state.pipeline_state)
+    rng, k_obs = jax.random.split(info["rng"])
+    with jax.named_scope("observation"):
+      obs, lidar_clean = self._observation(m, d, k_obs)
+    angle = d.qpos[ids.hinge_qpos]
+    potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
+    with jax.named_scope("reward"):
+      terms = rewards.terms(
+          angle=angle, prev_angle=info["prev_angle"], potential=potential,
+          prev_potential=info["prev_potential"], lidar=lidar_clean, footprint=self._footprint,
+          collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
+          effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
+          joint_limit=self._limits, action=action, cfg=cfg.reward)
+      reward = rewards.total(terms, cfg.reward)
+    step = info["step"] + 1
+    clear = rs.clear_width(info["width"], angle, xp=jnp)
+    opened_now = (clear >= cfg.success_width) & ~collided & ~info["success"]
+    terminated = (angle >= cfg.open_angle) | collided | ~finite
+    truncated = (step >= cfg.episode_steps) & ~terminated
+    reward = jnp.where(finite, reward, 0.0)
+    obs = jnp.where(finite, obs, 0.0)
+    new_info = {
+        **info,
+        "rng": rng,
+        "step": step,
+        "base_cmd": base_cmd,
+        "prev_angle": angle,
+        "prev_potential": potential,
+        "success": info["success"] | opened_now,
+        "time_to_open": jnp.where(opened_now, step * cfg.control_dt, info["time_to_open"]),
+        "truncation": truncated.astype(jnp.float32),
+        "nonfinite": (~finite).astype(jnp.float32),
+    }
+    metrics = {f"reward/{k}": v for k, v in terms.items()}
+    metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
+    done = (terminated | truncated).astype(jnp.float32)
+    return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics,
+                         info=new_info)
+
+  # ------------------------------------------------------------------ internals
+  def _status_metrics(self, d, info, collided, width):
+    angle = d.qpos[self._ids.hinge_qpos]
+    return {
+        "door_angle": angle,
+        "clear_width": rs.clear_width(width, angle, xp=jnp),
+        "success": info["success"].astype(jnp.float32),
+        "collision": jnp.asarray(collided, jnp.float32),
+        "time_to_open": info["time_to_open"],
+        "nonfinite": info["nonfinite"],
+    }
+
+  def _world_model(self, width, psi, relpose) -> mjx.Model:
+    """The model of one world: its door width, opening type and grasp (see module doc)."""
+    ids, m = self._ids, self._mjx_model
+    px, py = psi[0], psi[1]
+    lay = {k: jnp.stack(v) if isinstance(v, tuple) else v
+           for k, v in scene.door_layout(width, px, py).items()}
+    leaf_half = lay["leaf_half"]
+    grasp_point = jnp.stack(scene.grasp_point_in_handle(self._handle, py))
+    changes = {
+        "body_pos": m.body_pos.at[ids.door_body].set(lay["hinge"])
+                    .at[ids.handle_body].set(lay["handle_pos"]),
+        "body_ipos": m.body_ipos.at[ids.door_body].set(lay["leaf_pos"]),
+        "body_mass": m.body_mass.at[ids.door_body].set(lay["leaf_mass"]),
+        "body_inertia": m.body_inertia.at[ids.door_body].set(lay["leaf_inertia"]),
+        "geom_pos": m.geom_pos.at[ids.leaf_geom].set(lay["leaf_pos"])
+                    .at[ids.wall_left_geom].set(lay["wall_left"])
+                    .at[ids.wall_right_geom].set(lay["wall_right"]),
+        "geom_size": m.geom_size.at[ids.leaf_geom].set(leaf_half),
+        "geom_rbound": m.geom_rbound.at[ids.leaf_geom].set(jnp.linalg.norm(leaf_half)),
+        "geom_aabb": m.geom_aabb.at[ids.leaf_geom].set(
+            jnp.concatenate([jnp.zeros(3), leaf_half])),
+        "site_pos": m.site_pos.at[ids.grasp_site].set(grasp_point),
+        "jnt_axis": m.jnt_axis.at[ids.hinge_joint].set(jnp.stack([0.0, 0.0, px * py])),
+        "eq_data": m.eq_data.at[ids.grasp_eq, 3:10].set(relpose),
+    }
+    if ids.handle_joint >= 0 and self._handle is HandleType.LEVER:
+      changes["jnt_axis"] = changes["jnt_axis"].at[ids.handle_joint].set(
+          jnp.stack([-py, 0.0, 0.0]))
+    return m.tree_replace(changes)
+
+  def _simulate(self, m, d, cmd, base_cmd):
+    """Physics substeps of one control period, with the base's no-slip velocity servo."""
+    ids, cfg = self._ids, self._cfg
+    dt = cfg.physics.timestep
+    max_step = jnp.asarray([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * dt
+    target = cmd[rs.ARM_DOF:]
+
+    def substep(carry, _):
+      d, base_cmd, collided = carry
+      # Acceleration-limited (v, ω), then world-frame velocities with zero lateral slip.
+      base_cmd = base_cmd + jnp.clip(target - base_cmd, -max_step, max_step)
+      yaw = d.qpos[ids.base_qpos[2]]
+      base_ctrl = jnp.stack([base_cmd[0] * jnp.cos(yaw), base_cmd[0] * jnp.sin(yaw),
+                             base_cmd[1]])
+      ctrl = d.ctrl.at[ids.arm_act].set(cmd[:rs.ARM_DOF]).at[ids.base_act].set(base_ctrl)
+      d = mjx.step(m, d.replace(ctrl=ctrl))
+      collided = collided | jnp.any(d._impl.contact.dist < 0.0)  # pylint: disable=protected-access
+      return (d, base_cmd, collided), None
+
+    (d, base_cmd, collided), _ = jax.lax.scan(
+        substep, (d, base_cmd, jnp.zeros((), bool)), None, length=cfg.substeps)
+    return d, base_cmd, collided
+
+  def _observation(self, m, d, key):
+    """The 53 numbers of SPEC §4 (layout in ``mjxdoor.onboard.layout``), and clean LiDAR."""
+    ids = self._ids
+    q = d.qpos[ids.arm_qpos]
+    qd = d.qvel[ids.arm_dof]
+    effort = d.actuator_force[ids.arm_act] + d.qfrc_gravcomp[ids.arm_dof]
+    rb = d.xmat[ids.base_body]
+    ee_pos = rb.T @ (d.site_xpos[ids.ee_site] - d.xpos[ids.base_body])
+    ee_rpy = spatial.mat_to_rpy(rb.T @ d.site_xmat[ids.ee_site], jnp)
+    clean = self._lidar(m, d)
+    noise = self._cfg.lidar_noise_std * jax.random.normal(key, clean.shape)
+    noisy = jnp.clip(clean + noise, 0.0, rs.LIDAR_MAX_RANGE)
+    base = d.qpos[ids.base_qpos]
+    base_pose = base.at[2].set(spatial.wrap_angle(base[2], jnp))
+    base_vel = d.qvel[ids.base_dof]
+    obs = jnp.concatenate([q, qd, effort, ee_pos, ee_rpy, noisy, base_pose, base_vel])
+    return obs, clean
+
+  def _lidar(self, m, d):
+    """Closest return per sector from ``mjx.ray`` against walls and door (noise-free)."""
+    ids = self._ids
+    origin = d.site_xpos[ids.lidar_site]
+    yaw = d.qpos[ids.base_qpos[2]]
+    a = yaw + jnp.asarray(self._beam_angles)
+    dirs = jnp.stack([jnp.cos(a), jnp.sin(a), jnp.zeros_like(a)], axis=-1)
+    groups = tuple(int(g == scene.OBSTACLE_GROUP) for g in range(6))
+    ray = functools.partial(mjx.ray, m, d, origin, geomgroup=groups)
+    dist, _ = jax.vmap(ray)(dirs)
+    dist = jnp.where(dist < 0, rs.LIDAR_MAX_RANGE, dist)
+    return lidar.sector_min(dist, self._beam_angles, xp=jnp)
+
+
+class _Ids:
+  """Indices into the model, resolved once."""
+
+  def __init__(self, m: mujoco.MjModel):
+    jnt = lambda n: m.joint(n).id
+    self.base_qpos = np.array([m.jnt_qposadr[jnt(n)] for n in scene.BASE_JOINTS])
+    self.base_dof = np.array([m.jnt_dofadr[jnt(n)] for n in scene.BASE_JOINTS])
+    self.arm_qpos = np.array([m.jnt_qposadr[jnt(n)] for n in scene.ARM_JOINTS])
+    self.arm_dof = np.array([m.jnt_dofadr[jnt(n)] for n in scene.ARM_JOINTS])
+    self.arm_act = np.array([m.actuator(f"act_{n}").id for n in scene.ARM_JOINTS])
+    self.base_act = np.array([m.actuator(f"act_{n}").id for n in scene.BASE_JOINTS])
+    self.hinge_joint = jnt("door_hinge")
+    self.hinge_qpos = int(m.jnt_qposadr[self.hinge_joint])
+    try:
+      self.handle_joint = jnt("handle_joint")
+    except KeyError:
+      self.handle_joint = -1
+    self.base_body = m.body("base").id
+    self.door_body = m.body("door").id
+    self.handle_body = m.body("handle").id
+    self.gripper_body = m.body("gripper").id
+    self.leaf_geom = m.geom("leaf").id
+    self.wall_left_geom = m.geom("wall_left").id
+    self.wall_right_geom = m.geom("wall_right").id
+    self.grasp_site = m.site("grasp_target").id
+    self.ee_site = m.site("ee").id
+    self.lidar_site = m.site("lidar").id
+    self.grasp_eq = m.eq("grasp").id
+
+
+@functools.lru_cache(maxsize=None)
+def _grasp_posture_cached(handle_height: float):
+  m = scene.load_model(scene.SceneConfig(base_pose=(0.0, 0.0, 0.0), finger_joints=False))
+  d = mujoco.MjData(m)
+  mujoco.mj_resetDataKeyframe(m, d, 0)
+  mujoco.mj_kinematics(m, d)
+  home_pos, _ = kinematics.site_in_base(m, d)
+  target = np.array([home_pos[0], 0.0, handle_height])
+  q = kinematics.arm_ik(m, target, np.eye(3), np.array(rs.HOME_QPOS))
+  return q, target
+
+
+def _grasp_posture(m: mujoco.MjModel):
+  """Arm posture holding the grasp point straight ahead at handle height, level."""
+  q, target = _grasp_posture_cached(rs.HANDLE_HEIGHT)
+  return jnp.asarray(q, jnp.float32), target

@@ -1,0 +1,49 @@
+"""The reward of SPEC §4 as named raw terms, weighted in exactly one place (``total``).
+
+r = r_mss + r_ctl
+  r_mss = w_opn·opening + w_pss·passing + w_obs·obstacle + w_col·collision
+  r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action
+The control terms and the obstacle term lie in [−1, 0].
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from envs.config import RewardConfig
+
+TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action")
+
+
+def pass_potential(base_pose, cfg: RewardConfig):
+  """How far the base is from having passed: minus its distance to a goal beyond the
+  doorway's centre line, minus the weighted heading error to the wall normal."""
+  goal = jnp.asarray([cfg.pass_goal_distance, 0.0])
+  heading = (base_pose[2] + jnp.pi) % (2 * jnp.pi) - jnp.pi
+  return -jnp.linalg.norm(base_pose[:2] - goal) - cfg.heading_weight * jnp.abs(heading)
+
+
+def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
+          effort_limit, joint_pos, joint_limit, action, cfg: RewardConfig):
+  """Raw reward terms (unweighted), each named as in ``TERMS``."""
+  # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
+  # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
+  # between the base footprint and each sector's return, zero beyond a safe distance.
+  clearance = jnp.min(lidar - footprint)
+  proximity = jnp.clip(1.0 - clearance / cfg.obstacle_safe_distance, 0.0, 1.0)
+  # Polynomial penalties that rise steeply near the limit, each in [−1, 0].
+  effort_ratio = jnp.clip(jnp.abs(effort) / effort_limit, 0.0, 1.0)
+  limit_ratio = jnp.clip(jnp.abs(joint_pos) / joint_limit, 0.0, 1.0)
+  return {
+      "opening": angle - prev_angle,
+      "passing": potential - prev_potential,
+      "obstacle": -(proximity ** 2),
+      "collision": -jnp.asarray(collided, jnp.float32),
+      "effort": -jnp.mean(effort_ratio ** 2),
+      "joint_limit": -jnp.mean(limit_ratio ** cfg.limit_power),
+      "action": -jnp.mean(jnp.square(action)),
+  }
+
+
+def total(raw: dict, cfg: RewardConfig):
+  """The one place where the weights meet the terms."""
+  return sum(getattr(cfg, name) * raw[name] for name in TERMS)

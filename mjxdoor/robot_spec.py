@@ -1,0 +1,124 @@
+"""Physical figures of the robot and the door: the one home of every such number.
+
+Pure Python (no numpy): the MJCF builder, the MJX environment and the numpy onboard runtime
+all import these. Sources are listed in ``../shared/ROBOT.md``; units are SI (m, kg, rad, s,
+N, N·m) throughout.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+PI = math.pi
+
+
+@dataclass(frozen=True)
+class ArmJoint:
+  """One revolute joint of the Kinova Gen3 (7 DoF), about its body's local +z."""
+
+  name: str
+  parent_to_child_xyz: tuple[float, float, float]
+  parent_to_child_roll: float  # every rpy of the official description is a pure roll
+  limit: float | None  # symmetric position limit, None for continuous joints
+  max_velocity: float
+  max_torque: float
+  link_mass: float  # mass of the child link
+  capsule_radius: float  # collision capsule radius of the child link
+
+
+# Kinova `ros_kortex` gen3 7-DoF description: origin of each joint in its parent's frame.
+GEN3_JOINTS: tuple[ArmJoint, ...] = (
+    ArmJoint("joint_1", (0.0, 0.0, 0.15643), PI, None, 1.3963, 39.0, 1.377, 0.050),
+    ArmJoint("joint_2", (0.0, 0.005375, -0.12838), PI / 2, 2.24, 1.3963, 39.0, 1.164, 0.050),
+    ArmJoint("joint_3", (0.0, -0.21038, -0.006375), -PI / 2, None, 1.3963, 39.0, 1.164, 0.048),
+    ArmJoint("joint_4", (0.0, 0.006375, -0.21038), PI / 2, 2.57, 1.3963, 39.0, 0.930, 0.048),
+    ArmJoint("joint_5", (0.0, -0.20843, -0.006375), -PI / 2, None, 1.2218, 9.0, 0.678, 0.045),
+    ArmJoint("joint_6", (0.0, 0.00017505, -0.10593), PI / 2, 2.09, 1.2218, 9.0, 0.678, 0.045),
+    ArmJoint("joint_7", (0.0, -0.10593, -0.00017505), -PI / 2, None, 1.2218, 9.0, 0.500, 0.040),
+)
+ARM_DOF = len(GEN3_JOINTS)
+ARM_BASE_MASS = 1.697
+# Fixed bracelet -> tool flange transform (xyz, roll).
+TOOL_OFFSET_Z = -0.061525
+TOOL_ROLL = PI
+# "Home" posture of the user guide: tool ~(0.457, 0, 0.434) m from the arm base, pointing forward.
+HOME_QPOS: tuple[float, ...] = (0.0, 0.262, PI, -2.269, 0.0, 0.960, PI / 2)
+# Reflected rotor inertia per joint; stabilises velocity control at a 10 ms step.
+ARM_ARMATURE = 0.1
+ARM_JOINT_DAMPING = 0.1
+# Gain of the joint velocity servo (N·m per rad/s), large and small actuators.
+ARM_VELOCITY_GAIN_LARGE = 60.0
+ARM_VELOCITY_GAIN_SMALL = 15.0
+
+# RH-P12-RN two-finger gripper with the wrist F/T sensor and RGB-D camera in front of the flange.
+GRIPPER_MASS = 0.5
+FT_SENSOR_MASS = 0.1
+GRIPPER_STROKE = 0.106
+GRIPPER_FORCE = 170.0
+GRIPPER_LENGTH = 0.14  # flange to fingertip
+GRASP_DEPTH = 0.115  # flange to the point held between the fingers
+GRIPPER_HALF_WIDTH = 0.045
+
+# Omo R1 differential-drive base. Base link = wheel-axle centre on the floor.
+BASE_MASS = 25.0  # body, batteries and computers
+BASE_YAW_INERTIA = 2.5
+BASE_LENGTH_FRONT = 0.20  # axle to front edge
+BASE_LENGTH_REAR = 0.475  # axle to rear edge
+ROBOT_WIDTH = 0.66  # the paper's success threshold is the robot's width
+BASE_BOTTOM = 0.05
+BASE_TOP = 0.30
+WHEEL_RADIUS = 0.107
+WHEEL_TRACK = 0.59
+BASE_MAX_V = 1.2
+BASE_MAX_OMEGA = 2.75
+BASE_MAX_ACC = 2.5
+BASE_MAX_ALPHA = 3.2
+BASE_VELOCITY_GAIN = 4000.0  # N per m/s of the planar velocity servo
+BASE_YAW_GAIN = 400.0  # N·m per rad/s
+BASE_MAX_FORCE = 600.0
+BASE_MAX_TORQUE = 200.0
+# The arm stands on a column so that its home posture holds the tool at handle height.
+ARM_MOUNT_XYZ = (0.0, 0.0, 0.57)
+COLUMN_RADIUS = 0.07
+
+# 2D LiDAR on the base: 0.23 m above the base link (axle height), 0.1 m ahead of its centre.
+LIDAR_XYZ = (0.10, 0.0, WHEEL_RADIUS + 0.23)
+LIDAR_MIN_RANGE = 0.1
+LIDAR_MAX_RANGE = 16.0
+LIDAR_SECTORS = 20
+LIDAR_SECTOR_WIDTH = PI / LIDAR_SECTORS  # 9 degrees over the front half
+LIDAR_NOISE_STD = 0.04
+
+# Door figures (ROBOT.md "Doors").
+DOOR_WIDTH_RANGE = (0.75, 1.5)
+DOOR_HEIGHT = 2.05
+DOOR_THICKNESS = 0.04
+DOOR_GAP = 0.005  # clearance between the leaf and each jamb
+DOOR_AREAL_DENSITY = 12.0  # kg/m^2: 18 kg at 0.75 m, 37 kg at 1.5 m
+HINGE_DAMPING = 2.0
+HINGE_FRICTION = 1.0
+HINGE_RANGE = (0.0, 1.75)  # opening angle; the stop lies a little past 90 degrees
+HANDLE_HEIGHT = 1.0
+HANDLE_BACKSET = 0.07  # free edge of the leaf to the handle's axis
+HANDLE_STANDOFF = 0.06  # leaf face to the grasped part of the handle
+LEVER_LENGTH = 0.12
+LEVER_UNLATCH_ANGLE = math.radians(40.0)
+LEVER_RANGE = math.radians(60.0)
+KNOB_UNLATCH_ANGLE = math.radians(40.0)
+KNOB_RANGE = math.radians(70.0)
+HANDLE_SPRING = 1.0  # N·m/rad return spring of lever and knob
+WALL_THICKNESS = 0.10
+WALL_LENGTH = 3.0  # each side of the opening
+WALL_HEIGHT = 2.4
+
+
+def clear_width(width, angle, thickness: float = DOOR_THICKNESS, xp=math):
+  """Clear width of the doorway (m) for a leaf of ``width`` opened by ``angle`` (rad).
+
+  The robot passes perpendicular to the wall, so the clear width is the span of the opening,
+  measured along the wall line, that the leaf's projection does not cover: the leaf's free
+  edge has moved ``width·cos(angle)`` from the hinge line and its inner face adds
+  ``thickness·sin(angle)``:  ``c = width·(1 − cos θ) − thickness·sin θ``, so ``width −
+  thickness`` at 90°. ``xp`` is ``math``, ``numpy`` or ``jax.numpy``.
+  """
+  return width * (1.0 - xp.cos(angle)) - thickness * xp.sin(angle)
