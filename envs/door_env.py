@@ -42,8 +42,11 @@ class DoorEnv(Env):
     self.mj_model = mj_model
     self._mjx_model = mjx.put_model(mj_model)
     self._ids = _Ids(mj_model)
-    self._grasp_qpos, ee_pos = _grasp_posture(mj_model)
-    self._ee_in_base = jnp.asarray(ee_pos)
+    # Grasp postures with the hand to the right (ψy = +1) and to the left (ψy = −1).
+    postures = [_grasp_posture_cached(rs.HANDLE_HEIGHT, -s * rs.GRASP_LATERAL_OFFSET)
+                for s in (1.0, -1.0)]
+    self._grasp_qpos_table = jnp.asarray(np.stack([p[0] for p in postures]), jnp.float32)
+    self._ee_in_base_table = jnp.asarray(np.stack([p[1] for p in postures]), jnp.float32)
     self._psi_table = jnp.asarray([[o.psi_x, o.psi_y] for o in config.openings], jnp.float32)
     self._beam_angles = lidar.beam_angles(config.lidar_rays_per_sector)
     self._footprint = jnp.asarray(
@@ -101,9 +104,10 @@ class DoorEnv(Env):
       target = (jnp.stack(scene.door_layout(width, psi[0], psi[1])["hinge"])
                 + jnp.stack(scene.door_layout(width, psi[0], psi[1])["handle_pos"])
                 + jnp.stack(scene.grasp_point_in_handle(self._handle, psi[1])))
-      base_xy = target[:2] - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base[:2]
+      side = (psi[1] < 0).astype(jnp.int32)
+      base_xy = target[:2] - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base_table[side, :2]
       qpos = (self._data0.qpos.at[ids.base_qpos].set(jnp.stack([base_xy[0], base_xy[1], yaw]))
-              .at[ids.arm_qpos].set(self._grasp_qpos))
+              .at[ids.arm_qpos].set(self._grasp_qpos_table[side]))
       d = self._data0.replace(qpos=qpos)
       d = mjx.kinematics(m, d)
       # "Grasp where the hand is": the weld holds today's relative pose, whatever the yaw.
@@ -312,18 +316,14 @@ class _Ids:
 
 
 @functools.lru_cache(maxsize=None)
-def _grasp_posture_cached(handle_height: float):
+def _grasp_posture_cached(handle_height: float, lateral: float):
+  """Arm posture holding the grasp point level, pointing forward, at handle height and
+  ``lateral`` metres left of the base's centre line, as far ahead as the home posture."""
   m = scene.load_model(scene.SceneConfig(base_pose=(0.0, 0.0, 0.0), finger_joints=False))
   d = mujoco.MjData(m)
   mujoco.mj_resetDataKeyframe(m, d, 0)
   mujoco.mj_kinematics(m, d)
   home_pos, _ = kinematics.site_in_base(m, d)
-  target = np.array([home_pos[0], 0.0, handle_height])
+  target = np.array([home_pos[0], lateral, handle_height])
   q = kinematics.arm_ik(m, target, np.eye(3), np.array(rs.HOME_QPOS))
   return q, target
-
-
-def _grasp_posture(m: mujoco.MjModel):
-  """Arm posture holding the grasp point straight ahead at handle height, level."""
-  q, target = _grasp_posture_cached(rs.HANDLE_HEIGHT)
-  return jnp.asarray(q, jnp.float32), target

@@ -77,9 +77,11 @@ BASE_VELOCITY_GAIN = 4000.0  # N per m/s of the planar velocity servo
 BASE_YAW_GAIN = 400.0  # N·m per rad/s
 BASE_MAX_FORCE = 600.0
 BASE_MAX_TORQUE = 200.0
-# The arm stands on a column so that its home posture holds the tool at handle height.
-ARM_MOUNT_XYZ = (0.0, 0.0, 0.57)
-COLUMN_RADIUS = 0.07
+# The arm stands on a column behind the LiDAR, on a plate reaching forward, so that its home
+# posture holds the tool at handle height and it reaches as far past the base front as it can.
+ARM_MOUNT_XYZ = (0.12, 0.0, 0.57)
+COLUMN_X = -0.05
+COLUMN_RADIUS = 0.06
 
 # 2D LiDAR on the base: 0.23 m above the base link (axle height), 0.1 m ahead of its centre.
 LIDAR_XYZ = (0.10, 0.0, WHEEL_RADIUS + 0.23)
@@ -99,9 +101,13 @@ HINGE_DAMPING = 2.0
 HINGE_FRICTION = 1.0
 HINGE_RANGE = (0.0, 1.75)  # opening angle; the stop lies a little past 90 degrees
 HANDLE_HEIGHT = 1.0
+# The ST4 grasp posture holds the hand this far to the latch side of the base's centre line,
+# so that the base stands near the doorway's centre with the handle in hand.
+GRASP_LATERAL_OFFSET = 0.25
 HANDLE_BACKSET = 0.07  # free edge of the leaf to the handle's axis
 HANDLE_STANDOFF = 0.06  # leaf face to the grasped part of the handle
-LEVER_LENGTH = 0.12
+LEVER_LENGTH = 0.13
+LEVER_GRASP = 0.10  # lever axis to the grasped point: near the tip, which keeps the wrist clear of the latch jamb
 LEVER_UNLATCH_ANGLE = math.radians(40.0)
 LEVER_RANGE = math.radians(60.0)
 KNOB_UNLATCH_ANGLE = math.radians(40.0)

@@ -140,7 +140,7 @@ def grasp_point_in_handle(handle: HandleType, psi_y):
   """Where the fingers hold the handle, in the handle body's frame (x into the door)."""
   s = psi_y
   if handle is HandleType.LEVER:
-    return (-rs.HANDLE_STANDOFF, s * 0.075, 0.0)
+    return (-rs.HANDLE_STANDOFF, s * rs.LEVER_GRASP, 0.0)
   if handle is HandleType.KNOB:
     return (-rs.HANDLE_STANDOFF, 0.0, 0.0)
   return (-rs.HANDLE_STANDOFF, s * 0.12, 0.0)
@@ -323,8 +323,10 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
             size="{rs.WHEEL_RADIUS} 0.03" material="dark" group="{DECOR_GROUP}" mass="0"/>
       <geom name="caster_left" type="sphere" pos="-0.33 0.15 0.04" size="0.04" material="dark" group="{DECOR_GROUP}" mass="0"/>
       <geom name="caster_right" type="sphere" pos="-0.33 -0.15 0.04" size="0.04" material="dark" group="{DECOR_GROUP}" mass="0"/>
-      <geom name="column" type="cylinder" fromto="{_f(rs.ARM_MOUNT_XYZ[0], 0, rs.BASE_TOP, rs.ARM_MOUNT_XYZ[0], 0, rs.ARM_MOUNT_XYZ[2])}"
+      <geom name="column" type="cylinder" fromto="{_f(rs.COLUMN_X, 0, rs.BASE_TOP, rs.COLUMN_X, 0, rs.ARM_MOUNT_XYZ[2])}"
             size="{rs.COLUMN_RADIUS}" material="dark" group="{ROBOT_GROUP}" mass="0"/>
+      <geom name="mount_plate" type="box" pos="{_f((rs.COLUMN_X + rs.ARM_MOUNT_XYZ[0]) / 2, 0, rs.ARM_MOUNT_XYZ[2] - 0.01)}"
+            size="{_f((rs.ARM_MOUNT_XYZ[0] - rs.COLUMN_X) / 2 + 0.06, 0.07, 0.01)}" material="dark" group="{ROBOT_GROUP}" mass="0"/>
       <geom name="lidar_puck" type="cylinder" pos="{_f(*rs.LIDAR_XYZ)}" size="0.035 0.02" material="dark" group="{DECOR_GROUP}" mass="0"/>
       <site name="lidar" pos="{_f(*rs.LIDAR_XYZ)}" size="0.01" group="{DECOR_GROUP}"/>
       <body name="arm_base" pos="{_f(*rs.ARM_MOUNT_XYZ)}">
