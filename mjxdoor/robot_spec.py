@@ -125,6 +125,8 @@ def clear_width(width, angle, thickness: float = DOOR_THICKNESS, xp=math):
   measured along the wall line, that the leaf's projection does not cover: the leaf's free
   edge has moved ``width·cos(angle)`` from the hinge line and its inner face adds
   ``thickness·sin(angle)``:  ``c = width·(1 − cos θ) − thickness·sin θ``, so ``width −
-  thickness`` at 90°. ``xp`` is ``math``, ``numpy`` or ``jax.numpy``.
+  thickness`` at 90°; it is zero until the free edge clears its own thickness. ``xp`` is
+  ``numpy`` or ``jax.numpy`` (or ``math`` for floats).
   """
-  return width * (1.0 - xp.cos(angle)) - thickness * xp.sin(angle)
+  raw = width * (1.0 - xp.cos(angle)) - thickness * xp.sin(angle)
+  return max(raw, 0.0) if xp is math else xp.maximum(raw, 0.0)

@@ -275,9 +275,10 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
                   f'ctrlrange="0 {rs.GRIPPER_STROKE / 2:.6g}" forcerange="{-rs.GRIPPER_FORCE:.6g} {rs.GRIPPER_FORCE:.6g}"/>')
     finger_eq = '<joint name="finger_mimic" joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"/>'
   grasp_anchor = (0.0, 0.0, rs.GRASP_DEPTH)
+  integrator = {"euler": "Euler", "rk4": "RK4", "implicitfast": "implicitfast"}[p.integrator]
   return f"""<mujoco model="mjxdoor_{cfg.opening.value}_{cfg.handle.value}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{p.timestep:.6g}" integrator="{p.integrator}" solver="Newton" cone="pyramidal"
+  <option timestep="{p.timestep:.6g}" integrator="{integrator}" solver="Newton" cone="pyramidal"
           iterations="{p.iterations}" ls_iterations="{p.ls_iterations}">
     <flag eulerdamp="disable"/>
   </option>

@@ -1,0 +1,60 @@
+"""The ``mjxdoor`` command line."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _throughput(args) -> int:
+  from mjxdoor import throughput
+  for n in args.num_envs:
+    result = throughput.measure(args.env, num_envs=n, steps=args.steps, chunk=args.chunk,
+                                seed=args.seed, progress=not args.quiet)
+    print(result.summary())
+    if args.json:
+      with open(args.json, "a", encoding="utf-8") as f:
+        f.write(throughput.to_json(result) + "\n")
+  return 0
+
+
+def _positive(value: str) -> int:
+  n = int(value)
+  if n < 1:
+    raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+  return n
+
+
+def build_parser() -> argparse.ArgumentParser:
+  parser = argparse.ArgumentParser(prog="mjxdoor", description=__doc__)
+  sub = parser.add_subparsers(dest="command", required=True)
+  tp = sub.add_parser("throughput", help="environment steps/s with random actions")
+  tp.add_argument("--env", default="door_push_ccw", help="registered environment name")
+  tp.add_argument("--num-envs", type=_positive, nargs="+", default=[64],
+                  help="parallel worlds (several values run one after another)")
+  tp.add_argument("--steps", type=_positive, default=100, help="control steps per world")
+  tp.add_argument("--chunk", type=_positive, default=10, help="control steps per jitted call")
+  tp.add_argument("--seed", type=int, default=0)
+  tp.add_argument("--json", help="append one JSON line per measurement to this file")
+  tp.add_argument("--quiet", action="store_true", help="no progress bar")
+  tp.set_defaults(func=_throughput)
+  return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+  import mjxdoor  # noqa: F401  (XLA CPU flag before JAX starts)
+  args = build_parser().parse_args(argv)
+  if args.command == "throughput":
+    import envs
+    if args.env not in envs.names():
+      print(f"mjxdoor: error: unknown environment {args.env!r}; registered: {envs.names()}",
+            file=sys.stderr)
+      return 2
+  try:
+    return args.func(args)
+  except ValueError as e:
+    print(f"mjxdoor: error: {e}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+  sys.exit(main())

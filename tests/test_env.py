@@ -1,0 +1,246 @@
+"""The batched MJX door environment: sizes, slices, randomisation, rewards, robustness."""
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs import rewards
+from envs.config import RewardConfig
+from envs.wrappers import VmapAutoReset
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard.layout import OBS_SIZE, OBS_SLICES
+
+N = 4
+
+
+@pytest.fixture(scope="module")
+def env():
+  return envs.make("door_push_ccw")
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+  return jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+@pytest.fixture(scope="module")
+def first(fns):
+  reset, step = fns
+  s0 = reset(jax.random.split(jax.random.PRNGKey(0), N))
+  a = jax.random.uniform(jax.random.PRNGKey(1), (N, 9), minval=-1, maxval=1)
+  return s0, step(s0, a), a
+
+
+def _finite(tree):
+  return all(bool(jnp.isfinite(x).all()) for x in jax.tree.leaves(tree)
+             if jnp.issubdtype(x.dtype, jnp.floating))
+
+
+def test_reset_and_step_sizes_and_finiteness(env, first):
+  s0, s1, _ = first
+  assert env.observation_size == OBS_SIZE == 53 and env.action_size == 9
+  for s in (s0, s1):
+    assert s.obs.shape == (N, 53) and s.reward.shape == (N,)
+    assert _finite(s.obs) and _finite(s.reward) and _finite(s.metrics)
+  for term in rewards.TERMS:
+    assert f"reward/{term}" in s1.metrics
+  for name in ("door_angle", "clear_width", "success", "collision", "time_to_open", "nonfinite"):
+    assert name in s1.metrics
+
+
+@pytest.mark.parametrize("name", [n for n in envs.names() if n != "door_push_ccw"])
+def test_every_registered_env_resets_and_steps(name):
+  env = envs.make(name)
+
+  @jax.jit
+  def reset_step(keys):
+    s = jax.vmap(env.reset)(keys)
+    return s, jax.vmap(env.step)(s, jnp.full((keys.shape[0], 9), 0.3))
+
+  s0, s1 = reset_step(jax.random.split(jax.random.PRNGKey(3), 2))
+  assert s1.obs.shape == (2, OBS_SIZE) and _finite(s1.obs) and _finite(s1.reward)
+  assert not bool(s1.done.any())
+  # The robot starts holding the handle: the grasp point sits at the handle.
+  assert float(jnp.max(s0.metrics["door_angle"])) < 1e-3
+
+
+def test_grasp_starts_at_the_handle(env, first):
+  s0, _, _ = first
+  ids = env._ids
+  d = s0.pipeline_state
+  gap = jnp.linalg.norm(d.site_xpos[:, ids.ee_site] - d.site_xpos[:, ids.grasp_site], axis=-1)
+  assert float(gap.max()) < 0.01
+
+
+def test_width_yaw_drawn_per_reset_cover_ranges(env):
+  keys = jax.random.split(jax.random.PRNGKey(7), 512)
+  info = jax.jit(jax.vmap(lambda k: env.reset(k).info))(keys)
+  w, y = np.asarray(info["width"]), np.asarray(info["yaw0"])
+  lo, hi = env.config.width_range
+  assert w.min() >= lo and w.max() <= hi and w.min() < lo + 0.02 and w.max() > hi - 0.02
+  ylo, yhi = env.config.yaw_range
+  assert y.min() >= ylo and y.max() <= yhi and y.min() < ylo + 0.01 and y.max() > yhi - 0.01
+  assert len(np.unique(w)) == len(w)
+
+
+def test_auto_reset_redraws_the_door():
+  env = envs.make("door_push_ccw", episode_steps=1)
+  batched = VmapAutoReset(env)
+  s = jax.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(5), N))
+  step = jax.jit(batched.step)
+  widths = [np.asarray(s.info["width"])]
+  for _ in range(2):
+    s = step(s, jnp.zeros((N, 9)))
+    widths.append(np.asarray(s.info["width"]))
+    assert bool((s.done > 0).all()) and bool((s.info["truncation"] > 0).all())
+  assert np.all(widths[0] != widths[1]) and np.all(widths[1] != widths[2])
+  assert np.all(np.asarray(s.info["episodes"]) == 2)
+  assert int(s.info["step"][0]) == 0  # fresh episode after the reset
+
+
+def test_same_seed_same_trajectory(fns):
+  reset, step = fns
+
+  def run(seed):
+    s = reset(jax.random.split(jax.random.PRNGKey(seed), N))
+    key = jax.random.PRNGKey(seed + 100)
+    for _ in range(3):
+      key, k = jax.random.split(key)
+      s = step(s, jax.random.uniform(k, (N, 9), minval=-1, maxval=1))
+    return np.asarray(s.obs)
+
+  a, b, c = run(11), run(11), run(12)
+  np.testing.assert_array_equal(a, b)
+  assert not np.allclose(a, c)
+
+
+def _obs(env, m, d, key):
+  return np.asarray(env._observation(m, d, key)[0])
+
+
+def _changed(a, b, tol=1e-6):
+  return {name for name, sl in OBS_SLICES.items() if np.abs(a[sl] - b[sl]).max() > tol}
+
+
+def test_observation_slices_move_only_with_their_quantity(env, first):
+  from mujoco import mjx
+  s0, _, _ = first
+  s = jax.tree.map(lambda x: x[0], s0)
+  info, ids = s.info, env._ids
+  m = env._world_model(info["width"], info["psi"], info["relpose"])
+  key = jax.random.PRNGKey(9)
+  fwd = jax.jit(mjx.forward)
+  d = fwd(m, s.pipeline_state)
+  base = _obs(env, m, d, key)
+  # Turning joint 3 moves the arm (q, hand pose, its gravity load), not the base or LiDAR.
+  d3 = fwd(m, d.replace(qpos=d.qpos.at[ids.arm_qpos[2]].add(0.3)))
+  o3 = _obs(env, m, d3, key)
+  assert {"joint_pos", "ee_pose"} <= _changed(base, o3) <= {"joint_pos", "ee_pose", "joint_effort"}
+  assert np.flatnonzero(np.abs(o3[OBS_SLICES["joint_pos"]] - base[OBS_SLICES["joint_pos"]]) > 1e-6).tolist() == [2]
+  # Moving a wall changes the LiDAR slice only.
+  mw = m.tree_replace({"geom_pos": m.geom_pos.at[ids.wall_right_geom, 1].add(-0.3)})
+  assert _changed(base, _obs(env, mw, fwd(mw, d), key)) == {"lidar"}
+  # Driving the base changes its pose and the LiDAR, not the arm.
+  db = fwd(m, d.replace(qpos=d.qpos.at[ids.base_qpos[0]].add(-0.2)))
+  assert _changed(base, _obs(env, m, db, key)) == {"base_pose", "lidar"}
+  # Base velocity shows in base_vel (and the joints' reaction), never in the pose slices.
+  dv = fwd(m, d.replace(qvel=d.qvel.at[ids.base_dof[0]].set(0.3)))
+  changed = _changed(base, _obs(env, m, dv, key))
+  assert "base_vel" in changed and not changed & {"base_pose", "lidar", "joint_pos", "ee_pose"}
+
+
+def test_lidar_sees_the_wall_at_the_right_range(env, first):
+  s0, _, _ = first
+  s = jax.tree.map(lambda x: x[0], s0)
+  info, ids = s.info, env._ids
+  m = env._world_model(info["width"], info["psi"], info["relpose"])
+  clean = np.asarray(env._lidar(m, s.pipeline_state))
+  lidar_x = float(s.pipeline_state.site_xpos[ids.lidar_site][0])
+  # Straight ahead (the two middle sectors) the beam meets the wall face or the closed leaf.
+  ahead = clean[9:11].min()
+  expected = -rs.DOOR_THICKNESS / 2 - lidar_x
+  assert abs(ahead - expected) < 0.05 or abs(ahead - (-rs.WALL_THICKNESS / 2 - lidar_x)) < 0.05
+
+
+def test_reward_terms_have_the_right_sign():
+  cfg = RewardConfig()
+  kw = dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
+            lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
+            effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
+            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), cfg=cfg)
+  t = rewards.terms(**kw)
+  assert t["opening"] > 0 and t["passing"] > 0
+  assert t["obstacle"] == 0 and t["collision"] == 0 and t["effort"] == 0
+  assert t["joint_limit"] == 0 and t["action"] == 0
+  t = rewards.terms(**{**kw, "angle": 0.0, "potential": -1.5, "lidar": jnp.full(20, 0.35),
+                       "collided": True, "effort": jnp.full(7, 30.0),
+                       "joint_pos": jnp.full(3, 1.98), "action": jnp.ones(9)})
+  assert t["opening"] < 0 and t["passing"] < 0 and -1 <= t["obstacle"] < -0.5
+  assert t["collision"] == -1 and -1 <= t["effort"] < -0.5
+  assert -1 <= t["joint_limit"] < -0.9 and t["action"] == -1
+  # Penalties rise steeply near the limit: half-way costs far less than the last tenth.
+  half = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.0)})["joint_limit"]
+  near = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.8)})["joint_limit"]
+  assert abs(half) < 0.01 < abs(near)
+  assert rewards.total(t, cfg) < 0
+
+
+def test_passing_potential_rewards_progress_and_alignment():
+  cfg = RewardConfig()
+  far = rewards.pass_potential(jnp.asarray([-1.0, 0.0, 0.0]), cfg)
+  near = rewards.pass_potential(jnp.asarray([0.5, 0.0, 0.0]), cfg)
+  turned = rewards.pass_potential(jnp.asarray([0.5, 0.0, 0.5]), cfg)
+  assert near > far and near > turned
+
+
+def test_nonfinite_world_is_reset_not_spread(env, fns, first):
+  _, step = fns
+  s0, _, _ = first
+  bad = s0.pipeline_state.replace(qvel=s0.pipeline_state.qvel.at[1].set(jnp.nan))
+  s1 = step(s0.replace(pipeline_state=bad), jnp.zeros((N, 9)))
+  assert float(s1.done[1]) == 1.0 and float(s1.metrics["nonfinite"][1]) == 1.0
+  assert float(s1.metrics["nonfinite"][0]) == 0.0 and float(s1.done[0]) == 0.0
+  assert _finite(s1.obs) and _finite(s1.reward)
+
+
+def test_time_limit_is_truncation_not_termination():
+  env = envs.make("door_push_ccw", episode_steps=2)
+  s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+  step = jax.jit(env.step)
+  s = step(s, jnp.zeros(9))
+  assert float(s.done) == 0.0
+  s = step(s, jnp.zeros(9))
+  assert float(s.done) == 1.0 and float(s.info["truncation"]) == 1.0
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"width_range": (-1.0, 1.0)}, "width_range"),
+    ({"width_range": (1.4, 0.8)}, "width_range"),
+    ({"yaw_range": (-4.0, 0.0)}, "yaw"),
+    ({"colour": "red"}, "unknown config key"),
+    ({"reward.opening": -1.0}, "reward weight"),
+    ({"reward.bogus": 1.0}, "unknown config key"),
+    ({"control_dt": 0.015}, "control_dt"),
+    ({"opening": "sideways"}, "unknown opening"),
+])
+def test_bad_overrides_raise_before_compiling(overrides, match):
+  with pytest.raises(ValueError, match=match):
+    envs.registry.config("door_push_ccw", **overrides)
+
+
+def test_unknown_env_name():
+  with pytest.raises(ValueError, match="unknown environment"):
+    envs.make("door_sliding")
+  assert envs.names() == sorted(["door_any", "door_pull_ccw", "door_pull_cw", "door_push_ccw",
+                                 "door_push_cw"])
+
+
+def test_door_any_draws_every_opening_type():
+  env = envs.make("door_any")
+  psi = jax.jit(jax.vmap(lambda k: env.reset(k).info["psi"]))(
+      jax.random.split(jax.random.PRNGKey(2), 64))
+  kinds = {tuple(p) for p in np.asarray(psi).tolist()}
+  assert kinds == {(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)}

@@ -1,0 +1,56 @@
+"""The CPU XLA flag MJX needs is set by the project itself, and deep chains stay fast."""
+import os
+import subprocess
+import sys
+import time
+
+import jax
+import mujoco
+from mujoco import mjx
+
+from mjxdoor import xla_flags
+
+# Without the flag a 9-body chain took 4.1 s per kinematics call on this CPU; with it 0.56 ms.
+DEEP_CHAIN_BODIES = 12
+MAX_SECONDS_PER_CALL = 0.05
+
+
+def _chain_xml(n: int) -> str:
+  body = ""
+  for i in range(n):
+    body += f'<body pos="0 0 0.1"><joint type="hinge" axis="{i % 2} {(i + 1) % 2} 0"/>' \
+            f'<geom type="capsule" size="0.02" fromto="0 0 0 0 0 0.1" mass="0.1"/>'
+  return f"<mujoco><worldbody>{body}{'</body>' * n}</worldbody></mujoco>"
+
+
+def test_flag_is_in_force_in_this_process():
+  assert xla_flags.CPU_FUSION_FLAG in os.environ["XLA_FLAGS"]
+
+
+def test_importing_mjxdoor_sets_the_flag_in_a_fresh_process():
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  out = subprocess.run([sys.executable, "-c", "import os, mjxdoor; print(os.environ['XLA_FLAGS'])"],
+                       env=env, capture_output=True, text=True, check=True)
+  assert xla_flags.CPU_FUSION_FLAG in out.stdout
+
+
+def test_user_choice_is_respected():
+  env = dict(os.environ, XLA_FLAGS="--xla_cpu_use_fusion_emitters=true")
+  out = subprocess.run([sys.executable, "-c", "import os, mjxdoor; print(os.environ['XLA_FLAGS'])"],
+                       env=env, capture_output=True, text=True, check=True)
+  assert out.stdout.strip() == "--xla_cpu_use_fusion_emitters=true"
+
+
+def test_deep_chain_kinematics_is_fast_on_cpu():
+  m = mjx.put_model(mujoco.MjModel.from_xml_string(_chain_xml(DEEP_CHAIN_BODIES)))
+  d = mjx.make_data(m)
+  kin = jax.jit(mjx.kinematics)
+  jax.block_until_ready(kin(m, d).xpos)
+  t = time.perf_counter()
+  for _ in range(5):
+    out = kin(m, d.replace(qpos=d.qpos + 0.01))
+  jax.block_until_ready(out.xpos)
+  per_call = (time.perf_counter() - t) / 5
+  assert per_call < MAX_SECONDS_PER_CALL, (
+      f"{DEEP_CHAIN_BODIES}-body chain kinematics took {per_call:.3f} s per call: the XLA CPU "
+      f"regression is back ({xla_flags.CPU_FUSION_FLAG} lost?)")
