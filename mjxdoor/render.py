@@ -8,7 +8,7 @@ from mjxdoor import scene
 
 
 def snapshot(cfg: scene.SceneConfig, path: str, width: int = 960, height: int = 640,
-             door_angle: float = 0.6, distance: float = 3.4, azimuth: float = -140.0,
+             door_angle: float = 0.0, distance: float = 3.4, azimuth: float = 35.0,
              elevation: float = -22.0) -> np.ndarray:
   """Render the scene from a free camera looking at the doorway; writes a PNG to ``path``."""
   import matplotlib.image
@@ -21,7 +21,9 @@ def snapshot(cfg: scene.SceneConfig, path: str, width: int = 960, height: int = 
   cam.lookat[:] = (-0.4, 0.0, 0.8)
   cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
   with mujoco.Renderer(m, height=height, width=width) as renderer:
-    renderer.update_scene(d, camera=cam)
+    option = mujoco.MjvOption()
+    option.geomgroup[:] = 1  # decor (floor, wheels) lives in its own group
+    renderer.update_scene(d, camera=cam, scene_option=option)
     image = renderer.render()
   matplotlib.image.imsave(path, image)
   return image
