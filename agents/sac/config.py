@@ -1,0 +1,90 @@
+"""Typed SAC configuration (SPEC §5): every size, rate and schedule in one place."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class SACConfig:
+  """Soft actor-critic with twin Q networks, target networks and automatic entropy tuning."""
+
+  policy_hidden: tuple[int, ...] = (128, 128)
+  """Policy MLP (ReLU); two heads of action size follow: mean and log σ."""
+  q_encoder: int = 128
+  """Q network: a state encoder of this width, then the action is concatenated..."""
+  q_hidden: tuple[int, ...] = (128, 128)
+  """...then these hidden layers, then one output."""
+  num_q: int = 2
+  """Q ensemble size; the minimum is used in the target and in the actor loss."""
+  actor_lr: float = 3e-4
+  critic_lr: float = 3e-4
+  alpha_lr: float = 3e-4
+  batch_size: int = 1024
+  """Transitions per gradient step (over all devices)."""
+  discount: float = 0.99
+  tau: float = 0.005
+  """Polyak rate of the target networks."""
+  init_alpha: float = 1.0
+  autotune_alpha: bool = True
+  target_entropy: float | None = None
+  """None: −(action size)."""
+  log_std_min: float = -5.0
+  log_std_max: float = 2.0
+  reward_scale: float = 1.0
+  normalize_observations: bool = True
+  grad_clip: float | None = None
+  """Global gradient-norm clip, or None."""
+
+  def __post_init__(self):
+    for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "reward_scale"):
+      if not getattr(self, name) > 0:
+        raise ValueError(f"sac.{name} must be > 0, got {getattr(self, name)}")
+    if not 0 < self.tau <= 1:
+      raise ValueError(f"sac.tau must lie in (0, 1], got {self.tau}")
+    if not 0 <= self.discount < 1:
+      raise ValueError(f"sac.discount must lie in [0, 1), got {self.discount}")
+    if self.batch_size < 1 or self.num_q < 1 or self.q_encoder < 1:
+      raise ValueError("sac.batch_size, num_q and q_encoder must be >= 1")
+    if any(h < 1 for h in self.policy_hidden + self.q_hidden):
+      raise ValueError("hidden layer sizes must be >= 1")
+    if self.log_std_min >= self.log_std_max:
+      raise ValueError("sac.log_std_min must be below log_std_max")
+    if self.grad_clip is not None and self.grad_clip <= 0:
+      raise ValueError("sac.grad_clip must be > 0 or None")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+  """How the trainer collects, updates, evaluates and checkpoints."""
+
+  num_envs: int = 2048
+  """Parallel environments (over all devices)."""
+  total_env_steps: int = 5_000_000
+  updates_per_batch: int = 16
+  """Gradient steps per parallel environment step (i.e. per ``num_envs`` transitions)."""
+  replay_capacity: int = 1_000_000
+  min_replay: int = 16_384
+  """Random-action transitions collected before learning starts."""
+  iterations_per_chunk: int = 25
+  """Collect-and-update iterations per jitted call; the host logs between calls."""
+  eval_every: int = 500_000
+  """Environment steps between deterministic grid evaluations (0: only at the end)."""
+  eval_episodes: int = 2
+  """Episodes per grid cell in each evaluation."""
+  checkpoint_every: int = 1_000_000
+  """Environment steps between checkpoints (0: only at the end)."""
+  checkpoint_replay_buffer: bool = True
+  """Save the replay buffer too, so a resumed run continues exactly."""
+  max_checkpoints: int = 3
+  seed: int = 0
+
+  def __post_init__(self):
+    for name in ("num_envs", "total_env_steps", "updates_per_batch", "replay_capacity",
+                 "iterations_per_chunk", "eval_episodes", "max_checkpoints"):
+      if getattr(self, name) < 1:
+        raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
+    for name in ("min_replay", "eval_every", "checkpoint_every"):
+      if getattr(self, name) < 0:
+        raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
+    if self.min_replay > self.replay_capacity:
+      raise ValueError("train.min_replay cannot exceed train.replay_capacity")
