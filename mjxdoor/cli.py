@@ -17,6 +17,25 @@ def _throughput(args) -> int:
   return 0
 
 
+def _train(args) -> int:
+  from agents.sac import runner
+  from mjxdoor import experiment
+  if args.resume:
+    result = runner.train(None, args.resume, resume=True, progress=not args.quiet)
+  else:
+    if not args.experiment:
+      print("mjxdoor: error: train needs an EXPERIMENT (or --resume DIR)", file=sys.stderr)
+      return 2
+    cfg = experiment.load(args.experiment, args.set)
+    out = args.out or f"runs/{cfg.name}"
+    result = runner.train(cfg, out, progress=not args.quiet)
+  print(f"{result['env_steps']:,} environment steps, {result['grad_steps']:,} gradient steps "
+        f"in {result['wall_s']:.0f} s")
+  if "grid" in result:
+    print(result["grid"])
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -37,6 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
   tp.add_argument("--json", help="append one JSON line per measurement to this file")
   tp.add_argument("--quiet", action="store_true", help="no progress bar")
   tp.set_defaults(func=_throughput)
+  tr = sub.add_parser("train", help="train SAC on an experiment file")
+  tr.add_argument("experiment", nargs="?", help="a file in experiments/ (name or path)")
+  tr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                  help="override a config value, e.g. train.num_envs=64 (repeatable)")
+  tr.add_argument("--out", help="run directory (default runs/<experiment name>)")
+  tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+  tr.add_argument("--quiet", action="store_true")
+  tr.set_defaults(func=_train)
   return parser
 
 

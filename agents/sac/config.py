@@ -71,6 +71,10 @@ class TrainConfig:
   """Environment steps between deterministic grid evaluations (0: only at the end)."""
   eval_episodes: int = 2
   """Episodes per grid cell in each evaluation."""
+  eval_widths: tuple[float, ...] = (0.75, 0.9, 1.0, 1.25)
+  """Door widths (m) of the evaluation grid: the paper's, 0.9 m unseen in its training."""
+  eval_yaws: tuple[float, ...] = (-0.3, 0.0, 0.3)
+  """Initial base yaws (rad) of the evaluation grid."""
   checkpoint_every: int = 1_000_000
   """Environment steps between checkpoints (0: only at the end)."""
   checkpoint_replay_buffer: bool = True
@@ -86,5 +90,7 @@ class TrainConfig:
     for name in ("min_replay", "eval_every", "checkpoint_every"):
       if getattr(self, name) < 0:
         raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
+    if not self.eval_widths or not self.eval_yaws:
+      raise ValueError("train.eval_widths and train.eval_yaws must not be empty")
     if self.min_replay > self.replay_capacity:
       raise ValueError("train.min_replay cannot exceed train.replay_capacity")

@@ -1,0 +1,69 @@
+"""Deterministic evaluation on a grid of door widths × initial yaws, batched in one program."""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+PAPER_WIDTHS = (0.75, 0.9, 1.0, 1.25)
+PAPER_YAWS = (-0.3, 0.0, 0.3)
+
+
+def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
+                        yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None):
+  """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
+
+  ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
+  episodes (they differ by the LiDAR noise) to the step limit, each world frozen once done.
+  Cells are ordered width-major: cell = i_width·len(yaws) + i_yaw.
+  """
+  if psi is None:
+    first = env.config.openings[0]
+    psi = (first.psi_x, first.psi_y)
+  cell_w, cell_y = np.meshgrid(np.asarray(widths, np.float32), np.asarray(yaws, np.float32),
+                               indexing="ij")
+  cell_w, cell_y = cell_w.reshape(-1), cell_y.reshape(-1)
+  n_cells = cell_w.size
+  w = jnp.repeat(jnp.asarray(cell_w), episodes)
+  y = jnp.repeat(jnp.asarray(cell_y), episodes)
+  psi_all = jnp.tile(jnp.asarray(psi, jnp.float32), (w.shape[0], 1))
+  steps = env.config.episode_steps
+
+  def evaluate(params, key):
+    keys = jax.random.split(key, w.shape[0])
+    state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
+
+    def body(s, _):
+      nxt = jax.vmap(env.step)(s, act(params, s.obs))
+      done = s.done > 0
+      keep = lambda old, new: jnp.where(done.reshape(done.shape + (1,) * (new.ndim - 1)), old, new)
+      return jax.tree.map(keep, s, nxt), None
+
+    final, _ = jax.lax.scan(body, state, None, length=steps)
+    success = final.info["success"].astype(jnp.float32).reshape(n_cells, episodes)
+    time = final.info["time_to_open"].reshape(n_cells, episodes)
+    collided = final.metrics["collision"].reshape(n_cells, episodes)
+    mean_time = jnp.sum(time * success, 1) / jnp.maximum(jnp.sum(success, 1), 1.0)
+    return {"width": jnp.asarray(cell_w), "yaw": jnp.asarray(cell_y),
+            "success_rate": success.mean(1), "mean_time_s": jnp.where(success.sum(1) > 0,
+                                                                       mean_time, jnp.nan),
+            "collision_rate": collided.mean(1)}
+
+  return jax.jit(evaluate)
+
+
+def format_grid(result: dict, widths=PAPER_WIDTHS, yaws=PAPER_YAWS) -> str:
+  """The paper's table layout: rows = yaw, columns = width, cells 'SRate / T'."""
+  sr = np.asarray(result["success_rate"]).reshape(len(widths), len(yaws))
+  t = np.asarray(result["mean_time_s"]).reshape(len(widths), len(yaws))
+  lines = ["| yaw \\ width | " + " | ".join(f"{x:g} m" for x in widths) + " |",
+           "|---" * (len(widths) + 1) + "|"]
+  for j, yaw in enumerate(yaws):
+    cells = [f"{sr[i, j]:.2f} / {t[i, j]:.2f}" if np.isfinite(t[i, j]) else f"{sr[i, j]:.2f} / –"
+             for i in range(len(widths))]
+    lines.append(f"| {yaw:+.1f} | " + " | ".join(cells) + " |")
+  avg = [f"{sr[i].mean():.2f}" for i in range(len(widths))]
+  lines.append("| average SRate | " + " | ".join(avg) + " |")
+  return "\n".join(lines)

@@ -1,0 +1,192 @@
+"""The host side of a training run: progress, metrics files, evaluation, checkpoints, resume.
+
+The host only logs and checkpoints between compiled chunks (``Trainer.run_chunk``). A run
+directory holds ``config.toml``, ``metrics.csv``, ``eval.csv``, ``eval_grid.json``,
+``tb/`` (TensorBoard), ``checkpoints/`` and, at the end, ``curves.png``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from agents import plots
+from agents.checkpoint import Checkpointer
+from agents.evaluate import format_grid, make_grid_evaluator
+from agents.sac.train import Trainer
+from mjxdoor import experiment as exp
+
+METRIC_COLUMNS = ("env_steps", "grad_steps", "wall_s", "env_steps_per_s", "grad_steps_per_s",
+                  "episodes", "success_rate", "time_to_open", "collision_rate", "nonfinite",
+                  "reward", "critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+EVAL_COLUMNS = ("env_steps", "wall_s", "grid_success", "grid_time_s", "grid_collision")
+
+
+class _CsvLog:
+  """Append-only CSV that, on resume, drops rows written after the restored checkpoint."""
+
+  def __init__(self, path: pathlib.Path, columns, resume_step: int | None):
+    self.path, self.columns = path, list(columns)
+    if resume_step is not None and path.exists():
+      with open(path, newline="", encoding="utf-8") as f:
+        rows = [r for r in csv.DictReader(f) if float(r["env_steps"]) <= resume_step]
+      self._write_all(rows)
+    elif not path.exists() or resume_step is None:
+      self._write_all([])
+
+  def _write_all(self, rows):
+    with open(self.path, "w", newline="", encoding="utf-8") as f:
+      w = csv.DictWriter(f, self.columns)
+      w.writeheader()
+      w.writerows(rows)
+
+  def append(self, row: dict):
+    with open(self.path, "a", newline="", encoding="utf-8") as f:
+      csv.DictWriter(f, self.columns, extrasaction="ignore").writerow(row)
+
+
+def _tensorboard(run_dir):
+  try:
+    from tensorboardX import SummaryWriter
+  except ImportError:  # optional: CSV and PNG remain
+    return None
+  return SummaryWriter(str(run_dir / "tb"))
+
+
+def _chunk_row(stats: dict) -> dict:
+  s = {k: np.asarray(v) for k, v in stats.items()}
+  episodes = float(s["episodes"].sum())
+  successes = float(s["successes"].sum())
+  row = {"episodes": episodes,
+         "success_rate": successes / episodes if episodes else float("nan"),
+         "time_to_open": float(s["time_to_open_sum"].sum()) / successes if successes else float("nan"),
+         "collision_rate": float(s["collisions"].sum()) / episodes if episodes else float("nan"),
+         "nonfinite": float(s["nonfinite"].sum())}
+  for k in ("reward", "critic_loss", "actor_loss", "alpha", "entropy", "q_mean"):
+    if k in s:
+      row[k] = float(s[k].mean())
+  for k in s:
+    if k.startswith("reward/"):
+      row[k] = float(s[k].mean())
+  return row
+
+
+def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
+          progress: bool = True, max_chunks: int | None = None) -> dict:
+  """Train ``cfg`` into ``run_dir`` (or continue the run there with ``resume``).
+
+  ``max_chunks`` stops early (for tests and interruption experiments); a stopped run is
+  continued with ``resume=True``.
+  """
+  run_dir = pathlib.Path(run_dir)
+  config_path = run_dir / "config.toml"
+  ckpt_dir = run_dir / "checkpoints"
+  if resume:
+    if not config_path.exists():
+      raise ValueError(f"nothing to resume in {run_dir}: no config.toml")
+    cfg = exp.load(str(config_path))
+  else:
+    if cfg is None:
+      raise ValueError("train() needs a config unless resuming")
+    if ckpt_dir.exists() and any(ckpt_dir.iterdir()):
+      raise ValueError(f"{run_dir} already holds a run; resume it (--resume) or choose "
+                       "another --out, so nothing saved is overwritten")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path.write_text(exp.dumps(cfg), encoding="utf-8")
+  tc = cfg.train
+  env = cfg.make_env()
+  trainer = Trainer(env, cfg.sac, tc)
+  ckpt = Checkpointer(ckpt_dir, tc.max_checkpoints, tc.checkpoint_replay_buffer)
+  ts = trainer.init(jax.random.PRNGKey(tc.seed))
+  resume_step = None
+  if resume and ckpt.latest_step() is not None:
+    ts, resume_step = ckpt.restore(ts)
+  if resume_step is None or not tc.checkpoint_replay_buffer:
+    ts, _ = trainer.prefill(ts)
+  metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step)
+  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS, resume_step)
+  writer = _tensorboard(run_dir)
+
+  def act(params, obs):
+    policy_params, stats = params
+    mean, _ = trainer.policy.apply(policy_params, trainer._norm(stats, obs))  # pylint: disable=protected-access
+    return jnp.tanh(mean)
+
+  evaluator = make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
+
+  def evaluate(ts, wall):
+    res = jax.tree.map(np.asarray, evaluator((ts.policy_params, ts.normalizer),
+                                             jax.random.PRNGKey(int(ts.env_steps))))
+    succ = float(res["success_rate"].mean())
+    row = {"env_steps": int(ts.env_steps), "wall_s": wall, "grid_success": succ,
+           "grid_time_s": float(np.nanmean(res["mean_time_s"])) if np.isfinite(res["mean_time_s"]).any() else float("nan"),
+           "grid_collision": float(res["collision_rate"].mean())}
+    eval_log.append(row)
+    (run_dir / "eval_grid.json").write_text(json.dumps(
+        {k: v.tolist() for k, v in res.items()} | {"env_steps": int(ts.env_steps)}, indent=1))
+    if writer:
+      writer.add_scalar("eval/grid_success", succ, int(ts.env_steps))
+    return res, row
+
+  start_steps = int(ts.env_steps)
+  per_chunk = tc.num_envs * tc.iterations_per_chunk
+  next_eval = (start_steps // tc.eval_every + 1) * tc.eval_every if tc.eval_every else None
+  next_ckpt = ((start_steps // tc.checkpoint_every + 1) * tc.checkpoint_every
+               if tc.checkpoint_every else None)
+  t0 = time.perf_counter()
+  bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
+             disable=not progress, dynamic_ncols=True, desc=cfg.name)
+  chunks, last = 0, {}
+  steps0, grads0, t_prev = start_steps, int(ts.grad_steps), t0
+  try:
+    while int(ts.env_steps) < tc.total_env_steps and (max_chunks is None or chunks < max_chunks):
+      ts, stats = trainer.run_chunk(ts)
+      chunks += 1
+      now = time.perf_counter()
+      steps, grads = int(ts.env_steps), int(ts.grad_steps)
+      row = {"env_steps": steps, "grad_steps": grads, "wall_s": now - t0,
+             "env_steps_per_s": (steps - steps0) / (now - t_prev),
+             "grad_steps_per_s": (grads - grads0) / (now - t_prev), **_chunk_row(stats)}
+      steps0, grads0, t_prev = steps, grads, now
+      metrics_log.append(row)
+      if writer:
+        for k, v in row.items():
+          if k != "env_steps" and np.isfinite(v):
+            writer.add_scalar(f"train/{k}", v, steps)
+      last = row
+      bar.update(per_chunk)
+      bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
+      if next_eval is not None and steps >= next_eval:
+        _, erow = evaluate(ts, now - t0)
+        bar.write(f"[{steps:,} steps] grid success {erow['grid_success']:.2f}")
+        next_eval += tc.eval_every
+      if next_ckpt is not None and steps >= next_ckpt:
+        ckpt.save(steps, ts)
+        next_ckpt += tc.checkpoint_every
+  finally:
+    bar.close()
+  finished = int(ts.env_steps) >= tc.total_env_steps
+  result = {"env_steps": int(ts.env_steps), "grad_steps": int(ts.grad_steps),
+            "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
+  if finished:
+    res, erow = evaluate(ts, time.perf_counter() - t0)
+    result["grid"] = format_grid(res, tc.eval_widths, tc.eval_yaws)
+    result["grid_success"] = erow["grid_success"]
+    if ckpt.latest_step() != int(ts.env_steps):
+      ckpt.save(int(ts.env_steps), ts)
+    plots.plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_dir / "eval.csv",
+                      title=cfg.name)
+  elif chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
+    ckpt.save(int(ts.env_steps), ts)
+  ckpt.close()
+  if writer:
+    writer.close()
+  result["state"] = ts
+  result["trainer"] = trainer
+  return result
