@@ -19,8 +19,35 @@ _REGISTRY: dict[str, Callable[[], DoorEnvConfig]] = {
 }
 
 
+# Environments of other kinds: name -> factory(**overrides) returning a brax Env.
+_CUSTOM: dict[str, Callable[..., Any]] = {}
+
+
+def _probe(kind):
+  def factory(**overrides):
+    from envs.probes import ProbeEnv
+    return ProbeEnv(kind, **overrides)
+  return factory
+
+
+for _kind in ("constant", "obs_reward", "two_step", "reach"):
+  _CUSTOM[f"probe_{_kind}"] = _probe(_kind)
+
+
 def names() -> list[str]:
   return sorted(_REGISTRY)
+
+
+def all_names() -> list[str]:
+  """Door environments and every other registered environment (probes included)."""
+  return sorted([*_REGISTRY, *_CUSTOM])
+
+
+def register_env(name: str, factory: Callable[..., Any]) -> None:
+  """Register an environment defined outside this package: ``factory(**overrides) -> Env``."""
+  if name in _REGISTRY or name in _CUSTOM:
+    raise ValueError(f"environment {name!r} is already registered")
+  _CUSTOM[name] = factory
 
 
 def register(name: str, default_config: Callable[[], DoorEnvConfig]) -> None:
@@ -29,13 +56,18 @@ def register(name: str, default_config: Callable[[], DoorEnvConfig]) -> None:
   _REGISTRY[name] = default_config
 
 
-def config(name: str, **overrides: Any) -> DoorEnvConfig:
-  """The validated config of ``name`` with ``overrides`` (nested keys as ``reward.opening``)."""
+def config(name: str, **overrides: Any) -> DoorEnvConfig | None:
+  """The validated config of ``name`` with ``overrides`` (nested keys as ``reward.opening``);
+  None for a custom environment, whose factory validates its own overrides."""
+  if name in _CUSTOM:
+    return None
   if name not in _REGISTRY:
-    raise ValueError(f"unknown environment {name!r}; registered: {names()}")
+    raise ValueError(f"unknown environment {name!r}; registered: {all_names()}")
   return apply_overrides(_REGISTRY[name](), overrides)
 
 
 def make(name: str, **overrides: Any):
+  if name in _CUSTOM:
+    return _CUSTOM[name](**overrides)
   from envs.door_env import DoorEnv  # heavy import (MJX) only once a config is valid
   return DoorEnv(config(name, **overrides))

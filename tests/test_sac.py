@@ -10,7 +10,7 @@ from agents.sac import losses
 from agents.sac.config import SACConfig, TrainConfig
 from agents.sac.networks import sample_action
 from agents.sac.train import Trainer
-from tests.probes import ProbeEnv
+from envs.probes import ProbeEnv
 
 SMALL_SAC = SACConfig(policy_hidden=(32, 32), q_encoder=32, q_hidden=(32, 32), batch_size=64,
                       actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3,

@@ -118,9 +118,13 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     mean, _ = trainer.policy.apply(policy_params, trainer._norm(stats, obs))  # pylint: disable=protected-access
     return jnp.tanh(mean)
 
-  evaluator = make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
+  # The width × yaw grid exists for door environments only (they can be reset to a cell).
+  evaluator = (make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
+               if hasattr(env, "reset_to") else None)
 
   def evaluate(ts, wall):
+    if evaluator is None:
+      return None, {"grid_success": float("nan")}
     res = jax.tree.map(np.asarray, evaluator((ts.policy_params, ts.normalizer),
                                              jax.random.PRNGKey(int(ts.env_steps))))
     succ = float(res["success_rate"].mean())
@@ -162,7 +166,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       last = row
       bar.update(per_chunk)
       bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
-      if next_eval is not None and steps >= next_eval:
+      if next_eval is not None and steps >= next_eval and evaluator is not None:
         _, erow = evaluate(ts, now - t0)
         bar.write(f"[{steps:,} steps] grid success {erow['grid_success']:.2f}")
         next_eval += tc.eval_every
@@ -176,7 +180,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
             "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
   if finished:
     res, erow = evaluate(ts, time.perf_counter() - t0)
-    result["grid"] = format_grid(res, tc.eval_widths, tc.eval_yaws)
+    if res is not None:
+      result["grid"] = format_grid(res, tc.eval_widths, tc.eval_yaws)
     result["grid_success"] = erow["grid_success"]
     if ckpt.latest_step() != int(ts.env_steps):
       ckpt.save(int(ts.env_steps), ts)

@@ -1,4 +1,9 @@
-"""Tiny environments with known answers, for testing the learner (brax ``Env`` interface)."""
+"""Tiny environments with known answers, for testing learners (brax ``Env`` interface).
+
+Registered as ``probe_constant``, ``probe_obs_reward``, ``probe_two_step`` and ``probe_reach``
+(see ``envs.registry``); they compile in seconds, so the whole training pipeline can be
+tested on them.
+"""
 import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
@@ -9,8 +14,13 @@ class ProbeEnv(Env):
   reward = obs: Q(s) = s), 'two_step' (reward 0 then +1: Q(s0) = γ), or 'reach' (a 1-D point
   to steer to the origin within 20 steps; reward −|x|, a small continuous-control task)."""
 
-  def __init__(self, kind: str):
+  KINDS = ("constant", "obs_reward", "two_step", "reach")
+
+  def __init__(self, kind: str, episode_steps: int = 20):
+    if kind not in self.KINDS:
+      raise ValueError(f"unknown probe {kind!r}; choose one of {self.KINDS}")
     self.kind = kind
+    self.episode_steps = episode_steps
 
   @property
   def observation_size(self):
@@ -50,7 +60,7 @@ class ProbeEnv(Env):
     else:  # reach: x' = x + 0.2·a, reward −|x'|, truncated at 20 steps
       obs = jnp.clip(state.obs + 0.2 * action, -2.0, 2.0)
       reward = -jnp.abs(obs[0])
-      truncation = (step >= 20).astype(jnp.float32)
+      truncation = (step >= self.episode_steps).astype(jnp.float32)
       done = truncation
     info = {**state.info, "step": step, "truncation": truncation}
     return state.replace(obs=obs, reward=reward, done=done, info=info)

@@ -1,0 +1,183 @@
+"""The training pipeline end to end on a fast probe task: learning, checkpoints, resume,
+SIGKILL, two devices, and config errors before anything compiles."""
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from agents.checkpoint import Checkpointer
+from agents.sac import runner
+from agents.sac.train import Trainer
+from mjxdoor import experiment
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+
+REACH = {
+    "experiment": {"name": "reach", "env": "probe_reach"},
+    "sac": {"policy_hidden": [32, 32], "q_encoder": 32, "q_hidden": [32, 32], "batch_size": 128,
+            "actor_lr": 1e-3, "critic_lr": 1e-3, "alpha_lr": 1e-3,
+            "normalize_observations": True},
+    "train": {"num_envs": 16, "total_env_steps": 6400, "updates_per_batch": 2,
+              "replay_capacity": 8192, "min_replay": 256, "iterations_per_chunk": 40,
+              "eval_every": 0, "checkpoint_every": 640, "seed": 3},
+}
+
+
+def _cfg(**train):
+  data = {k: dict(v) for k, v in REACH.items()}
+  data["train"].update(train)
+  return experiment.load(data)
+
+
+def _leaves_equal(a, b):
+  la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+  assert len(la) == len(lb)
+  for x, y in zip(la, lb):
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def _random_reach_reward(env, episodes=256):
+  keys = jax.random.split(jax.random.PRNGKey(0), episodes)
+  s = jax.vmap(env.reset)(keys)
+  total = 0.0
+  for t in range(env.episode_steps):
+    a = jax.random.uniform(jax.random.PRNGKey(t + 1), (episodes, 1), minval=-1, maxval=1)
+    s = jax.vmap(env.step)(s, a)
+    total += float(s.reward.mean())
+  return total / env.episode_steps
+
+
+def test_learns_the_reach_task_beyond_random(tmp_path):
+  result = runner.train(_cfg(), tmp_path / "run", progress=False)
+  assert result["finished"]
+  import envs
+  random_reward = _random_reach_reward(envs.make("probe_reach"))
+  learned = result["last"]["reward"]
+  # Random steering keeps |x| around 0.5-0.6; a learned policy holds the point near 0.
+  assert learned > random_reward + 0.25, (learned, random_reward)
+  for name in ("config.toml", "metrics.csv", "curves.png"):
+    assert (tmp_path / "run" / name).exists()
+
+
+def test_checkpoint_round_trip(tmp_path):
+  cfg = _cfg()
+  trainer = Trainer(cfg.make_env(), cfg.sac, cfg.train)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  ts, _ = trainer.prefill(ts)
+  ts, _ = trainer.run_chunk(ts)
+  ckpt = Checkpointer(tmp_path / "ck", with_buffer=True)
+  ckpt.save(int(ts.env_steps), ts)
+  restored, step = ckpt.restore(trainer.init(jax.random.PRNGKey(1)))
+  assert step == int(ts.env_steps)
+  _leaves_equal(restored, ts)
+  ckpt.close()
+
+
+def test_corrupted_checkpoint_is_reported(tmp_path):
+  cfg = _cfg()
+  trainer = Trainer(cfg.make_env(), cfg.sac, cfg.train)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  ckpt = Checkpointer(tmp_path / "ck")
+  ckpt.save(7, ts)
+  for f in (tmp_path / "ck" / "7").rglob("*"):
+    if f.is_file() and f.stat().st_size > 100:
+      f.write_bytes(b"\x00garbage" * 8)
+  with pytest.raises(ValueError, match="could not be restored"):
+    ckpt.restore(ts)
+
+
+def test_interrupted_and_resumed_run_reproduces_the_uninterrupted_one(tmp_path):
+  full = runner.train(_cfg(), tmp_path / "full", progress=False)
+  part = runner.train(_cfg(), tmp_path / "part", progress=False, max_chunks=4)
+  assert not part["finished"]
+  resumed = runner.train(None, tmp_path / "part", resume=True, progress=False)
+  assert resumed["finished"] and resumed["env_steps"] == full["env_steps"]
+  _leaves_equal(resumed["state"].policy_params, full["state"].policy_params)
+  _leaves_equal(resumed["state"].q_params, full["state"].q_params)
+  _leaves_equal(resumed["state"].buffer.data, full["state"].buffer.data)
+
+
+def test_existing_run_is_never_overwritten(tmp_path):
+  runner.train(_cfg(total_env_steps=1000), tmp_path / "run", progress=False)
+  with pytest.raises(ValueError, match="already holds a run"):
+    runner.train(_cfg(total_env_steps=1000), tmp_path / "run", progress=False)
+
+
+def _write_experiment(path, **train):
+  cfg = _cfg(**train)
+  path.write_text(experiment.dumps(cfg), encoding="utf-8")
+  return path
+
+
+def test_sigkill_loses_nothing_saved(tmp_path):
+  exp_file = _write_experiment(tmp_path / "reach.toml", total_env_steps=40000,
+                               checkpoint_every=640)
+  out = tmp_path / "killed"
+  cmd = [sys.executable, "-m", "mjxdoor.cli", "train", str(exp_file), "--out", str(out), "--quiet"]
+  proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  ckpt_dir = out / "checkpoints"
+  deadline = time.time() + 240
+  while time.time() < deadline:
+    steps = [p for p in ckpt_dir.glob("*") if p.name.isdigit()] if ckpt_dir.exists() else []
+    if len(steps) >= 2:
+      break
+    time.sleep(0.5)
+  proc.send_signal(signal.SIGKILL)
+  proc.wait()
+  saved = Checkpointer(ckpt_dir).all_steps()
+  assert saved, "no checkpoint was written before the kill"
+  # Resume (shorter total so the test ends) from the last complete checkpoint.
+  cfg_text = (out / "config.toml").read_text().replace("total_env_steps = 40000",
+                                                       f"total_env_steps = {max(saved) + 640}")
+  (out / "config.toml").write_text(cfg_text)
+  resumed = runner.train(None, out, resume=True, progress=False)
+  assert resumed["finished"] and resumed["env_steps"] >= max(saved) + 640
+  rows = (out / "metrics.csv").read_text().strip().splitlines()[1:]
+  steps = [float(r.split(",")[0]) for r in rows]
+  assert steps == sorted(steps) and len(set(steps)) == len(steps)  # no duplicated rows
+
+
+def test_two_devices_learn_like_one():
+  code = (
+      "import mjxdoor, jax, json\n"
+      "from agents.sac import runner\n"
+      "from tests.test_training import _cfg\n"
+      "import tempfile\n"
+      "r = runner.train(_cfg(), tempfile.mkdtemp(), progress=False)\n"
+      "print(json.dumps({'devices': len(r['trainer'].devices), 'reward': r['last']['reward']}))\n")
+  results = {}
+  for n in (1, 2):
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n} "
+               "--xla_cpu_use_fusion_emitters=false", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    import json
+    results[n] = json.loads(out.stdout.strip().splitlines()[-1])
+  assert results[1]["devices"] == 1 and results[2]["devices"] == 2
+  assert results[2]["reward"] > -0.3 and results[1]["reward"] > -0.3
+  assert abs(results[1]["reward"] - results[2]["reward"]) < 0.1, results
+
+
+@pytest.mark.parametrize("sets, match", [
+    (["train.num_envz=4"], "unknown key"),
+    (["sac.batch_size=12.5"], "integer"),
+    (["sac.tau=2.0"], "tau"),
+    (["env.width_range=[1.5, 0.8]"], "width_range"),
+    (["experiment.env=door_sliding"], "unknown environment"),
+])
+def test_bad_experiment_values_are_rejected(sets, match):
+  with pytest.raises(ValueError, match=match):
+    experiment.load("paper_push_ccw", sets)
+
+
+def test_cli_rejects_unknown_experiment():
+  out = subprocess.run([sys.executable, "-m", "mjxdoor.cli", "train", "no_such_experiment"],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+  assert out.returncode == 2 and "no experiment file" in out.stderr
