@@ -137,6 +137,7 @@ class DoorEnv(Env):
     zero = jnp.zeros(())
     metrics = {f"reward/{k}": zero for k in rewards.TERMS}
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
+    metrics["opened"] = zero
     return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
@@ -182,8 +183,11 @@ class DoorEnv(Env):
         "truncation": truncated.astype(jnp.float32),
         "nonfinite": (~finite).astype(jnp.float32),
     }
-    metrics = {f"reward/{k}": v for k, v in terms.items()}
+    # Keep keys that wrappers put in (brax's own training adds some); ours overwrite.
+    metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
+    # 1 on the step the door first counts as open: summed over an episode, its success.
+    metrics["opened"] = opened_now.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)
     return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics,
                          info=new_info)

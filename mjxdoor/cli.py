@@ -36,6 +36,14 @@ def _train(args) -> int:
   return 0
 
 
+def _compare_brax(args) -> int:
+  from mjxdoor import compare_brax
+  curve = compare_brax.run_brax_sac(args.env, args.budget_s, args.out)
+  if args.ours:
+    compare_brax.plot_comparison(f"{args.ours}/eval.csv", curve, f"{args.out}/comparison.png")
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -64,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
   tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
   tr.add_argument("--quiet", action="store_true")
   tr.set_defaults(func=_train)
+  cb = sub.add_parser("compare-brax", help="train brax's own SAC for a wall-clock budget")
+  cb.add_argument("--env", default="door_push_ccw")
+  cb.add_argument("--budget-s", type=float, default=600.0, help="wall-clock budget (s)")
+  cb.add_argument("--out", default="runs/brax_sac")
+  cb.add_argument("--ours", help="our run directory, to plot both curves in one figure")
+  cb.set_defaults(func=_compare_brax)
   return parser
 
 

@@ -80,6 +80,8 @@ class TrainConfig:
   checkpoint_replay_buffer: bool = True
   """Save the replay buffer too, so a resumed run continues exactly."""
   max_checkpoints: int = 3
+  max_wall_s: float = 0.0
+  """Stop after this much wall-clock time (s, compile included) even if steps remain; 0: none."""
   seed: int = 0
 
   def __post_init__(self):
@@ -87,7 +89,7 @@ class TrainConfig:
                  "iterations_per_chunk", "eval_episodes", "max_checkpoints"):
       if getattr(self, name) < 1:
         raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-    for name in ("min_replay", "eval_every", "checkpoint_every"):
+    for name in ("min_replay", "eval_every", "checkpoint_every", "max_wall_s"):
       if getattr(self, name) < 0:
         raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
     if not self.eval_widths or not self.eval_yaws:

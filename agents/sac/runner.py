@@ -84,6 +84,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   ``max_chunks`` stops early (for tests and interruption experiments); a stopped run is
   continued with ``resume=True``.
   """
+  t_start = time.perf_counter()  # the wall-clock budget counts compilation too
   run_dir = pathlib.Path(run_dir)
   config_path = run_dir / "config.toml"
   ckpt_dir = run_dir / "checkpoints"
@@ -143,13 +144,15 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   next_eval = (start_steps // tc.eval_every + 1) * tc.eval_every if tc.eval_every else None
   next_ckpt = ((start_steps // tc.checkpoint_every + 1) * tc.checkpoint_every
                if tc.checkpoint_every else None)
-  t0 = time.perf_counter()
+  t0 = t_start  # logged wall-clock includes building, compiling and prefilling
   bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
              disable=not progress, dynamic_ncols=True, desc=cfg.name)
   chunks, last = 0, {}
-  steps0, grads0, t_prev = start_steps, int(ts.grad_steps), t0
+  steps0, grads0, t_prev = int(ts.env_steps), int(ts.grad_steps), time.perf_counter()
   try:
-    while int(ts.env_steps) < tc.total_env_steps and (max_chunks is None or chunks < max_chunks):
+    out_of_time = lambda: tc.max_wall_s and time.perf_counter() - t_start > tc.max_wall_s
+    while (int(ts.env_steps) < tc.total_env_steps and (max_chunks is None or chunks < max_chunks)
+           and not out_of_time()):
       ts, stats = trainer.run_chunk(ts)
       chunks += 1
       now = time.perf_counter()
@@ -175,7 +178,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
         next_ckpt += tc.checkpoint_every
   finally:
     bar.close()
-  finished = int(ts.env_steps) >= tc.total_env_steps
+  finished = int(ts.env_steps) >= tc.total_env_steps or bool(out_of_time())
   result = {"env_steps": int(ts.env_steps), "grad_steps": int(ts.grad_steps),
             "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
   if finished:
