@@ -14,6 +14,23 @@ import sys
 import warnings
 
 CPU_FUSION_FLAG = "--xla_cpu_use_fusion_emitters=false"
+# XLA aborts on flags it does not know, and jaxlib 0.11 (the GPU image's) no longer has this
+# one; its GPU backend never needed it.
+LAST_JAXLIB_WITH_FLAG = (0, 10)
+
+
+def _jaxlib_version() -> tuple[int, int] | None:
+  try:
+    from importlib import metadata
+    major, minor = metadata.version("jaxlib").split(".")[:2]
+    return int(major), int(minor)
+  except Exception:  # not installed, or an unusual version string
+    return None
+
+
+def flag_supported() -> bool:
+  version = _jaxlib_version()
+  return version is None or version <= LAST_JAXLIB_WITH_FLAG
 
 
 def configure() -> bool:
@@ -24,6 +41,8 @@ def configure() -> bool:
   flags = os.environ.get("XLA_FLAGS", "")
   if "xla_cpu_use_fusion_emitters" in flags:
     return CPU_FUSION_FLAG in flags
+  if not flag_supported():
+    return False
   os.environ["XLA_FLAGS"] = f"{flags} {CPU_FUSION_FLAG}".strip()
   jax = sys.modules.get("jax")
   if jax is not None:
