@@ -63,7 +63,7 @@ def format_grid(result: dict, widths=PAPER_WIDTHS, yaws=PAPER_YAWS) -> str:
   for j, yaw in enumerate(yaws):
     cells = [f"{sr[i, j]:.2f} / {t[i, j]:.2f}" if np.isfinite(t[i, j]) else f"{sr[i, j]:.2f} / –"
              for i in range(len(widths))]
-    lines.append(f"| {yaw:+.1f} | " + " | ".join(cells) + " |")
+    lines.append(f"| {yaw:+.2f} | " + " | ".join(cells) + " |")
   avg = [f"{sr[i].mean():.2f}" for i in range(len(widths))]
   lines.append("| average SRate | " + " | ".join(avg) + " |")
   return "\n".join(lines)

@@ -1,0 +1,47 @@
+"""Grid evaluation on the door, the paper's table layout, and the replay-memory check."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from agents.evaluate import format_grid, make_grid_evaluator
+from agents.replay import ReplayBuffer, Transition, check_fits
+
+
+def test_grid_evaluator_runs_every_cell_deterministically():
+  env = envs.make("door_push_ccw", episode_steps=3)
+  widths, yaws = (0.8, 1.2), (-0.2, 0.25)
+  act = lambda params, obs: jnp.tanh(params * obs[..., :9])  # a fixed, deterministic policy
+  evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=2)
+  a = jax.tree.map(np.asarray, evaluate(jnp.float32(0.0), jax.random.PRNGKey(0)))
+  b = jax.tree.map(np.asarray, evaluate(jnp.float32(0.0), jax.random.PRNGKey(0)))
+  np.testing.assert_allclose(a["width"], [0.8, 0.8, 1.2, 1.2])
+  np.testing.assert_allclose(a["yaw"], [-0.2, 0.25, -0.2, 0.25])
+  assert a["success_rate"].shape == (4,) and np.all(a["success_rate"] == 0)  # 0.6 s: no door opens
+  assert np.all(np.isnan(a["mean_time_s"]))
+  for k in a:
+    np.testing.assert_array_equal(a[k], b[k])
+  table = format_grid(a, widths, yaws)
+  assert len(table.splitlines()) == 2 + len(yaws) + 1 and "0.8 m" in table and "+0.25" in table
+
+
+def test_replay_buffer_ring_and_sampling():
+  buf = ReplayBuffer.create(5, obs_size=2, action_size=1)
+  def batch(start, n):
+    v = jnp.arange(start, start + n, dtype=jnp.float32)
+    return Transition(obs=jnp.stack([v, v], 1), action=v[:, None], reward=v,
+                      next_obs=jnp.stack([v, v], 1), terminated=jnp.zeros(n))
+  buf = buf.add(batch(0, 3))
+  assert int(buf.size) == 3 and int(buf.insert) == 3
+  buf = buf.add(batch(3, 4))  # wraps: 5 and 6 overwrite rows 0 and 1
+  assert int(buf.size) == 5 and int(buf.insert) == 2
+  np.testing.assert_array_equal(np.asarray(buf.data.reward), [5, 6, 2, 3, 4])
+  sample = buf.sample(jax.random.PRNGKey(0), 64)
+  assert set(np.asarray(sample.reward).tolist()) <= {2.0, 3.0, 4.0, 5.0, 6.0}
+
+
+def test_replay_that_cannot_fit_is_refused_before_training():
+  with pytest.raises(ValueError, match="replay buffer of"):
+    check_fits(10**12, 53, 9, jax.devices())
+  check_fits(1000, 53, 9, jax.devices())
