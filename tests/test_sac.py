@@ -22,7 +22,6 @@ SMALL_TRAIN = TrainConfig(num_envs=16, updates_per_batch=4, replay_capacity=4096
 def _train(env, sac=SMALL_SAC, train=SMALL_TRAIN, chunks=8, seed=0):
   trainer = Trainer(env, sac, train)
   ts = trainer.init(jax.random.PRNGKey(seed))
-  ts, _ = trainer.prefill(ts)
   history = []
   for _ in range(chunks):
     ts, stats = trainer.run_chunk(ts)
@@ -56,7 +55,7 @@ def test_probe_two_step_discount():
 
 def test_trainer_compiles_once():
   trainer, _, _ = _train(ProbeEnv("constant"), chunks=3)
-  assert trainer.trace_count == 2  # one prefill program, one chunk program, each traced once
+  assert trainer.trace_count == 1  # one program: random warm-up and learning alike
 
 
 def test_alpha_moves_toward_the_target_entropy():

@@ -69,7 +69,6 @@ def test_checkpoint_round_trip(tmp_path):
   cfg = _cfg()
   trainer = Trainer(cfg.make_env(), cfg.sac, cfg.train)
   ts = trainer.init(jax.random.PRNGKey(0))
-  ts, _ = trainer.prefill(ts)
   ts, _ = trainer.run_chunk(ts)
   ckpt = Checkpointer(tmp_path / "ck", with_buffer=True)
   ckpt.save(int(ts.env_steps), ts)

@@ -108,8 +108,6 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   resume_step = None
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
-  if resume_step is None or not tc.checkpoint_replay_buffer:
-    ts, _ = trainer.prefill(ts)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step)
   eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS, resume_step)
   writer = _tensorboard(run_dir)

@@ -1,9 +1,9 @@
 """The jitted, data-parallel SAC learner: collect with thousands of worlds, update in a scan.
 
-``Trainer(env, sac, train)`` builds three compiled programs, each compiled once per run:
-``prefill`` (random actions into the buffer), ``run_chunk`` (``iterations_per_chunk`` times:
-one parallel environment step, then ``updates_per_batch`` gradient steps) and ``evaluate``
-(in ``agents.evaluate``). All run under ``shard_map`` over a 1-D mesh of every device (all
+``Trainer(env, sac, train)`` builds one training program, compiled once per run:
+``run_chunk``, ``iterations_per_chunk`` times one parallel environment step then
+``updates_per_batch`` gradient steps (random actions and no updates until the buffer holds
+``min_replay`` transitions); evaluation is a second program (``agents.evaluate``). All run under ``shard_map`` over a 1-D mesh of every device (all
 hosts after ``jax.distributed.initialize()``): environments and the replay buffer are split
 across devices, parameters are replicated, gradients and observation statistics are averaged
 with collectives. On one device the same code runs with a mesh of one.
@@ -86,7 +86,6 @@ class Trainer:
     self.local_capacity = train.replay_capacity // n_dev
     self.trace_count = 0  # incremented at trace time: tests prove one compile per run
     self._chunk = None
-    self._prefill = None
 
   # ------------------------------------------------------------------ state and sharding
   def init(self, rng) -> TrainState:
@@ -132,16 +131,21 @@ class Trainer:
                         capacity=self.cfg.replay_capacity)
 
   # ------------------------------------------------------------------ one iteration
-  def _collect(self, ts: TrainState, key, random_actions: bool):
+  def _warm(self, ts: TrainState):
+    """Whether the buffer holds ``min_replay`` transitions (over all devices) yet."""
+    return ts.buffer.size * len(self.devices) >= self.cfg.min_replay
+
+  def _collect(self, ts: TrainState, key):
     env_state = ts.env_state
     obs = env_state.obs
     key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))
-    if random_actions:
-      action = jax.random.uniform(key, (self.local_envs, self.env.action_size), minval=-1.0,
-                                  maxval=1.0)
-    else:
-      mean, log_std = self.policy.apply(ts.policy_params, self._norm(ts.normalizer, obs))
-      action, _ = sample_action(mean, log_std, key)
+    k_random, k_policy = jax.random.split(key)
+    # Uniform random actions until the buffer is warm, the policy's samples after.
+    random_action = jax.random.uniform(k_random, (self.local_envs, self.env.action_size),
+                                       minval=-1.0, maxval=1.0)
+    mean, log_std = self.policy.apply(ts.policy_params, self._norm(ts.normalizer, obs))
+    policy_action, _ = sample_action(mean, log_std, k_policy)
+    action = jnp.where(self._warm(ts), policy_action, random_action)
     nxt = self.batched_env.step(env_state, action)
     truncated = nxt.info["truncation"]
     terminated = nxt.done * (1.0 - truncated)
@@ -209,15 +213,19 @@ class Trainer:
 
   def _iteration(self, ts: TrainState, _):
     rng, k_collect, k_update = jax.random.split(ts.rng, 3)
-    ts, stats = self._collect(ts.replace(rng=rng), k_collect, random_actions=False)
-    ts, info = jax.lax.scan(self._update, ts,
-                            jax.random.split(k_update, self.cfg.updates_per_batch))
-    return ts, {**stats, **jax.tree.map(jnp.mean, info)}
+    ts, stats = self._collect(ts.replace(rng=rng), k_collect)
+    keys = jax.random.split(k_update, self.cfg.updates_per_batch)
 
-  def _prefill_iteration(self, ts: TrainState, _):
-    rng, key = jax.random.split(ts.rng)
-    ts, stats = self._collect(ts.replace(rng=rng), key, random_actions=True)
-    return ts, stats
+    def learn(ts):
+      ts, info = jax.lax.scan(self._update, ts, keys)
+      return ts, jax.tree.map(jnp.mean, info)
+
+    def wait(ts):  # still collecting random transitions: no update, zero learner metrics
+      shapes = jax.eval_shape(learn, ts)[1]
+      return ts, jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), shapes)
+
+    ts, info = jax.lax.cond(self._warm(ts), learn, wait, ts)
+    return ts, {**stats, **info}
 
   # ------------------------------------------------------------------ compiled programs
   def _compile(self, body, ts: TrainState, length: int):
@@ -230,17 +238,12 @@ class Trainer:
     mapped = _shard_map(run, self.mesh, in_specs=(specs,), out_specs=(specs, P()))
     return jax.jit(mapped, donate_argnums=0)
 
-  def prefill(self, ts: TrainState) -> tuple[TrainState, dict]:
-    """Fill the buffer with ``min_replay`` random-action transitions."""
-    iterations = -(-self.cfg.min_replay // self.cfg.num_envs)
-    if iterations == 0:
-      return ts, {}
-    if self._prefill is None:
-      self._prefill = self._compile(self._prefill_iteration, ts, iterations)
-    return self._prefill(ts)
-
   def run_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
-    """``iterations_per_chunk`` collect-and-update iterations; per-iteration stats stacked."""
+    """``iterations_per_chunk`` collect-and-update iterations; per-iteration stats stacked.
+
+    The same program fills the buffer with random actions first (no updates until
+    ``min_replay`` transitions are in), so a run compiles one program.
+    """
     if self._chunk is None:
       self._chunk = self._compile(self._iteration, ts, self.cfg.iterations_per_chunk)
     return self._chunk(ts)
