@@ -277,6 +277,12 @@ class DoorEnv(Env):
 
   def _lidar(self, m, d):
     """Closest return per sector from ``mjx.ray`` against walls and door (noise-free)."""
+    dist = self._lidar_beams(m, d)
+    dist = jnp.where(dist < 0, rs.LIDAR_MAX_RANGE, dist)
+    return lidar.sector_min(dist, self._beam_angles, xp=jnp)
+
+  def _lidar_beams(self, m, d):
+    """Range of every beam (m), −1 where a beam hits nothing."""
     ids = self._ids
     origin = d.site_xpos[ids.lidar_site]
     yaw = d.qpos[ids.base_qpos[2]]
@@ -285,8 +291,7 @@ class DoorEnv(Env):
     groups = tuple(int(g == scene.OBSTACLE_GROUP) for g in range(6))
     ray = functools.partial(mjx.ray, m, d, origin, geomgroup=groups)
     dist, _ = jax.vmap(ray)(dirs)
-    dist = jnp.where(dist < 0, rs.LIDAR_MAX_RANGE, dist)
-    return lidar.sector_min(dist, self._beam_angles, xp=jnp)
+    return dist
 
 
 class _Ids:

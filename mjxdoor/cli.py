@@ -44,6 +44,19 @@ def _compare_brax(args) -> int:
   return 0
 
 
+def _export(args) -> int:
+  from mjxdoor import export
+  path = export.export(args.run_dir, args.checkpoint, args.out)
+  print(f"wrote {path}")
+  return 0
+
+
+def _bench_onboard(args) -> int:
+  from mjxdoor.onboard import bench
+  print(bench.report(bench.measure(args.policy, args.calls)))
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -78,6 +91,15 @@ def build_parser() -> argparse.ArgumentParser:
   cb.add_argument("--out", default="runs/brax_sac")
   cb.add_argument("--ours", help="our run directory, to plot both curves in one figure")
   cb.set_defaults(func=_compare_brax)
+  ex = sub.add_parser("export", help="write a run's policy as numpy weights (.npz)")
+  ex.add_argument("run_dir")
+  ex.add_argument("--checkpoint", type=int, help="checkpoint step (default: the latest)")
+  ex.add_argument("--out", help="output file (default RUN_DIR/policy.npz)")
+  ex.set_defaults(func=_export)
+  bo = sub.add_parser("bench-onboard", help="latency of the numpy policy on this CPU")
+  bo.add_argument("--policy", help="an exported policy (default: random weights, same sizes)")
+  bo.add_argument("--calls", type=_positive, default=20000)
+  bo.set_defaults(func=_bench_onboard)
   return parser
 
 

@@ -88,24 +88,29 @@ class Trainer:
     self._chunk = None
 
   # ------------------------------------------------------------------ state and sharding
-  def init(self, rng) -> TrainState:
-    k_pol, k_q, k_env, k_run = jax.random.split(rng, 4)
+  def learner_state(self, rng) -> TrainState:
+    """The networks, optimisers and normaliser of a fresh run; no environment or buffer."""
+    k_pol, k_q = jax.random.split(jax.random.fold_in(rng, 0))
     obs0 = jnp.zeros((1, self.env.observation_size))
     act0 = jnp.zeros((1, self.env.action_size))
     policy_params = self.policy.init(k_pol, obs0)
     q_params = self.q.init(k_q, obs0, act0)
     log_alpha = jnp.asarray(np.log(self.sac.init_alpha), jnp.float32)
-    env_keys = jax.random.split(k_env, self.cfg.num_envs)
-    env_state = jax.jit(self.batched_env.reset)(env_keys)
-    buffer = ReplayBuffer.create(self.cfg.replay_capacity, self.env.observation_size,
-                                 self.env.action_size)
-    state = TrainState(
+    return TrainState(
         policy_params=policy_params, q_params=q_params,
         target_q_params=jax.tree.map(jnp.copy, q_params),
         log_alpha=log_alpha, policy_opt_state=self.policy_opt.init(policy_params),
         q_opt_state=self.q_opt.init(q_params), alpha_opt_state=self.alpha_opt.init(log_alpha),
-        normalizer=RunningStats.create(self.env.observation_size), env_state=env_state,
-        buffer=buffer, rng=k_run, env_steps=jnp.zeros((), jnp.int32),
+        normalizer=RunningStats.create(self.env.observation_size), env_state=None,
+        buffer=None, rng=None, env_steps=None, grad_steps=None)
+
+  def init(self, rng) -> TrainState:
+    k_env, k_run = jax.random.split(jax.random.fold_in(rng, 1))
+    env_state = jax.jit(self.batched_env.reset)(jax.random.split(k_env, self.cfg.num_envs))
+    buffer = ReplayBuffer.create(self.cfg.replay_capacity, self.env.observation_size,
+                                 self.env.action_size)
+    state = self.learner_state(rng).replace(
+        env_state=env_state, buffer=buffer, rng=k_run, env_steps=jnp.zeros((), jnp.int32),
         grad_steps=jnp.zeros((), jnp.int32))
     # Distinct buffers for every leaf: the compiled programs donate their input state.
     return self.place(jax.tree.map(jnp.copy, state))

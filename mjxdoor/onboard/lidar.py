@@ -33,6 +33,10 @@ def sector_min(ranges, angles, sectors: int = rs.LIDAR_SECTORS, max_range=rs.LID
   idx = np.floor((wrapped - FRONT_MIN) / (math.pi / sectors)).astype(int)
   inside = (idx >= 0) & (idx < sectors)
   ranges = xp.minimum(ranges, max_range)
+  if xp is np and np.ndim(ranges) == 1:  # one scan on the robot: a single scatter-min
+    out = np.full(sectors, float(max_range))
+    np.minimum.at(out, idx[inside], ranges[inside])
+    return out
   cols = []
   for s in range(sectors):
     mask = inside & (idx == s)

@@ -1,0 +1,105 @@
+"""``mjxdoor export RUN_DIR``: the deterministic policy of a checkpoint as one ``.npz``.
+
+Reads only the policy parameters and observation statistics out of the orbax checkpoint
+(no environment is stepped, no buffer is loaded). Format: ``docs/EXPORT.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import pathlib
+import subprocess
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from agents.normalizer import STD_EPS
+from agents.sac.train import Trainer
+from mjxdoor import experiment
+from mjxdoor.onboard import layout
+from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION, checksum
+
+
+def _commit() -> str:
+  try:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True, check=True, cwd=pathlib.Path(__file__).parent).stdout.strip()
+  except (OSError, subprocess.CalledProcessError):
+    return "unknown"
+
+
+def _layout_record() -> dict:
+  obs = [{"name": n, "start": sl.start, "stop": sl.stop} for n, sl in layout.OBS_SLICES.items()]
+  act = [{"name": n, "size": k} for n, k in layout.ACTION_FIELDS]
+  return {"observation": {"size": layout.OBS_SIZE, "fields": obs},
+          "action": {"size": layout.ACTION_SIZE, "fields": act, "range": [-1.0, 1.0],
+                     "scale_to_physical": list(layout.ACTION_SCALE),
+                     "units": "rad/s for the 7 joints, m/s for v, rad/s for ω"}}
+
+
+def policy_arrays(policy_params, normalizer, normalize: bool) -> tuple[dict, list[str]]:
+  """Kernel/bias arrays in layer order (hidden layers, then the mean head) and the normaliser."""
+  p = policy_params["params"]
+  hidden = sorted((k for k in p if k.startswith("Dense_")), key=lambda k: int(k.split("_")[1]))
+  names = [f"hidden_{i}" for i in range(len(hidden))] + ["mean"]
+  arrays = {}
+  for name, key in zip(names, [*hidden, "mean"]):
+    arrays[f"{name}_kernel"] = np.asarray(p[key]["kernel"], np.float32)
+    arrays[f"{name}_bias"] = np.asarray(p[key]["bias"], np.float32)
+  size = arrays["hidden_0_kernel"].shape[0] if hidden else arrays["mean_kernel"].shape[0]
+  if normalize:
+    arrays["obs_mean"] = np.asarray(normalizer.mean, np.float32)
+    arrays["obs_std"] = np.asarray(normalizer.std, np.float32)
+  else:
+    arrays["obs_mean"] = np.zeros(size, np.float32)
+    arrays["obs_std"] = np.full(size, 1.0, np.float32)
+  return arrays, names
+
+
+def write_policy(path, arrays: dict, names: list[str], cfg: experiment.ExperimentConfig,
+                 env_config, provenance: dict) -> pathlib.Path:
+  meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **_layout_record(),
+          "layers": names, "activation": "relu", "output": "tanh",
+          "normalizer": {"formula": "clip((obs - obs_mean) / obs_std, -c, c)",
+                         "clip": NORMALIZER_CLIP, "std_eps": STD_EPS},
+          "env": {"name": cfg.env, "config": json.loads(json.dumps(
+              dataclasses.asdict(env_config), default=str)) if env_config else {}},
+          "provenance": provenance, "checksum": checksum(arrays)}
+  path = pathlib.Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  tmp = path.with_name(path.name + ".tmp.npz")
+  np.savez(tmp, metadata=np.asarray(json.dumps(meta, indent=1)), **arrays)
+  tmp.replace(path)  # atomic: a reader never sees half a file
+  return path
+
+
+def export(run_dir, step: int | None = None, out=None) -> pathlib.Path:
+  run_dir = pathlib.Path(run_dir)
+  if not (run_dir / "config.toml").exists():
+    raise ValueError(f"{run_dir} is not a run directory (no config.toml)")
+  cfg = experiment.load(str(run_dir / "config.toml"))
+  env = cfg.make_env()
+  trainer = Trainer(env, cfg.sac, cfg.train)
+  mgr = ocp.CheckpointManager((run_dir / "checkpoints").resolve())
+  steps = list(mgr.all_steps())
+  if not steps:
+    raise ValueError(f"no checkpoint in {run_dir / 'checkpoints'}")
+  step = max(steps) if step is None else step
+  if step not in steps:
+    raise ValueError(f"no checkpoint {step} in {run_dir}; available: {sorted(steps)}")
+  try:
+    saved = mgr.restore(step, args=ocp.args.StandardRestore())
+  except Exception as e:
+    raise ValueError(f"checkpoint {step} in {run_dir} could not be read: {e}") from e
+  # Policy and normaliser come before the environment state among the saved leaves.
+  template = trainer.learner_state(jax.random.PRNGKey(0))
+  leaves, treedef = jax.tree.flatten(template)
+  restored = jax.tree.unflatten(treedef, [saved.get(f"{i:05d}", x) for i, x in enumerate(leaves)])
+  arrays, names = policy_arrays(restored.policy_params, restored.normalizer,
+                                cfg.sac.normalize_observations)
+  provenance = {"experiment": cfg.name, "run_dir": str(run_dir), "checkpoint_step": int(step),
+                "commit": _commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat()}
+  out = out or run_dir / "policy.npz"
+  return write_policy(out, arrays, names, cfg, getattr(env, "config", None), provenance)

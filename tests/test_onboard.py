@@ -1,0 +1,142 @@
+"""Export to numpy and the onboard runtime: numpy-only import, validation, parity with flax."""
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from agents.checkpoint import Checkpointer
+from agents.sac.train import Trainer
+from mjxdoor import experiment, export
+from mjxdoor.onboard import Policy, PolicyFileError, build_observation, layout
+
+BLOCKED = ("jax", "jaxlib", "flax", "brax", "mujoco", "optax", "orbax")
+
+
+def test_onboard_imports_with_numpy_alone():
+  code = (
+      "import sys\n"
+      f"BLOCKED = {BLOCKED!r}\n"
+      "class Block:\n"
+      "  def find_spec(self, name, path=None, target=None):\n"
+      "    if name.split('.')[0] in BLOCKED: raise ImportError('blocked: ' + name)\n"
+      "sys.meta_path.insert(0, Block())\n"
+      "import mjxdoor.onboard as o\n"
+      "from mjxdoor.onboard import bench\n"
+      "p = bench.random_policy()\n"
+      "print(p.act(bench.build_observation(**bench._readings(__import__('numpy').random.default_rng(0)))).shape)\n"
+      "print(sorted(m for m in sys.modules if m.split('.')[0] in BLOCKED))\n")
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+  assert out.stdout.splitlines() == ["(9,)", "[]"]
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+  """A door-env run directory with one checkpoint (no training step needed), exported."""
+  run = tmp_path_factory.mktemp("run")
+  cfg = experiment.load("smoke_cpu", ["train.num_envs=4", "train.replay_capacity=64",
+                                      "train.min_replay=0"])
+  (run / "config.toml").write_text(experiment.dumps(cfg))
+  trainer = Trainer(cfg.make_env(), cfg.sac, cfg.train)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  # Give the normaliser real statistics so the parity check covers it.
+  obs = jax.random.normal(jax.random.PRNGKey(1), (256, layout.OBS_SIZE)) * 3 + 1
+  ts = ts.replace(normalizer=ts.normalizer.update(obs))
+  ckpt = Checkpointer(run / "checkpoints")
+  ckpt.save(100, ts)
+  ckpt.close()
+  path = export.export(run)
+  return path, trainer, ts
+
+
+def test_export_round_trip_and_parity_with_flax(exported):
+  path, trainer, ts = exported
+  policy = Policy.load(path)
+  meta = policy.metadata
+  assert meta["schema_version"] == 1 and meta["layers"] == ["hidden_0", "hidden_1", "mean"]
+  assert meta["observation"]["size"] == 53 and meta["provenance"]["checkpoint_step"] == 100
+  assert [f["name"] for f in meta["observation"]["fields"]] == [n for n, _ in layout.OBSERVATION_FIELDS]
+  obs = np.asarray(jax.random.normal(jax.random.PRNGKey(2), (64, 53)) * 2 + 1)
+  flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(obs)))
+  np.testing.assert_allclose(policy.act_batch(obs), flax_actions, atol=1e-5)
+  np.testing.assert_allclose(policy.act(obs[0]), flax_actions[0], atol=1e-5)
+  # And on observations from the environment itself.
+  env_obs = np.asarray(ts.env_state.obs)
+  np.testing.assert_allclose(policy.act_batch(env_obs),
+                             np.asarray(trainer.policy_fn(ts)(jnp.asarray(env_obs))), atol=1e-5)
+
+
+def _rewrite(path, out, change):
+  with np.load(path, allow_pickle=False) as f:
+    arrays = {k: f[k] for k in f.files}
+  change(arrays)
+  np.savez(out, **arrays)
+  return out
+
+
+def test_malformed_policy_files_are_refused(exported, tmp_path):
+  path = exported[0]
+  data = path.read_bytes()
+  (tmp_path / "truncated.npz").write_bytes(data[: len(data) // 2])
+  with pytest.raises(PolicyFileError, match="not a readable policy file"):
+    Policy.load(tmp_path / "truncated.npz")
+
+  def tamper(a):
+    a["hidden_0_bias"] = a["hidden_0_bias"] + 1
+  with pytest.raises(PolicyFileError, match="checksum"):
+    Policy.load(_rewrite(path, tmp_path / "tampered.npz", tamper))
+
+  def version(a):
+    meta = json.loads(str(a["metadata"]))
+    meta["schema_version"] = 99
+    a["metadata"] = np.asarray(json.dumps(meta))
+  with pytest.raises(PolicyFileError, match="schema version"):
+    Policy.load(_rewrite(path, tmp_path / "v99.npz", version))
+
+  def nan_weights(a):
+    a["mean_bias"] = a["mean_bias"] * np.nan
+    meta = json.loads(str(a.pop("metadata")))
+    from mjxdoor.onboard.policy import checksum
+    meta["checksum"] = checksum(a)
+    a["metadata"] = np.asarray(json.dumps(meta))
+  with pytest.raises(PolicyFileError, match="non-finite"):
+    Policy.load(_rewrite(path, tmp_path / "nan.npz", nan_weights))
+
+
+def test_non_finite_readings_are_refused_by_name(exported):
+  policy = Policy.load(exported[0])
+  obs = np.zeros(53)
+  obs[layout.OBS_SLICES["lidar"].start + 4] = np.nan
+  with pytest.raises(ValueError, match=r"lidar\[4\]"):
+    policy.act(obs)
+  with pytest.raises(ValueError, match="shape"):
+    policy.act(np.zeros(52))
+  with pytest.raises(ValueError, match="joint_vel"):
+    build_observation(joint_pos=np.zeros(7), joint_vel=[np.inf] + [0] * 6, joint_effort=np.zeros(7),
+                      ee_pos_base=np.zeros(3), ee_rot_base=np.eye(3), lidar_ranges=np.ones(4),
+                      lidar_angles=np.zeros(4), base_pose_door=np.zeros(3), base_vel_door=np.zeros(3))
+
+
+def test_observation_builder_equals_the_environment_on_the_same_states():
+  env = envs.make("door_push_ccw", lidar_noise_std=0.0)
+  s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), 3))
+  s = jax.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (3, 9), minval=-1, maxval=1))
+  ids = env._ids
+  for i in range(3):
+    w = jax.tree.map(lambda x: x[i], s)
+    d, info = w.pipeline_state, w.info
+    m = env._world_model(info["width"], info["psi"], info["relpose"])
+    beams = np.asarray(env._lidar_beams(m, d))
+    rb = np.asarray(d.xmat[ids.base_body])
+    obs = build_observation(
+        joint_pos=np.asarray(d.qpos[ids.arm_qpos]), joint_vel=np.asarray(d.qvel[ids.arm_dof]),
+        joint_effort=np.asarray(d.actuator_force[ids.arm_act] + d.qfrc_gravcomp[ids.arm_dof]),
+        ee_pos_base=rb.T @ np.asarray(d.site_xpos[ids.ee_site] - d.xpos[ids.base_body]),
+        ee_rot_base=rb.T @ np.asarray(d.site_xmat[ids.ee_site]),
+        lidar_ranges=np.where(beams < 0, np.inf, beams), lidar_angles=env._beam_angles,
+        base_pose_door=np.asarray(d.qpos[ids.base_qpos]), base_vel_door=np.asarray(d.qvel[ids.base_dof]))
+    np.testing.assert_allclose(obs, np.asarray(w.obs), atol=2e-5)
