@@ -43,7 +43,7 @@ class DoorEnv(Env):
     self._mjx_model = mjx.put_model(mj_model)
     self._ids = _Ids(mj_model)
     # Grasp postures with the hand to the right (ψy = +1) and to the left (ψy = −1).
-    postures = [_grasp_posture_cached(rs.HANDLE_HEIGHT, -s * rs.GRASP_LATERAL_OFFSET)
+    postures = [kinematics.grasp_posture(rs.HANDLE_HEIGHT, -s * rs.GRASP_LATERAL_OFFSET)
                 for s in (1.0, -1.0)]
     self._grasp_qpos_table = jnp.asarray(np.stack([p[0] for p in postures]), jnp.float32)
     self._ee_in_base_table = jnp.asarray(np.stack([p[1] for p in postures]), jnp.float32)
@@ -322,17 +322,3 @@ class _Ids:
     self.ee_site = m.site("ee").id
     self.lidar_site = m.site("lidar").id
     self.grasp_eq = m.eq("grasp").id
-
-
-@functools.lru_cache(maxsize=None)
-def _grasp_posture_cached(handle_height: float, lateral: float):
-  """Arm posture holding the grasp point level, pointing forward, at handle height and
-  ``lateral`` metres left of the base's centre line, as far ahead as the home posture."""
-  m = scene.load_model(scene.SceneConfig(base_pose=(0.0, 0.0, 0.0), finger_joints=False))
-  d = mujoco.MjData(m)
-  mujoco.mj_resetDataKeyframe(m, d, 0)
-  mujoco.mj_kinematics(m, d)
-  home_pos, _ = kinematics.site_in_base(m, d)
-  target = np.array([home_pos[0], lateral, handle_height])
-  q = kinematics.arm_ik(m, target, np.eye(3), np.array(rs.HOME_QPOS))
-  return q, target

@@ -57,6 +57,15 @@ def _bench_onboard(args) -> int:
   return 0
 
 
+def _run_policy(args) -> int:
+  from mjxdoor.onboard import Policy
+  from mjxdoor.sim import run_policy
+  policy = Policy.load(args.policy)
+  result = run_policy.run_episode(policy, args.width, args.yaw, args.door, seed=args.seed)
+  print(result.summary())
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -100,6 +109,13 @@ def build_parser() -> argparse.ArgumentParser:
   bo.add_argument("--policy", help="an exported policy (default: random weights, same sizes)")
   bo.add_argument("--calls", type=_positive, default=20000)
   bo.set_defaults(func=_bench_onboard)
+  rp = sub.add_parser("run-policy", help="an exported policy on the simulated robot (MuJoCo C)")
+  rp.add_argument("--policy", required=True)
+  rp.add_argument("--width", type=float, default=1.0, help="door width (m)")
+  rp.add_argument("--yaw", type=float, default=0.0, help="initial base yaw (rad)")
+  rp.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
+  rp.add_argument("--seed", type=int, default=0)
+  rp.set_defaults(func=_run_policy)
   return parser
 
 

@@ -1,10 +1,14 @@
 """Kinematics on MuJoCo C models: frames relative to the base and damped-least-squares IK."""
 from __future__ import annotations
 
+import functools
+
 import mujoco
 import numpy as np
 
+from mjxdoor import robot_spec as rs
 from mjxdoor import scene
+from mjxdoor.onboard import spatial
 
 
 def site_in_base(m: mujoco.MjModel, d: mujoco.MjData, site: str = "ee"):
@@ -43,3 +47,37 @@ def arm_ik(m: mujoco.MjModel, target_pos, target_mat, q0, site: str = "ee", iter
     dq = jac.T @ np.linalg.solve(jac @ jac.T + damping ** 2 * np.eye(6), err)
     d.qpos[qadr] += dq
   raise RuntimeError(f"arm IK did not converge: residual {np.linalg.norm(err):.2e}")
+
+
+@functools.lru_cache(maxsize=None)
+def grasp_posture(handle_height: float, lateral: float):
+  """Arm posture holding the grasp point level, pointing forward, at ``handle_height`` and
+  ``lateral`` metres left of the base's centre line, as far ahead as the home posture.
+  Returns (7 joint angles, grasp point in the base frame)."""
+  m = scene.load_model(scene.SceneConfig(base_pose=(0.0, 0.0, 0.0), finger_joints=False))
+  d = mujoco.MjData(m)
+  mujoco.mj_resetDataKeyframe(m, d, 0)
+  mujoco.mj_kinematics(m, d)
+  home_pos, _ = site_in_base(m, d)
+  target = np.array([home_pos[0], lateral, handle_height])
+  q = arm_ik(m, target, np.eye(3), np.array(rs.HOME_QPOS))
+  return q, target
+
+
+def place_for_grasp(m: mujoco.MjModel, d: mujoco.MjData, yaw: float, psi_y: int,
+                    handle_height: float = rs.HANDLE_HEIGHT) -> None:
+  """The ST4 start: arm in its grasp posture (hand on the latch side of the base), base at
+  ``yaw`` placed so the grasp point is on the handle, weld holding the hand where it is."""
+  q, ee = grasp_posture(handle_height, -psi_y * rs.GRASP_LATERAL_OFFSET)
+  base_q, arm_q = ([m.jnt_qposadr[m.joint(j).id] for j in js]
+                   for js in (scene.BASE_JOINTS, scene.ARM_JOINTS))
+  d.qpos[arm_q] = q
+  mujoco.mj_kinematics(m, d)
+  target = d.site_xpos[m.site("grasp_target").id]
+  c, s = np.cos(yaw), np.sin(yaw)
+  d.qpos[base_q] = [target[0] - (c * ee[0] - s * ee[1]), target[1] - (s * ee[0] + c * ee[1]), yaw]
+  mujoco.mj_kinematics(m, d)
+  h, g, eq = m.body("handle").id, m.body("gripper").id, m.eq("grasp").id
+  xq = lambda b: (d.xpos[b], d.xmat[b].reshape(3, 3), d.xquat[b])
+  m.eq_data[eq, 3:10] = spatial.weld_relpose(*xq(h), *xq(g), m.eq_data[eq, 0:3])
+  mujoco.mj_forward(m, d)

@@ -76,25 +76,7 @@ def grasped_start(physics: scene.PhysicsConfig = scene.PhysicsConfig(), width: f
   m = scene.load_model(cfg)
   m.opt.integrator = _INTEGRATORS[physics.integrator]
   d = mujoco.MjData(m)
-  base_q, arm_q = ([m.jnt_qposadr[m.joint(j).id] for j in js]
-                   for js in (scene.BASE_JOINTS, scene.ARM_JOINTS))
-  # Hand level, as far ahead as at home, at handle height, off the centre line towards the
-  # handle so that the base stands near the doorway's centre (envs.door_env's posture).
-  d.qpos[arm_q] = rs.HOME_QPOS
-  mujoco.mj_kinematics(m, d)
-  home_pos, _ = kinematics.site_in_base(m, d)
-  ee_in_base = np.array([home_pos[0], -cfg.opening.psi_y * rs.GRASP_LATERAL_OFFSET,
-                         cfg.handle_height])
-  d.qpos[arm_q] = kinematics.arm_ik(m, ee_in_base, np.eye(3), np.array(rs.HOME_QPOS))
-  mujoco.mj_kinematics(m, d)
-  target = d.site_xpos[m.site("grasp_target").id]
-  d.qpos[base_q] = [target[0] - ee_in_base[0], target[1] - ee_in_base[1], 0.0]
-  mujoco.mj_kinematics(m, d)
-  h, g, eq = m.body("handle").id, m.body("gripper").id, m.eq("grasp").id
-  # Keep the relative pose the hand has now: the weld holds "where the hand is".
-  xq = lambda b: (d.xpos[b], d.xmat[b].reshape(3, 3), d.xquat[b])
-  m.eq_data[eq, 3:10] = spatial.weld_relpose(*xq(h), *xq(g), m.eq_data[eq, 0:3])
-  mujoco.mj_forward(m, d)
+  kinematics.place_for_grasp(m, d, 0.0, cfg.opening.psi_y, cfg.handle_height)
   return m, d
 
 

@@ -1,0 +1,154 @@
+"""The simulated robot: the interface a real robot's driver would implement, on MuJoCo C.
+
+Readings: joint states, wrist force/torque (gravity-compensated), a 360° LiDAR scan, base
+odometry in the door frame, the grasp point's pose in the base frame, RGB-D images.
+Commands: joint velocities, base (v, ω), gripper opening; ``step()`` advances one control
+period with the same no-slip, acceleration-limited base servo as the MJX environment.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjxdoor import kinematics, scene
+from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import HandleType, OpeningType
+
+LIDAR_BEAMS = 720  # 0.5° resolution over a full turn
+LIDAR_ANGLES = np.linspace(-np.pi, np.pi, LIDAR_BEAMS, endpoint=False)
+
+
+class SimRobot:
+  def __init__(self, cfg: scene.SceneConfig, control_dt: float = 0.2,
+               lidar_noise_std: float = rs.LIDAR_NOISE_STD, seed: int = 0):
+    self.cfg = cfg
+    self.m = scene.load_model(cfg)
+    self.d = mujoco.MjData(self.m)
+    mujoco.mj_resetDataKeyframe(self.m, self.d, 0)
+    self.substeps = int(round(control_dt / self.m.opt.timestep))
+    self.control_dt = control_dt
+    self.lidar_noise_std = lidar_noise_std
+    self.rng = np.random.default_rng(seed)
+    m = self.m
+    jid = lambda n: m.joint(n).id
+    self.arm_q = np.array([m.jnt_qposadr[jid(n)] for n in scene.ARM_JOINTS])
+    self.arm_v = np.array([m.jnt_dofadr[jid(n)] for n in scene.ARM_JOINTS])
+    self.base_q = np.array([m.jnt_qposadr[jid(n)] for n in scene.BASE_JOINTS])
+    self.base_v = np.array([m.jnt_dofadr[jid(n)] for n in scene.BASE_JOINTS])
+    self.arm_act = np.array([m.actuator(f"act_{n}").id for n in scene.ARM_JOINTS])
+    self.base_act = np.array([m.actuator(f"act_{n}").id for n in scene.BASE_JOINTS])
+    self.hinge_q = m.jnt_qposadr[jid("door_hinge")]
+    self.gripper_act = m.actuator("act_gripper").id if cfg.finger_joints else -1
+    self._lidar_site = m.site("lidar").id
+    self._ft_site = m.site("ft").id
+    self._sensor = {n: (m.sensor_adr[m.sensor(n).id], m.sensor_dim[m.sensor(n).id])
+                    for n in ("wrist_force", "wrist_torque")}
+    self._groups = np.array([int(g == scene.OBSTACLE_GROUP) for g in range(6)], np.uint8)
+    self._pair_count = m.npair
+    self._cmd = np.zeros(rs.ARM_DOF)
+    self._base_target = np.zeros(2)
+    self._base_cmd = np.zeros(2)
+    self._gripper_mass = self._subtree_mass("gripper")
+    self.collided = False
+    mujoco.mj_forward(m, self.d)
+
+  @classmethod
+  def st4(cls, width: float, yaw: float, opening="push_ccw", handle="lever", **kw) -> "SimRobot":
+    """The ST4 start of the learning environment: handle grasped, latch released."""
+    opening = OpeningType.parse(opening)
+    cfg = scene.SceneConfig(width=width, opening=opening, handle=HandleType.parse(handle),
+                            latched=False, grasped=True, finger_joints=False)
+    robot = cls(cfg, **kw)
+    kinematics.place_for_grasp(robot.m, robot.d, yaw, opening.psi_y, cfg.handle_height)
+    return robot
+
+  def _subtree_mass(self, body: str) -> float:
+    return float(self.m.body_subtreemass[self.m.body(body).id])
+
+  # ---------------------------------------------------------------- readings
+  def joint_states(self):
+    """Arm joint positions (rad), velocities (rad/s), efforts (N·m, incl. gravity comp.)."""
+    d = self.d
+    effort = d.actuator_force[self.arm_act] + d.qfrc_gravcomp[self.arm_v]
+    return d.qpos[self.arm_q].copy(), d.qvel[self.arm_v].copy(), effort.copy()
+
+  def wrist_wrench(self):
+    """Force (N) and torque (N·m) the gripper exerts on the sensor, in the sensor frame,
+    with the gripper's static weight removed (the reading σ_ee, τ_ee of SPEC §2)."""
+    d, m = self.d, self.m
+    a, n = self._sensor["wrist_force"]
+    force = d.sensordata[a:a + n].copy()
+    a, n = self._sensor["wrist_torque"]
+    torque = d.sensordata[a:a + n].copy()
+    rot = d.site_xmat[self._ft_site].reshape(3, 3)
+    g = rot.T @ (m.opt.gravity * self._gripper_mass)
+    gripper = m.body("gripper").id
+    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[self._ft_site])
+    # The sensor reads the weight hanging below it as an interaction force: remove it.
+    return force + g, torque + np.cross(com, g)
+
+  def ee_pose_base(self):
+    return kinematics.site_in_base(self.m, self.d, "ee")
+
+  def odometry(self):
+    """Base pose (x, y, yaw) and velocity (vx, vy, ω) in the door frame (the world here)."""
+    return self.d.qpos[self.base_q].copy(), self.d.qvel[self.base_v].copy()
+
+  def lidar_scan(self, noise: bool = True):
+    """Ranges (m, inf for no return) of a full-turn scan and its beam angles (rad, base)."""
+    m, d = self.m, self.d
+    origin = d.site_xpos[self._lidar_site].copy()
+    yaw = d.qpos[self.base_q[2]]
+    ranges = np.empty(LIDAR_BEAMS)
+    geomid = np.zeros(1, np.int32)
+    for i, a in enumerate(LIDAR_ANGLES):
+      vec = np.array([np.cos(yaw + a), np.sin(yaw + a), 0.0])
+      dist = mujoco.mj_ray(m, d, origin, vec, self._groups, 1, -1, geomid)
+      ranges[i] = dist if 0 <= dist <= rs.LIDAR_MAX_RANGE else np.inf
+    if noise and self.lidar_noise_std > 0:
+      finite = np.isfinite(ranges)
+      ranges[finite] = np.maximum(
+          ranges[finite] + self.rng.normal(0, self.lidar_noise_std, finite.sum()), 0.0)
+    return ranges, LIDAR_ANGLES.copy()
+
+  def rgbd(self, width: int = 320, height: int = 240, camera: str = "wrist_rgbd"):
+    """RGB (h, w, 3) uint8 and depth (h, w) in metres from the wrist camera."""
+    with mujoco.Renderer(self.m, height=height, width=width) as r:
+      r.update_scene(self.d, camera=camera)
+      rgb = r.render()
+      r.enable_depth_rendering()
+      r.update_scene(self.d, camera=camera)
+      depth = r.render()
+    return rgb, depth
+
+  def door_angle(self) -> float:
+    return float(self.d.qpos[self.hinge_q])
+
+  # ---------------------------------------------------------------- commands
+  def command(self, joint_vel, v: float, omega: float):
+    """Joint velocities (rad/s) and base (m/s, rad/s), clipped to the limits, held until
+    the next command."""
+    limits = np.array([j.max_velocity for j in rs.GEN3_JOINTS])
+    self._cmd = np.clip(np.asarray(joint_vel, float), -limits, limits)
+    self._base_target = np.array([np.clip(v, -rs.BASE_MAX_V, rs.BASE_MAX_V),
+                                  np.clip(omega, -rs.BASE_MAX_OMEGA, rs.BASE_MAX_OMEGA)])
+
+  def gripper(self, opening: float):
+    """Finger opening (m, 0 closed .. the stroke)."""
+    if self.gripper_act < 0:
+      raise RuntimeError("this scene has no finger joints (the grasp is a weld)")
+    self.d.ctrl[self.gripper_act] = np.clip(opening / 2, 0.0, rs.GRIPPER_STROKE / 2)
+
+  def step(self):
+    """One control period; records any contact of the listed pairs as a collision."""
+    m, d = self.m, self.d
+    max_step = np.array([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * m.opt.timestep
+    for _ in range(self.substeps):
+      self._base_cmd += np.clip(self._base_target - self._base_cmd, -max_step, max_step)
+      yaw = d.qpos[self.base_q[2]]
+      d.ctrl[self.arm_act] = self._cmd
+      d.ctrl[self.base_act] = [self._base_cmd[0] * np.cos(yaw), self._base_cmd[0] * np.sin(yaw),
+                               self._base_cmd[1]]
+      mujoco.mj_step(m, d)
+      if d.ncon and np.any(d.contact.dist[:d.ncon] < 0):
+        self.collided = True

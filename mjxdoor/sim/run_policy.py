@@ -1,0 +1,83 @@
+"""``mjxdoor run-policy``: an exported policy on the simulated robot at the 0.2 s period.
+
+It uses only what a real robot would have: the robot interface's readings, the numpy
+observation builder and the numpy policy. It reports success, time to open and the
+interaction metrics of the paper's real-world comparison.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard import Policy, build_observation
+from mjxdoor.sim.robot import SimRobot
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeResult:
+  success: bool
+  time_to_open_s: float | None
+  collided: bool
+  final_angle: float
+  peak_force: float
+  mean_force: float
+  peak_torque: float
+  mean_torque: float
+  mean_joint_effort: float
+  mean_joint_acc: float
+  mean_joint7_acc: float
+  steps: int
+
+  def summary(self) -> str:
+    t = f"{self.time_to_open_s:.1f} s" if self.time_to_open_s is not None else "–"
+    return (f"success {self.success}, time to open {t}, collision {self.collided}, final door "
+            f"angle {np.degrees(self.final_angle):.0f}°\n"
+            f"wrist force  peak {self.peak_force:.2f} N, mean {self.mean_force:.2f} N\n"
+            f"wrist torque peak {self.peak_torque:.2f} N·m, mean {self.mean_torque:.2f} N·m\n"
+            f"mean joint effort {self.mean_joint_effort:.2f} N·m, mean joint acceleration "
+            f"{self.mean_joint_acc:.3f} rad/s² (joint 7: {self.mean_joint7_acc:.3f})")
+
+
+def observe(robot: SimRobot) -> np.ndarray:
+  q, qd, effort = robot.joint_states()
+  ee_pos, ee_rot = robot.ee_pose_base()
+  ranges, angles = robot.lidar_scan()
+  pose, vel = robot.odometry()
+  return build_observation(joint_pos=q, joint_vel=qd, joint_effort=effort, ee_pos_base=ee_pos,
+                           ee_rot_base=ee_rot, lidar_ranges=ranges, lidar_angles=angles,
+                           base_pose_door=pose, base_vel_door=vel)
+
+
+def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_ccw",
+                steps: int = 100, success_width: float = rs.ROBOT_WIDTH, seed: int = 0,
+                open_angle: float = np.pi / 2) -> EpisodeResult:
+  robot = SimRobot.st4(width, yaw, opening, seed=seed)
+  forces, torques, efforts, accs = [], [], [], []
+  opened_at = None
+  qd_prev = robot.joint_states()[1]
+  n = 0
+  for n in range(1, steps + 1):
+    action = policy.to_physical(policy.act(observe(robot)))
+    robot.command(action[:7], action[7], action[8])
+    robot.step()
+    f, tau = robot.wrist_wrench()
+    _, qd, effort = robot.joint_states()
+    forces.append(np.linalg.norm(f))
+    torques.append(np.linalg.norm(tau))
+    efforts.append(np.abs(effort).mean())
+    accs.append(np.abs(qd - qd_prev) / robot.control_dt)
+    qd_prev = qd
+    angle = robot.door_angle()
+    if opened_at is None and not robot.collided and rs.clear_width(width, angle) >= success_width:
+      opened_at = n * robot.control_dt
+    if robot.collided or angle >= open_angle:
+      break
+  accs = np.array(accs)
+  return EpisodeResult(
+      success=opened_at is not None, time_to_open_s=opened_at, collided=robot.collided,
+      final_angle=robot.door_angle(), peak_force=float(max(forces)), mean_force=float(np.mean(forces)),
+      peak_torque=float(max(torques)), mean_torque=float(np.mean(torques)),
+      mean_joint_effort=float(np.mean(efforts)), mean_joint_acc=float(accs.mean()),
+      mean_joint7_acc=float(accs[:, 6].mean()), steps=n)

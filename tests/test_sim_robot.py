@@ -1,0 +1,53 @@
+"""The simulated robot (MuJoCo C) matches the MJX environment, and runs exported policies."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from mjxdoor.onboard import bench, layout
+from mjxdoor.sim import run_policy
+from mjxdoor.sim.robot import SimRobot
+
+LIDAR_TOL = 0.02  # m, plus LIDAR_RTOL of the range: 0.5° beams in both, sampled 0.25° apart,
+LIDAR_RTOL = 0.03  # and at grazing incidence a wall's range changes fast with the angle
+STATE_TOL = 2e-3  # float32 MJX vs float64 C kinematics of the same start
+
+
+@pytest.mark.parametrize("width, yaw", [(0.8, -0.25), (1.3, 0.2)])
+def test_robot_observation_matches_the_environment_at_the_start(width, yaw):
+  env = envs.make("door_push_ccw", lidar_noise_std=0.0, lidar_rays_per_sector=18)
+  state = jax.jit(env.reset_to)(jax.random.PRNGKey(0), width, yaw, jnp.asarray([1.0, 1.0]))
+  robot = SimRobot.st4(width, yaw, "push_ccw", lidar_noise_std=0.0)
+  sim_obs = run_policy.observe(robot)
+  env_obs = np.asarray(state.obs)
+  for name, sl in layout.OBS_SLICES.items():
+    tol = LIDAR_TOL if name == "lidar" else STATE_TOL
+    if name == "joint_effort":
+      tol = 0.05  # N·m: servo forces settle within the first physics step
+    rtol = LIDAR_RTOL if name == "lidar" else 0.0
+    np.testing.assert_allclose(sim_obs[sl], env_obs[sl], atol=tol, rtol=rtol, err_msg=name)
+
+
+def test_wrist_sensor_is_gravity_compensated_at_rest():
+  robot = SimRobot.st4(1.0, 0.0)
+  force, torque = robot.wrist_wrench()
+  assert np.linalg.norm(force) < 1.0 and np.linalg.norm(torque) < 0.2
+
+
+def test_pushing_the_handle_is_felt_by_the_wrist_sensor():
+  robot = SimRobot.st4(1.0, 0.0)
+  robot.command(np.zeros(7), 0.3, 0.0)  # drive into the door with the hand welded to it
+  robot.step()
+  force, _ = robot.wrist_wrench()
+  assert np.linalg.norm(force) > 5.0
+  assert robot.door_angle() > 0.01
+
+
+def test_run_policy_reports_the_interaction_metrics():
+  result = run_policy.run_episode(bench.random_policy(), 1.0, 0.0, steps=5)
+  for v in (result.peak_force, result.mean_force, result.mean_joint_effort, result.mean_joint_acc):
+    assert np.isfinite(v) and v >= 0
+  assert result.peak_force >= result.mean_force
+  assert 1 <= result.steps <= 5
+  assert "wrist force" in result.summary()
