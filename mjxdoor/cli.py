@@ -61,7 +61,8 @@ def _run_policy(args) -> int:
   from mjxdoor.onboard import Policy
   from mjxdoor.sim import run_policy
   policy = Policy.load(args.policy)
-  result = run_policy.run_episode(policy, args.width, args.yaw, args.door, seed=args.seed)
+  result = run_policy.run_episode(policy, args.width, args.yaw, args.door, seed=args.seed,
+                                  video=args.video)
   print(result.summary())
   return 0
 
@@ -115,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
   rp.add_argument("--yaw", type=float, default=0.0, help="initial base yaw (rad)")
   rp.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
   rp.add_argument("--seed", type=int, default=0)
+  rp.add_argument("--video", help="write the episode to this .gif (or .mp4 with imageio-ffmpeg)")
   rp.set_defaults(func=_run_policy)
   return parser
 

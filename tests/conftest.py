@@ -1,6 +1,8 @@
 """Test setup: the XLA CPU flag (via mjxdoor) before JAX starts, and a persistent compile cache."""
 import os
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display
+
 import mjxdoor  # noqa: F401  (must precede any jax import)
 
 import jax  # noqa: E402

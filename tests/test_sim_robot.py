@@ -51,3 +51,11 @@ def test_run_policy_reports_the_interaction_metrics():
   assert result.peak_force >= result.mean_force
   assert 1 <= result.steps <= 5
   assert "wrist force" in result.summary()
+
+
+def test_run_policy_writes_a_video(tmp_path):
+  out = tmp_path / "episode.gif"
+  result = run_policy.run_episode(bench.random_policy(), 1.0, 0.0, steps=3, video=out)
+  from PIL import Image
+  with Image.open(out) as gif:
+    assert gif.n_frames == result.steps + 1 and gif.size == (640, 480)

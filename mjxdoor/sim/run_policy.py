@@ -52,8 +52,14 @@ def observe(robot: SimRobot) -> np.ndarray:
 
 def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_ccw",
                 steps: int = 100, success_width: float = rs.ROBOT_WIDTH, seed: int = 0,
-                open_angle: float = np.pi / 2) -> EpisodeResult:
+                open_angle: float = np.pi / 2, video=None) -> EpisodeResult:
+  """One ST4 episode; with ``video`` (a .gif or .mp4 path) also writes what it looked like."""
   robot = SimRobot.st4(width, yaw, opening, seed=seed)
+  recorder = None
+  if video:
+    from mjxdoor.sim.video import Recorder
+    recorder = Recorder(robot.m)
+    recorder.capture(robot.d)
   forces, torques, efforts, accs = [], [], [], []
   opened_at = None
   qd_prev = robot.joint_states()[1]
@@ -69,11 +75,17 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
     efforts.append(np.abs(effort).mean())
     accs.append(np.abs(qd - qd_prev) / robot.control_dt)
     qd_prev = qd
+    if recorder:
+      recorder.capture(robot.d)
     angle = robot.door_angle()
     if opened_at is None and not robot.collided and rs.clear_width(width, angle) >= success_width:
       opened_at = n * robot.control_dt
     if robot.collided or angle >= open_angle:
       break
+  if recorder:
+    from mjxdoor.sim.video import write_video
+    write_video(recorder.frames, video, fps=1.0 / robot.control_dt)
+    recorder.close()
   accs = np.array(accs)
   return EpisodeResult(
       success=opened_at is not None, time_to_open_s=opened_at, collided=robot.collided,
