@@ -67,6 +67,17 @@ def _run_policy(args) -> int:
   return 0
 
 
+def _sim2sim(args) -> int:
+  import json
+  from mjxdoor.sim import sim2sim
+  r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door)
+  print(sim2sim.report(r))
+  if args.json:
+    with open(args.json, "w", encoding="utf-8") as f:
+      json.dump(r, f, indent=1)
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -118,6 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
   rp.add_argument("--seed", type=int, default=0)
   rp.add_argument("--video", help="write the episode to this .gif (or .mp4 with imageio-ffmpeg)")
   rp.set_defaults(func=_run_policy)
+  ss = sub.add_parser("sim2sim", help="a policy's grid success in MJX and on the MuJoCo C robot")
+  ss.add_argument("--policy", required=True)
+  ss.add_argument("--episodes", type=_positive, default=4, help="episodes per grid cell")
+  ss.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
+  ss.add_argument("--json", help="write the per-cell results here")
+  ss.set_defaults(func=_sim2sim)
   return parser
 
 

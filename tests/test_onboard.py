@@ -140,3 +140,19 @@ def test_observation_builder_equals_the_environment_on_the_same_states():
         lidar_ranges=np.where(beams < 0, np.inf, beams), lidar_angles=env._beam_angles,
         base_pose_door=np.asarray(d.qpos[ids.base_qpos]), base_vel_door=np.asarray(d.qvel[ids.base_dof]))
     np.testing.assert_allclose(obs, np.asarray(w.obs), atol=2e-5)
+
+
+def test_sim2sim_compares_mjx_and_c_cell_by_cell(exported):
+  from mjxdoor.sim import sim2sim
+  r = sim2sim.measure(exported[0], widths=(0.9,), yaws=(0.1,), episodes=1, episode_steps=4)
+  assert r["width"] == [pytest.approx(0.9)] and r["yaw"] == [pytest.approx(0.1)]
+  assert len(r["mjx_success"]) == len(r["c_success"]) == 1
+  assert 0.0 <= r["max_cell_gap"] <= 1.0 and "MuJoCo C" in sim2sim.report(r)
+
+
+def test_jax_twin_of_the_exported_policy_matches_numpy(exported):
+  from mjxdoor.sim import sim2sim
+  policy = Policy.load(exported[0])
+  obs = np.asarray(jax.random.normal(jax.random.PRNGKey(8), (16, 53)) * 3)
+  np.testing.assert_allclose(np.asarray(sim2sim.jax_act(policy)(None, jnp.asarray(obs))),
+                             policy.act_batch(obs), atol=1e-5)

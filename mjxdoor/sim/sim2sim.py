@@ -1,0 +1,55 @@
+"""Sim-to-sim: one exported policy in batched MJX and on the MuJoCo C robot, cell by cell."""
+from __future__ import annotations
+
+import numpy as np
+
+from agents.evaluate import PAPER_WIDTHS, PAPER_YAWS
+from mjxdoor.onboard import Policy
+from mjxdoor.sim import run_policy
+
+
+def jax_act(policy: Policy):
+  """The exported policy's computation in jax.numpy: ``act(params, obs)`` for the evaluator."""
+  import jax.numpy as jnp
+  layers = [(jnp.asarray(w), jnp.asarray(b)) for w, b in policy.hidden]
+  head = (jnp.asarray(policy.head[0]), jnp.asarray(policy.head[1]))
+  mean, std = jnp.asarray(policy.obs_mean), jnp.asarray(policy.obs_std)
+
+  def act(_, obs):
+    x = jnp.clip((obs - mean) / std, -10.0, 10.0)
+    for w, b in layers:
+      x = jnp.maximum(x @ w + b, 0.0)
+    return jnp.tanh(x @ head[0] + head[1])
+
+  return act
+
+
+def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
+            opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0) -> dict:
+  import jax
+  import envs
+  from agents.evaluate import make_grid_evaluator
+  policy = Policy.load(policy_path)
+  env = envs.make(f"door_{opening}", episode_steps=episode_steps)
+  evaluate = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes)
+  mjx = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(seed)))
+  c_success = []
+  for w in widths:
+    for y in yaws:
+      runs = [run_policy.run_episode(policy, w, y, opening, steps=episode_steps, seed=seed + e)
+              for e in range(episodes)]
+      c_success.append(np.mean([r.success for r in runs]))
+  c_success = np.asarray(c_success)
+  return {"width": mjx["width"].tolist(), "yaw": mjx["yaw"].tolist(),
+          "mjx_success": mjx["success_rate"].tolist(), "c_success": c_success.tolist(),
+          "mjx_mean": float(mjx["success_rate"].mean()), "c_mean": float(c_success.mean()),
+          "max_cell_gap": float(np.max(np.abs(mjx["success_rate"] - c_success))),
+          "episodes": episodes}
+
+
+def report(r: dict) -> str:
+  lines = ["| width | yaw | MJX success | MuJoCo C success |", "|---|---|---|---|"]
+  for w, y, a, b in zip(r["width"], r["yaw"], r["mjx_success"], r["c_success"]):
+    lines.append(f"| {w:g} | {y:+.2f} | {a:.2f} | {b:.2f} |")
+  lines.append(f"| mean | | {r['mjx_mean']:.2f} | {r['c_mean']:.2f} |")
+  return "\n".join(lines) + f"\nlargest per-cell gap {r['max_cell_gap']:.2f} ({r['episodes']} episodes per cell)"
