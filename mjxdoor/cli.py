@@ -70,7 +70,8 @@ def _run_policy(args) -> int:
 def _sim2sim(args) -> int:
   import json
   from mjxdoor.sim import sim2sim
-  r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door)
+  r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door,
+                      lidar_rays_per_sector=args.lidar_rays)
   print(sim2sim.report(r))
   if args.json:
     with open(args.json, "w", encoding="utf-8") as f:
@@ -134,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
   ss.add_argument("--episodes", type=_positive, default=4, help="episodes per grid cell")
   ss.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
   ss.add_argument("--json", help="write the per-cell results here")
+  ss.add_argument("--lidar-rays", type=_positive, help="LiDAR beams per sector in MJX (default: the env's)")
   ss.set_defaults(func=_sim2sim)
   return parser
 

@@ -25,12 +25,16 @@ def jax_act(policy: Policy):
 
 
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
-            opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0) -> dict:
+            opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0,
+            lidar_rays_per_sector: int | None = None) -> dict:
   import jax
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
-  env = envs.make(f"door_{opening}", episode_steps=episode_steps)
+  overrides = {"episode_steps": episode_steps}
+  if lidar_rays_per_sector:
+    overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
+  env = envs.make(f"door_{opening}", **overrides)
   evaluate = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes)
   mjx = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(seed)))
   c_success = []
