@@ -26,7 +26,7 @@ def test_onboard_imports_with_numpy_alone():
       "    if name.split('.')[0] in BLOCKED: raise ImportError('blocked: ' + name)\n"
       "sys.meta_path.insert(0, Block())\n"
       "import mjxdoor.onboard as o\n"
-      "from mjxdoor.onboard import bench\n"
+      "from mjxdoor.onboard import bench, handle_detection\n"
       "p = bench.random_policy()\n"
       "print(p.act(bench.build_observation(**bench._readings(__import__('numpy').random.default_rng(0)))).shape)\n"
       "print(sorted(m for m in sys.modules if m.split('.')[0] in BLOCKED))\n")

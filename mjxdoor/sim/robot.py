@@ -121,6 +121,32 @@ class SimRobot:
       depth = r.render()
     return rgb, depth
 
+  def handle_view(self, width: int = 320, height: int = 240, camera: str = "wrist_rgbd"):
+    """Wrist RGB, depth (m) and the handle's pixel mask from the renderer's segmentation —
+    the stand-in for the paper's segmentation network — plus the camera's intrinsics and
+    its pose in the base frame (4×4)."""
+    from mjxdoor.onboard.handle_detection import Intrinsics
+    m, d = self.m, self.d
+    cam = m.camera(camera).id
+    handle_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body("handle").id]
+    with mujoco.Renderer(m, height=height, width=width) as r:
+      r.update_scene(d, camera=camera)
+      rgb = r.render()
+      r.enable_depth_rendering()
+      r.update_scene(d, camera=camera)
+      depth = r.render().copy()
+      r.disable_depth_rendering()
+      r.enable_segmentation_rendering()
+      r.update_scene(d, camera=camera)
+      seg = r.render()
+    mask = np.isin(seg[..., 0], handle_geoms) & (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM)
+    base = m.body("base").id
+    rb = d.xmat[base].reshape(3, 3)
+    pose = np.eye(4)
+    pose[:3, :3] = rb.T @ d.cam_xmat[cam].reshape(3, 3)
+    pose[:3, 3] = rb.T @ (d.cam_xpos[cam] - d.xpos[base])
+    return rgb, depth, mask, Intrinsics.from_fovy(float(m.cam_fovy[cam]), width, height), pose
+
   def door_angle(self) -> float:
     return float(self.d.qpos[self.hinge_q])
 
