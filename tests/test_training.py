@@ -59,6 +59,7 @@ def test_learns_the_reach_task_beyond_random(tmp_path):
   import envs
   random_reward = _random_reach_reward(envs.make("probe_reach"))
   learned = result["last"]["reward"]
+  assert result["last"]["alpha"] > 0 and np.isfinite(result["last"]["critic_loss"])
   # Random steering keeps |x| around 0.5-0.6; a learned policy holds the point near 0.
   assert learned > random_reward + 0.25, (learned, random_reward)
   for name in ("config.toml", "metrics.csv", "curves.png"):

@@ -68,9 +68,13 @@ def _chunk_row(stats: dict) -> dict:
          "time_to_open": float(s["time_to_open_sum"].sum()) / successes if successes else float("nan"),
          "collision_rate": float(s["collisions"].sum()) / episodes if episodes else float("nan"),
          "nonfinite": float(s["nonfinite"].sum())}
-  for k in ("reward", "critic_loss", "actor_loss", "alpha", "entropy", "q_mean"):
+  if "reward" in s:
+    row["reward"] = float(s["reward"].mean())
+  # Learner metrics only over iterations that learned (α > 0): the random warm-up reports 0s.
+  learned = s["alpha"] > 0 if "alpha" in s else None
+  for k in ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean"):
     if k in s:
-      row[k] = float(s[k].mean())
+      row[k] = float(s[k][learned].mean()) if learned is not None and learned.any() else float("nan")
   for k in s:
     if k.startswith("reward/"):
       row[k] = float(s[k].mean())
