@@ -36,8 +36,6 @@ BASE_FRACTION = 0.3
 """Share of the base's velocity limits commanded: a cautious speed next to a door."""
 SEEDS = 4
 """Seeds per setting in ``main()``; its table shows the worst of them."""
-_INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-                "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,13 +66,9 @@ def grasped_start(physics: scene.PhysicsConfig = scene.PhysicsConfig(), width: f
                   opening="push_ccw"):
   """Model and data of the ST4 start (as ``envs.door_env``): base at yaw 0 placed so that the
   'ee' site, in the level forward grasp posture, is on 'grasp_target'; weld holding it there."""
-  # scene.build_mjcf writes 'euler'/'rk4' verbatim, which MuJoCo's XML parser rejects (it
-  # wants 'Euler'/'RK4'): compile with implicitfast and set the integrator on the model.
   cfg = scene.SceneConfig(width=width, opening=opening, grasped=True, latched=False,
-                          finger_joints=False,
-                          physics=dataclasses.replace(physics, integrator="implicitfast"))
+                          finger_joints=False, physics=physics)
   m = scene.load_model(cfg)
-  m.opt.integrator = _INTEGRATORS[physics.integrator]
   d = mujoco.MjData(m)
   kinematics.place_for_grasp(m, d, 0.0, cfg.opening.psi_y, cfg.handle_height)
   return m, d
