@@ -181,3 +181,32 @@ def test_cli_rejects_unknown_experiment():
   out = subprocess.run([sys.executable, "-m", "mjxdoor.cli", "train", "no_such_experiment"],
                        cwd=REPO, capture_output=True, text=True, timeout=120)
   assert out.returncode == 2 and "no experiment file" in out.stderr
+
+
+def test_run_stops_at_the_first_evaluation_that_reaches_the_target(tmp_path, monkeypatch):
+  calls = []
+
+  def fake_grid_evaluator(env, act, tc):
+    def evaluate(params, rng):
+      calls.append(1)
+      rate = 0.5 if len(calls) == 1 else 0.97  # the second evaluation reaches 0.95
+      return {"success_rate": np.full((1, 1), rate), "mean_time_s": np.full((1, 1), 3.0),
+              "collision_rate": np.zeros((1, 1))}
+    return evaluate
+
+  monkeypatch.setattr(runner, "_grid_evaluator", fake_grid_evaluator)
+  monkeypatch.setattr(runner, "format_grid", lambda res, w, y: "grid")
+  cfg = _cfg(eval_every=640, checkpoint_every=0, stop_at_success=0.95)
+  result = runner.train(cfg, tmp_path / "run", progress=False)
+  # Chunks are 640 steps: evaluations at 640 (0.5) and 1,280 (0.97), then stop, not 6,400.
+  assert result["env_steps"] == 1280 and result["finished"]
+  assert result["target_reached"]["env_steps"] == 1280
+  import json
+  saved = json.loads((tmp_path / "run" / "target_reached.json").read_text())
+  assert saved["grid_success"] == pytest.approx(0.97)
+  assert len(calls) == 3  # two periodic evaluations and the final one
+
+
+def test_stop_at_success_out_of_range_is_rejected():
+  with pytest.raises(ValueError, match="stop_at_success"):
+    experiment.load("paper_push_ccw", ["train.stop_at_success=1.5"])

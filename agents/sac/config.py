@@ -82,9 +82,14 @@ class TrainConfig:
   max_checkpoints: int = 3
   max_wall_s: float = 0.0
   """Stop after this much wall-clock time (s, compile included) even if steps remain; 0: none."""
+  stop_at_success: float = 0.0
+  """End the run at the first evaluation whose mean grid success reaches this (0: never);
+  the time it took is the run's time to target."""
   seed: int = 0
 
   def __post_init__(self):
+    if not 0.0 <= self.stop_at_success <= 1.0:
+      raise ValueError(f"train.stop_at_success must lie in [0, 1], got {self.stop_at_success}")
     for name in ("num_envs", "total_env_steps", "updates_per_batch", "replay_capacity",
                  "iterations_per_chunk", "eval_episodes", "max_checkpoints"):
       if getattr(self, name) < 1:

@@ -81,6 +81,13 @@ def _chunk_row(stats: dict) -> dict:
   return row
 
 
+def _grid_evaluator(env, act, tc):
+  """The width × yaw grid evaluator; door environments only (they can be reset to a cell)."""
+  if not hasattr(env, "reset_to"):
+    return None
+  return make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
+
+
 def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
           progress: bool = True, max_chunks: int | None = None) -> dict:
   """Train ``cfg`` into ``run_dir`` (or continue the run there with ``resume``).
@@ -121,9 +128,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     mean, _ = trainer.policy.apply(policy_params, trainer._norm(stats, obs))  # pylint: disable=protected-access
     return jnp.tanh(mean)
 
-  # The width × yaw grid exists for door environments only (they can be reset to a cell).
-  evaluator = (make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
-               if hasattr(env, "reset_to") else None)
+  evaluator = _grid_evaluator(env, act, tc)
 
   def evaluate(ts, wall):
     if evaluator is None:
@@ -149,12 +154,12 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   t0 = t_start  # logged wall-clock includes building, compiling and prefilling
   bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
              disable=not progress, dynamic_ncols=True, desc=cfg.name)
-  chunks, last = 0, {}
+  chunks, last, reached = 0, {}, None
   steps0, grads0, t_prev = int(ts.env_steps), int(ts.grad_steps), time.perf_counter()
   try:
     out_of_time = lambda: tc.max_wall_s and time.perf_counter() - t_start > tc.max_wall_s
     while (int(ts.env_steps) < tc.total_env_steps and (max_chunks is None or chunks < max_chunks)
-           and not out_of_time()):
+           and not out_of_time() and reached is None):
       ts, stats = trainer.run_chunk(ts)
       chunks += 1
       now = time.perf_counter()
@@ -173,16 +178,23 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
       if next_eval is not None and steps >= next_eval and evaluator is not None:
         _, erow = evaluate(ts, now - t0)
-        bar.write(f"[{steps:,} steps] grid success {erow['grid_success']:.2f}")
+        bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success {erow['grid_success']:.2f}")
         next_eval += tc.eval_every
+        if tc.stop_at_success and erow["grid_success"] >= tc.stop_at_success:
+          reached = erow
       if next_ckpt is not None and steps >= next_ckpt:
         ckpt.save(steps, ts)
         next_ckpt += tc.checkpoint_every
   finally:
     bar.close()
-  finished = int(ts.env_steps) >= tc.total_env_steps or bool(out_of_time())
+  finished = (int(ts.env_steps) >= tc.total_env_steps or bool(out_of_time())
+              or reached is not None)
   result = {"env_steps": int(ts.env_steps), "grad_steps": int(ts.grad_steps),
             "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
+  if reached is not None:
+    result["target_reached"] = {"env_steps": reached["env_steps"], "wall_s": reached["wall_s"],
+                                "grid_success": reached["grid_success"]}
+    (run_dir / "target_reached.json").write_text(json.dumps(result["target_reached"], indent=1))
   if finished:
     res, erow = evaluate(ts, time.perf_counter() - t0)
     if res is not None:
