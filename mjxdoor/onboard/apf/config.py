@@ -1,0 +1,186 @@
+"""Every gain, limit and threshold of the APF pipeline, in one typed, validated place.
+
+Axes: twists and wrenches are ordered (x, y, z, roll, pitch, yaw) in the base frame — x
+ahead, y left, z up. The manipulation axes of the door (x, y, yaw) get high force/torque
+limits so the hand may push; the passive axes (z, roll, pitch) get low ones so it yields
+(SPEC §6). Gains of the force feedback are admittances: velocity per newton of excess.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class APFConfig:
+  # ------------------------------------------------------------------ timing
+  control_dt: float = 0.2
+  """Control period (s): one reading → one command, as the RL policy's."""
+
+  # ------------------------------------------------------------------ ST1 approach
+  approach_speed: float = 0.3
+  """Base speed while approaching the handle (m/s)."""
+  approach_reach: float = 0.62
+  """Handle distance ahead of the base origin at which the approach stops (m)."""
+  approach_tolerance: float = 0.03
+  """Position error of the approach that counts as arrived (m)."""
+  approach_heading_tolerance: float = 0.05
+  """Yaw error to the door normal that counts as aligned (rad)."""
+  detection_retries: int = 3
+  """Consecutive frames without a handle before ST1 gives up."""
+
+  # ------------------------------------------------------------------ ST2 reach, grasp, unlatch
+  pregrasp_distance: float = 0.10
+  """Hand stops this far in front of the estimated grasp point before the slow reach (m)."""
+  reach_speed: float = 0.04
+  """Slow reach along the door normal until contact (m/s)."""
+  reach_overshoot: float = 0.06
+  """Reach this far past the estimate without contact: report 'no contact' (m)."""
+  contact_force: float = 3.0
+  """Wrist force magnitude that means the palm touches the handle (N)."""
+  unlatch_speed: float = 0.05
+  """Lever: speed the grasp point is pressed down (m/s)."""
+  unlatch_rate: float = 0.35
+  """Knob: twist rate (rad/s); lever: the matching turn of the hand (rad/s per unlatch_speed)."""
+  unlatch_force_threshold: float = 10.0
+  """Ω on the manipulation axis: the lever's stop is felt (N)."""
+  unlatch_torque_threshold: float = 0.9
+  """Λ on the manipulation axis: the knob's stop is felt (N·m)."""
+  unlatch_min_turn: float = 0.45
+  """A handle that stops before turning this far has not unlatched (rad)."""
+  unlatch_timeout: float = 6.0
+  """Give up unlatching after this long (s)."""
+
+  # ------------------------------------------------------------------ ST3 door kinematics
+  explore_speed: float = 0.04
+  """Exploratory push / pull speed along x (m/s)."""
+  explore_force_threshold: float = 12.0
+  """Ω_x: a force along x above this means the door does not move that way (N)."""
+  explore_free_distance: float = 0.02
+  """Motion along x without reaching Ω_x that confirms the direction (m)."""
+  explore_timeout: float = 4.0
+  """Longest exploratory push or pull (s)."""
+  delta_x: float = 0.08
+  """δ_x: compliant opening until the hand has moved this far along x, then read ψy (m)."""
+
+  # ------------------------------------------------------------------ ST4 position controller
+  open_speed: float = 0.15
+  """Speed of the hand along the door's arc (m/s)."""
+  open_target_angle: float = 1.62
+  """Stop opening at this estimated door angle (rad)."""
+  radius_prior: float = 0.8
+  """Hinge-to-handle radius assumed until the arc measures it (m)."""
+  pose_gain: float = 1.5
+  """Position-controller gain on the hand's pose error (1/s)."""
+  max_linear_speed: float = 0.25
+  """Cap of the hand's commanded speed (m/s)."""
+  max_angular_speed: float = 0.8
+  """Cap of the hand's commanded turn rate (rad/s)."""
+
+  # ------------------------------------------------------------------ workspace checker / base
+  reach_min: float = 0.40
+  """μ_min: hand closer than this to joint 1 (horizontally) — the base backs off (m)."""
+  reach_max: float = 0.80
+  """μ_max: hand farther than this — the base follows (m)."""
+  base_gain: float = 1.2
+  """Base speed per metre of reach or goal error (1/s)."""
+  heading_gain: float = 2.0
+  """Base turn rate per radian of heading error (1/s)."""
+  base_max_v: float = 0.25
+  """Base speed cap while the hand holds the door (m/s)."""
+  base_max_omega: float = 0.5
+  """Base turn-rate cap (rad/s)."""
+  lookahead: float = 0.6
+  """Pure-pursuit look-ahead of the base's steering (m)."""
+  max_heading: float = 0.35
+  """Largest base heading away from the door normal while steering (rad)."""
+  side_margin: float = 0.025
+  """Clearance kept between the base and a jamb or the leaf (m)."""
+
+  # ------------------------------------------------------------------ force / torque feedback
+  force_limit_manipulation: float = 15.0
+  """Ω_ee on x and y (N)."""
+  force_limit_passive: float = 4.0
+  """Ω_ee on z (N)."""
+  torque_limit_manipulation: float = 1.5
+  """Λ_ee on yaw (N·m)."""
+  torque_limit_passive: float = 0.4
+  """Λ_ee on roll and pitch (N·m)."""
+  kp_force: float = 0.004
+  """K_p on force excess ((m/s)/N)."""
+  ki_force: float = 0.002
+  """K_i on integrated force excess ((m/s)/(N·s))."""
+  kp_torque: float = 0.04
+  """K_p on torque excess ((rad/s)/(N·m))."""
+  ki_torque: float = 0.02
+  """K_i on integrated torque excess ((rad/s)/(N·m·s))."""
+  integral_limit: float = 30.0
+  """Anti-windup bound of each integrated excess (N·s or N·m·s)."""
+
+  # ------------------------------------------------------------------ IK
+  ik_damping: float = 0.05
+  """λ of the damped least squares (m or rad)."""
+  joint_limit_margin: float = 0.05
+  """Joints stay this far inside their position limits (rad)."""
+  joint_velocity_scale: float = 0.7
+  """Fraction of each joint's velocity limit the IK may use."""
+  posture_gain: float = 0.3
+  """Null-space pull toward the reference posture (1/s)."""
+
+  # ------------------------------------------------------------------ ST4 pass and hand-back
+  pass_distance: float = 0.9
+  """After release the base drives on until it is this far past the wall plane (m)."""
+  home_tolerance: float = 0.05
+  """Largest joint error that counts as the arm at q_init (rad)."""
+
+  # ------------------------------------------------------------------ safety
+  hard_force_limit: float = 90.0
+  """Wrist force that stops the robot at once (N)."""
+  hard_torque_limit: float = 15.0
+  """Wrist torque that stops the robot at once (N·m)."""
+  sensor_force_range: float = 200.0
+  """Force the F/T sensor saturates at; a reading there is a sensor fault (N)."""
+  sensor_torque_range: float = 20.0
+  """Torque the F/T sensor saturates at (N·m)."""
+
+  def __post_init__(self):
+    for f in dataclasses.fields(self):
+      value = getattr(self, f.name)
+      kind = int if f.type in ("int", int) else float
+      if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"APFConfig.{f.name} must be a number, got {value!r}")
+      if kind is int and not float(value).is_integer():
+        raise ValueError(f"APFConfig.{f.name} must be an integer, got {value!r}")
+      if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"APFConfig.{f.name} must be finite and > 0, got {value!r}")
+    if self.reach_min >= self.reach_max:
+      raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
+    if self.joint_velocity_scale > 1:
+      raise ValueError("joint_velocity_scale is a fraction of the limits: (0, 1]")
+    if self.hard_force_limit >= self.sensor_force_range:
+      raise ValueError("hard_force_limit must lie inside the sensor's range")
+    if self.hard_torque_limit >= self.sensor_torque_range:
+      raise ValueError("hard_torque_limit must lie inside the sensor's range")
+    for manip, passive in ((self.force_limit_manipulation, self.force_limit_passive),
+                           (self.torque_limit_manipulation, self.torque_limit_passive)):
+      if passive > manip:
+        raise ValueError("passive-axis limits must not exceed the manipulation-axis limits")
+
+  def replace(self, **changes) -> "APFConfig":
+    return dataclasses.replace(self, **changes)
+
+  @property
+  def wrench_limits(self) -> np.ndarray:
+    """(Ω_x, Ω_y, Ω_z, Λ_roll, Λ_pitch, Λ_yaw)."""
+    f, fp = self.force_limit_manipulation, self.force_limit_passive
+    t, tp = self.torque_limit_manipulation, self.torque_limit_passive
+    return np.array([f, f, fp, tp, tp, t])
+
+  @property
+  def feedback_gains(self):
+    """(K_p, K_i), each (6,), per axis."""
+    kp = np.array([self.kp_force] * 3 + [self.kp_torque] * 3)
+    ki = np.array([self.ki_force] * 3 + [self.ki_torque] * 3)
+    return kp, ki

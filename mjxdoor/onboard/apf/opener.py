@@ -1,0 +1,69 @@
+"""ST4 by APF: open the door the hand holds, along the arc it discovers (SPEC §6).
+
+Position controller: the hand's twist along the arc's tangent at ``open_speed``, with the
+turn that keeps the grip on the leaf, and a pose hold on the passive axes (height, roll,
+pitch) toward where the door would carry the hand. Workspace checker: ``base_planner``.
+Force feedback and IK: ``controller.step``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard.apf import base_planner, controller
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.door_arc import DoorArc
+from mjxdoor.onboard.apf.force_feedback import ForcePI
+from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
+
+
+def _rot_z(a: float) -> np.ndarray:
+  c, s = np.cos(a), np.sin(a)
+  return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class DoorOpener:
+  """Call ``begin`` once with the hand on the unlatched handle, then once per period."""
+
+  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int):
+    self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
+    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.arc: DoorArc | None = None
+    self.angle = 0.0
+    self.width = 2 * (cfg.radius_prior + rs.HANDLE_BACKSET)
+
+  def begin(self, r: Readings, opened_angle: float = 0.0):
+    """Start the arc here; ``opened_angle`` (rad) is how far ST3 has opened it already."""
+    h = hand_state(r)
+    self.arc = DoorArc(self.psi_x, self.psi_y, h.pos_door[:2].copy(),
+                       h.yaw_door - self.psi_x * self.psi_y * opened_angle, self.cfg.radius_prior)
+    self.start_rot = _rot_z(-self.psi_x * self.psi_y * opened_angle) @ h.rot_door
+    self.start_z = float(h.pos_door[2])
+    self.posture = r.q.copy()
+    self.pi.reset()
+
+  def __call__(self, r: Readings) -> controller.Command:
+    cfg, arc = self.cfg, self.arc
+    h = hand_state(r)
+    self.angle = angle = arc.angle(h.yaw_door)
+    radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.radius_prior
+    hinge = arc.hinge(h.pos_door, max(angle, 0.0), radius)
+    self.width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
+    speed = cfg.open_speed if angle < cfg.open_target_angle else 0.0
+    twist = arc.opening_twist(max(angle, 0.0), radius, speed)
+    # Passive axes: hold the height, and the roll/pitch the leaf would give the hand.
+    hold = controller.pose_twist(h.pos_door, h.rot_door,
+                                 np.r_[h.pos_door[:2], self.start_z],
+                                 _rot_z(arc.rotation * angle) @ self.start_rot,
+                                 cfg.pose_gain, cfg.max_linear_speed, cfg.max_angular_speed)
+    twist[2:5] += hold[2:5]
+    yaw = r.base_pose[2]
+    goal = base_planner.hold_door_goal(r.base_pose, h.pos_door[:2],
+                                       h.frames.arm_base[0], self.width, angle, self.psi_x, cfg)
+    base = base_planner.drive_to(r.base_pose, goal, cfg)
+    return controller.step(h.frames, r.q, h.wrench, to_base(twist, yaw), base, self.pi, cfg,
+                           posture=self.posture)
+
+  @property
+  def opened(self) -> bool:
+    return self.angle >= self.cfg.open_target_angle

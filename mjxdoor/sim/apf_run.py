@@ -1,0 +1,47 @@
+"""APF ST4 on the simulated robot, from the RL environment's start (grasped, unlatched).
+
+``run_st4_apf`` is the APF twin of ``run_policy.run_episode``: the same start
+(``SimRobot.st4``), the same 0.2 s period, the same success rule (clear width ≥ the robot's
+width before a collision; the episode ends at a collision or a door angle of π/2) and the same
+interaction metrics, so grid benchmarks can put the two controllers side by side.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import OpeningType
+from mjxdoor.onboard.apf import readings as rd
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.opener import DoorOpener
+from mjxdoor.sim.metrics import InteractionLog
+from mjxdoor.sim.robot import SimRobot
+from mjxdoor.sim.run_policy import EpisodeResult
+
+
+def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str = "lever",
+                seed: int = 0, steps: int = 100, video=None,
+                cfg: APFConfig = APFConfig()) -> EpisodeResult:
+  """One APF ST4 episode; ψx, ψy are the opening type's (ST3's job is done at this start)."""
+  kind = OpeningType.parse(opening)
+  robot = SimRobot.st4(width, yaw, kind, handle, seed=seed, control_dt=cfg.control_dt)
+  opener = DoorOpener(cfg, kind.psi_x, kind.psi_y)
+  opener.begin(rd.Readings.from_robot(robot))
+  log = InteractionLog(robot, video)
+  opened_at = None
+  n = 0
+  for n in range(1, steps + 1):
+    r = rd.Readings.from_robot(robot)
+    if rd.fault(r, cfg):
+      robot.command(np.zeros(rs.ARM_DOF), 0.0, 0.0)
+      break
+    cmd = opener(r)
+    robot.command(cmd.joint_velocity, cmd.v, cmd.omega)
+    robot.step()
+    log.record()
+    angle = robot.door_angle()
+    if opened_at is None and not robot.collided and rs.clear_width(width, angle) >= rs.ROBOT_WIDTH:
+      opened_at = n * robot.control_dt
+    if robot.collided or angle >= np.pi / 2:
+      break
+  return log.result(success=opened_at is not None, time_to_open_s=opened_at, steps=n)
