@@ -7,17 +7,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxdoor.onboard import layout
+
 PAPER_WIDTHS = (0.75, 0.9, 1.0, 1.25)
 PAPER_YAWS = (-0.3, 0.0, 0.3)
 
 
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
-                        yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None):
+                        yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None,
+                        per_episode: bool = False):
   """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
 
   ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
   episodes (they differ by the LiDAR noise) to the step limit, each world frozen once done.
-  Cells are ordered width-major: cell = i_width·len(yaws) + i_yaw.
+  Cells are ordered width-major: cell = i_width·len(yaws) + i_yaw. With ``per_episode``
+  the result also holds (cells, episodes) arrays ``episode_*``: success, time to open,
+  collision, and, as ``mjxdoor.sim.run_policy`` measures them on the robot, the mean |joint
+  effort| and mean |joint acceleration| (all joints and joint 7) over the steps taken.
   """
   if psi is None:
     first = env.config.openings[0]
@@ -31,25 +37,41 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   psi_all = jnp.tile(jnp.asarray(psi, jnp.float32), (w.shape[0], 1))
   steps = env.config.episode_steps
 
+  qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
+  dt = env.config.control_dt
+
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
     state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
+    sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|
 
-    def body(s, _):
+    def body(carry, _):
+      s, acc = carry
       nxt = jax.vmap(env.step)(s, act(params, s.obs))
       done = s.done > 0
       keep = lambda old, new: jnp.where(done.reshape(done.shape + (1,) * (new.ndim - 1)), old, new)
-      return jax.tree.map(keep, s, nxt), None
+      qdd = jnp.abs(nxt.obs[:, qd_sl] - s.obs[:, qd_sl]) / dt
+      step = jnp.stack([jnp.ones_like(nxt.reward), jnp.abs(nxt.obs[:, eff_sl]).mean(1),
+                        qdd.mean(1), qdd[:, 6]], 1)
+      return (jax.tree.map(keep, s, nxt), acc + jnp.where(done[:, None], 0.0, step)), None
 
-    final, _ = jax.lax.scan(body, state, None, length=steps)
+    (final, sums), _ = jax.lax.scan(body, (state, sums), None, length=steps)
     success = final.info["success"].astype(jnp.float32).reshape(n_cells, episodes)
     time = final.info["time_to_open"].reshape(n_cells, episodes)
     collided = final.metrics["collision"].reshape(n_cells, episodes)
     mean_time = jnp.sum(time * success, 1) / jnp.maximum(jnp.sum(success, 1), 1.0)
-    return {"width": jnp.asarray(cell_w), "yaw": jnp.asarray(cell_y),
-            "success_rate": success.mean(1), "mean_time_s": jnp.where(success.sum(1) > 0,
-                                                                       mean_time, jnp.nan),
-            "collision_rate": collided.mean(1)}
+    out = {"width": jnp.asarray(cell_w), "yaw": jnp.asarray(cell_y),
+           "success_rate": success.mean(1), "mean_time_s": jnp.where(success.sum(1) > 0,
+                                                                      mean_time, jnp.nan),
+           "collision_rate": collided.mean(1)}
+    if per_episode:
+      per_step = (sums[:, 1:] / jnp.maximum(sums[:, :1], 1.0)).reshape(n_cells, episodes, 3)
+      out |= {"episode_success": success, "episode_time_s": time,
+              "episode_collision": collided, "episode_steps": sums[:, 0].reshape(n_cells, episodes),
+              "episode_door_angle": final.metrics["door_angle"].reshape(n_cells, episodes),
+              "episode_joint_effort": per_step[..., 0], "episode_joint_acc": per_step[..., 1],
+              "episode_joint7_acc": per_step[..., 2]}
+    return out
 
   return jax.jit(evaluate)
 

@@ -52,9 +52,9 @@ def observe(robot: SimRobot) -> np.ndarray:
 
 def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_ccw",
                 steps: int = 100, success_width: float = rs.ROBOT_WIDTH, seed: int = 0,
-                open_angle: float = np.pi / 2, video=None) -> EpisodeResult:
+                open_angle: float = np.pi / 2, video=None, handle: str = "lever") -> EpisodeResult:
   """One ST4 episode; with ``video`` (a .gif or .mp4 path) also writes what it looked like."""
-  robot = SimRobot.st4(width, yaw, opening, seed=seed)
+  robot = SimRobot.st4(width, yaw, opening, handle, seed=seed)
   recorder = None
   if video:
     from mjxdoor.sim.video import Recorder

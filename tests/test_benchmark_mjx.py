@@ -1,0 +1,28 @@
+"""``rl-mjx``: the exported policy in batched MJX gives the same kind of records as on the C robot."""
+import numpy as np
+
+from mjxdoor import benchmark
+from mjxdoor.benchmark import config as bconfig
+from tests.test_benchmark import CELL_KEYS, write_policy
+
+
+def test_mjx_and_c_records_agree_for_a_policy_that_holds_still(tmp_path):
+  # Zero weights: action tanh(0) = 0, so both robots hold the grasp; efforts must agree.
+  policy = write_policy(tmp_path / "zero.npz", scale=0.0)
+  cfg = bconfig.from_dict({"controllers": ["rl-mjx", "rl-c"], "widths": [1.0], "yaws": [0.1],
+                           "episodes": 2, "steps": 3, "policy": str(policy)})
+  result = benchmark.run(cfg, tmp_path / "out", progress=False)
+  mjx, c = result["cells"]
+  assert (mjx["controller"], c["controller"]) == ("rl-mjx", "rl-c")
+  assert set(mjx) == CELL_KEYS
+  assert set(mjx["per_episode"][0]) == set(c["per_episode"][0])  # one episode schema
+  for cell in (mjx, c):
+    assert cell["success_rate"] == 0.0 and cell["mean_time_s"] is None
+    assert [e["steps"] for e in cell["per_episode"]] == [3, 3]
+  assert mjx["mean_force"] is None and mjx["peak_torque"] is None  # no wrist F/T in MJX
+  assert c["mean_force"] is not None
+  # Same definitions on both simulators (measured: agreement to ~1e-5 relative).
+  np.testing.assert_allclose(mjx["mean_joint_effort"], c["mean_joint_effort"], rtol=1e-3)
+  for m in ("mean_joint_acc", "mean_joint7_acc"):
+    np.testing.assert_allclose(mjx[m], c[m], rtol=0.02, atol=1e-4)
+  assert "## rl-mjx, push_ccw" in (tmp_path / "out" / "grid.md").read_text()
