@@ -137,6 +137,7 @@ def load(experiment: str | dict, sets: list[str] = ()) -> ExperimentConfig:
       data = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
       raise ValueError(f"{path}: not valid TOML: {e}") from None
+  data.pop("benchmark", None)  # read by mjxdoor.benchmark (``mjxdoor run``), not by training
   unknown = sorted(set(data) - set(SECTIONS))
   if unknown:
     raise ValueError(f"unknown section(s) {unknown}; valid: {list(SECTIONS)}")

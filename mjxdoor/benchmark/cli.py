@@ -2,15 +2,28 @@
 from __future__ import annotations
 
 import shlex
-import sys
 
 from mjxdoor.benchmark.config import CONTROLLERS
 
 OPENINGS = ["push_ccw", "push_cw", "pull_ccw", "pull_cw"]
 
 
-def _command_line() -> str:
-  return "mjxdoor " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def _command_line(args, positional: tuple[str, ...] = ()) -> str:
+  """The command, rebuilt from the parsed arguments (whoever called ``mjxdoor.cli.main``)."""
+  words = ["mjxdoor", args.command, *(str(getattr(args, p)) for p in positional)]
+  for key, value in vars(args).items():
+    if key in ("func", "command", *positional) or value in (None, False, []):
+      continue
+    flag = "--" + key.replace("_", "-")
+    if value is True:
+      words.append(flag)
+    elif isinstance(value, list) and key == "set":
+      words += [w for v in value for w in (flag, str(v))]
+    elif isinstance(value, list):
+      words += [flag, *map(str, value)]
+    else:
+      words += [flag, str(value)]
+  return " ".join(shlex.quote(w) for w in words)
 
 
 def _flags(args) -> dict:
@@ -24,7 +37,7 @@ def _benchmark(args) -> int:
   from mjxdoor import benchmark
   cfg = benchmark.load(args.config, args.set, **_flags(args))
   result = benchmark.run(cfg, args.out, progress=not args.quiet, video_dir=args.video,
-                         command=_command_line())
+                         command=_command_line(args))
   from mjxdoor.benchmark import report
   print(report.markdown(result))
   print(f"wrote {args.out}/grid.json, grid.md, grid.png")
@@ -48,7 +61,7 @@ def _render(args) -> int:
 def _run(args) -> int:
   from mjxdoor import pipeline
   out = pipeline.run(args.experiment, args.set, args.out, progress=not args.quiet,
-                     command=_command_line())
+                     command=_command_line(args, ("experiment",)))
   from mjxdoor.benchmark import report
   print(report.markdown(out["benchmark"]))
   stages = ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in out["record"]["stages"].items())
