@@ -82,6 +82,9 @@ class SceneConfig:
   """Whether the gripper–handle weld starts active."""
   finger_joints: bool = True
   """Model the two fingers as driven slide joints (off in the RL env: the weld grasps)."""
+  hand_contacts: bool = False
+  """Let the gripper touch the handle's grip and the leaf (``TOUCH_PAIR_PREFIX`` pairs), so
+  the wrist sensor feels a reach; off in the RL env, which starts with the hand welded."""
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
   def __post_init__(self):
@@ -247,6 +250,17 @@ def num_contact_pairs() -> int:
   return _contact_pairs().count("<pair")
 
 
+TOUCH_PAIR_PREFIX = "touch_"
+"""Names of the hand's intended contacts: felt by the wrist sensor, never a collision."""
+
+
+def _touch_pairs() -> str:
+  pairs = [("gripper_col", "handle_grip"), ("gripper_col", "leaf")]
+  return "\n    ".join(
+      f'<pair name="{TOUCH_PAIR_PREFIX}{b}" geom1="{a}" geom2="{b}" condim="3" friction="0.8 0.8 0.005"/>'
+      for a, b in pairs)
+
+
 def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
   """MJCF of the whole scene for ``cfg``."""
   lay = door_layout(cfg.width, cfg.opening.psi_x, cfg.opening.psi_y, cfg.handle_height)
@@ -348,6 +362,7 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
   </worldbody>
   <contact>
     {_contact_pairs()}
+    {_touch_pairs() if cfg.hand_contacts else ""}
   </contact>
   <equality>
     <joint name="latch" joint1="door_hinge" polycoef="0 0 0 0 0" active="{str(cfg.latched).lower()}"/>

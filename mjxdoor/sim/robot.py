@@ -20,7 +20,11 @@ LIDAR_ANGLES = np.linspace(-np.pi, np.pi, LIDAR_BEAMS, endpoint=False)
 
 class SimRobot:
   def __init__(self, cfg: scene.SceneConfig, control_dt: float = 0.2,
-               lidar_noise_std: float = rs.LIDAR_NOISE_STD, seed: int = 0):
+               lidar_noise_std: float = rs.LIDAR_NOISE_STD, seed: int = 0,
+               mechanisms: bool = False):
+    """``mechanisms``: simulate the latch (released once the handle turns past its unlatch
+    angle) and the grasp (the weld engages when the fingers close around the grip, and lets
+    go when they open) — the full-sequence scene; off, both are set by the scene config."""
     self.cfg = cfg
     self.m = scene.load_model(cfg)
     self.d = mujoco.MjData(self.m)
@@ -50,6 +54,19 @@ class SimRobot:
     self._base_cmd = np.zeros(2)
     self._gripper_mass = self._subtree_mass("gripper")
     self.collided = False
+    self.mechanisms = mechanisms
+    self._latch_eq, self._grasp_eq = m.eq("latch").id, m.eq("grasp").id
+    self._handle_q = (m.jnt_qposadr[jid("handle_joint")] if cfg.handle is not HandleType.BAR
+                      else -1)
+    self._unlatch_angle = {HandleType.LEVER: rs.LEVER_UNLATCH_ANGLE,
+                           HandleType.KNOB: rs.KNOB_UNLATCH_ANGLE}.get(cfg.handle, 0.0)
+    touch = [i for i in range(m.npair)
+             if (mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_PAIR, i) or "").startswith(
+                 scene.TOUCH_PAIR_PREFIX)]
+    self._touch_geoms = {frozenset((int(m.pair_geom1[i]), int(m.pair_geom2[i]))) for i in touch}
+    self._grip_pair = [i for i in touch if m.pair_geom2[i] == m.geom("handle_grip").id]
+    self._grip_geom = m.geom("handle_grip").id
+    self._finger_q = m.jnt_qposadr[jid("finger_left")] if cfg.finger_joints else -1
     mujoco.mj_forward(m, self.d)
 
   @classmethod
@@ -129,16 +146,17 @@ class SimRobot:
     m, d = self.m, self.d
     cam = m.camera(camera).id
     handle_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body("handle").id]
-    with mujoco.Renderer(m, height=height, width=width) as r:
-      r.update_scene(d, camera=camera)
-      rgb = r.render()
-      r.enable_depth_rendering()
-      r.update_scene(d, camera=camera)
-      depth = r.render().copy()
-      r.disable_depth_rendering()
-      r.enable_segmentation_rendering()
-      r.update_scene(d, camera=camera)
-      seg = r.render()
+    r = self._renderer(width, height)
+    r.update_scene(d, camera=camera)
+    rgb = r.render()
+    r.enable_depth_rendering()
+    r.update_scene(d, camera=camera)
+    depth = r.render().copy()
+    r.disable_depth_rendering()
+    r.enable_segmentation_rendering()
+    r.update_scene(d, camera=camera)
+    seg = r.render()
+    r.disable_segmentation_rendering()
     mask = np.isin(seg[..., 0], handle_geoms) & (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM)
     base = m.body("base").id
     rb = d.xmat[base].reshape(3, 3)
@@ -146,6 +164,22 @@ class SimRobot:
     pose[:3, :3] = rb.T @ d.cam_xmat[cam].reshape(3, 3)
     pose[:3, 3] = rb.T @ (d.cam_xpos[cam] - d.xpos[base])
     return rgb, depth, mask, Intrinsics.from_fovy(float(m.cam_fovy[cam]), width, height), pose
+
+  def _renderer(self, width: int, height: int):
+    """One offscreen renderer per image size, kept: making one costs ~0.3 s."""
+    cache = self.__dict__.setdefault("_renderers", {})
+    if (width, height) not in cache:
+      cache[(width, height)] = mujoco.Renderer(self.m, height=height, width=width)
+    return cache[(width, height)]
+
+  def close(self):
+    for r in self.__dict__.pop("_renderers", {}).values():
+      r.close()
+
+  def handle_class(self) -> str:
+    """The handle's class, as the segmentation network's class head would report it (here
+    from the renderer's segmentation ids, i.e. the scene)."""
+    return self.cfg.handle.value
 
   def door_angle(self) -> float:
     return float(self.d.qpos[self.hinge_q])
@@ -177,4 +211,65 @@ class SimRobot:
                                self._base_cmd[1]]
       mujoco.mj_step(m, d)
       if d.ncon and np.any(d.contact.dist[:d.ncon] < 0):
-        self.collided = True
+        self.collided |= self._is_collision()
+      if self.mechanisms:
+        self._latch()
+    if self.mechanisms:
+      self._grasp()
+
+  def _is_collision(self) -> bool:
+    """A penetrating contact that is not one of the hand's intended touches."""
+    c = self.d.contact
+    for i in np.nonzero(c.dist[:self.d.ncon] < 0)[0]:
+      if frozenset((int(c.geom1[i]), int(c.geom2[i]))) not in self._touch_geoms:
+        return True
+    return False
+
+  # ---------------------------------------------------------------- mechanisms
+  @property
+  def latched(self) -> bool:
+    """Ground truth: whether the latch still holds the leaf (for benchmarks, not control)."""
+    return bool(self.d.eq_active[self._latch_eq])
+
+  @property
+  def grasped(self) -> bool:
+    return bool(self.d.eq_active[self._grasp_eq])
+
+  def handle_angle(self) -> float:
+    return float(self.d.qpos[self._handle_q]) if self._handle_q >= 0 else 0.0
+
+  def _latch(self):
+    """The latch bolt retracts once the handle has turned past its unlatch angle (it is not
+    modelled re-engaging: the leaf is never closed again within one run)."""
+    if self.latched and self._handle_q >= 0 and abs(self.handle_angle()) >= self._unlatch_angle:
+      self.d.eq_active[self._latch_eq] = 0
+
+  def grip_distance(self) -> float:
+    """Distance (m) from the grasp point between the fingers to the grip's surface."""
+    m, d = self.m, self.d
+    g = self._grip_geom
+    p = d.site_xpos[m.site("ee").id]
+    c = d.geom_xpos[g]
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+      axis = d.geom_xmat[g].reshape(3, 3)[:, 2]
+      half = m.geom_size[g, 1]
+      c = c + np.clip((p - c) @ axis, -half, half) * axis
+    return float(np.linalg.norm(p - c) - m.geom_size[g, 0])
+
+  def _grasp(self):
+    """Closed fingers around the grip engage the weld where the hand is; opening lets go."""
+    if self._finger_q < 0:
+      return
+    m, d = self.m, self.d
+    opening = 2 * d.qpos[self._finger_q]
+    if not self.grasped and opening < 0.03 and self.grip_distance() < 0.02:
+      h, gr = m.body("handle").id, m.body("gripper").id
+      xq = lambda b: (d.xpos[b], d.xmat[b].reshape(3, 3), d.xquat[b])
+      from mjxdoor.onboard import spatial
+      m.eq_data[self._grasp_eq, 3:10] = spatial.weld_relpose(*xq(h), *xq(gr),
+                                                             m.eq_data[self._grasp_eq, 0:3])
+      d.eq_active[self._grasp_eq] = 1
+      m.pair_margin[self._grip_pair] = -10.0  # held: the palm no longer pushes on the grip
+    elif self.grasped and opening > 0.04:
+      d.eq_active[self._grasp_eq] = 0
+      m.pair_margin[self._grip_pair] = 0.0

@@ -16,6 +16,8 @@ from mjxdoor.onboard import spatial
 from mjxdoor.onboard.apf.config import APFConfig
 
 HALF_WIDTH = rs.ROBOT_WIDTH / 2
+DEADBAND = 0.04
+"""Depth error (m) the base leaves alone: chasing less makes it chatter."""
 
 
 def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
@@ -37,21 +39,23 @@ def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
   return wall_face
 
 
-def drive_to(base_pose, goal_xy, cfg: APFConfig, final_yaw: float = 0.0) -> tuple[float, float]:
+def drive_to(base_pose, goal_xy, cfg: APFConfig, final_yaw: float = 0.0,
+             max_v: float | None = None, deadband: float = DEADBAND) -> tuple[float, float]:
   """(v, ω) toward ``goal_xy`` in the door frame by pure pursuit along x: the base drives
   (ahead or back) to the goal's depth and steers toward its line on the way, its heading
   kept within ``max_heading`` of ``final_yaw`` so the arm, holding the door, is never swung
   into a jamb. A differential drive corrects sideways only while it moves."""
   x, y, yaw = base_pose
   dx, dy = goal_xy[0] - x, goal_xy[1] - y
-  moving = abs(dx) > 0.02
+  moving = abs(dx) > deadband
   steer = np.arctan2(dy, cfg.lookahead) if moving else 0.0
   heading = final_yaw + np.clip(steer if dx >= 0 else -steer, -cfg.max_heading, cfg.max_heading)
   err = float(spatial.wrap_angle(heading - yaw))
   omega = float(np.clip(cfg.heading_gain * err, -cfg.base_max_omega, cfg.base_max_omega))
   along = np.cos(yaw - final_yaw)
   v = cfg.base_gain * dx / max(along, 0.3) if moving else 0.0
-  return float(np.clip(v, -cfg.base_max_v, cfg.base_max_v)), omega
+  cap = cfg.base_max_v if max_v is None else max_v
+  return float(np.clip(v, -cap, cap)), omega
 
 
 def hold_door_goal(base_pose, hand_xy, arm_base_ahead: float, width: float, angle: float,

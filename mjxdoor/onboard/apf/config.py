@@ -22,7 +22,7 @@ class APFConfig:
   # ------------------------------------------------------------------ ST1 approach
   approach_speed: float = 0.3
   """Base speed while approaching the handle (m/s)."""
-  approach_reach: float = 0.62
+  approach_reach: float = 0.75
   """Handle distance ahead of the base origin at which the approach stops (m)."""
   approach_tolerance: float = 0.03
   """Position error of the approach that counts as arrived (m)."""
@@ -68,6 +68,8 @@ class APFConfig:
   # ------------------------------------------------------------------ ST4 position controller
   open_speed: float = 0.15
   """Speed of the hand along the door's arc (m/s)."""
+  st4_timeout: float = 30.0
+  """ST4 fails if the door is not open after this long (s); the RL episode has 20 s."""
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
   radius_prior: float = 0.8

@@ -22,6 +22,14 @@ def _rot_z(a: float) -> np.ndarray:
   return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+WIDTH_FROM_ANGLE = 0.3
+"""Door angle (rad) from which the arc's width estimate is used."""
+WIDTH_SMOOTHING = 0.2
+"""Per-period weight of a new width estimate."""
+GOAL_SMOOTHING = 0.3
+"""Per-period weight of a new base goal."""
+
+
 class DoorOpener:
   """Call ``begin`` once with the hand on the unlatched handle, then once per period."""
 
@@ -30,16 +38,22 @@ class DoorOpener:
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     self.arc: DoorArc | None = None
     self.angle = 0.0
-    self.width = 2 * (cfg.radius_prior + rs.HANDLE_BACKSET)
+    # Until the arc measures it, assume the narrowest door: the base keeps most clearance.
+    self.width = rs.DOOR_WIDTH_RANGE[0]
 
-  def begin(self, r: Readings, opened_angle: float = 0.0):
-    """Start the arc here; ``opened_angle`` (rad) is how far ST3 has opened it already."""
+  def begin(self, r: Readings, closed_pos=None, closed_rot=None):
+    """Start opening from the readings ``r``. ``closed_pos`` (3,) and ``closed_rot`` (3, 3):
+    the hand's pose in the door frame while the door was still closed (before ST3 moved
+    it), the arc's origin; by default the pose in ``r`` (a closed door)."""
     h = hand_state(r)
-    self.arc = DoorArc(self.psi_x, self.psi_y, h.pos_door[:2].copy(),
-                       h.yaw_door - self.psi_x * self.psi_y * opened_angle, self.cfg.radius_prior)
-    self.start_rot = _rot_z(-self.psi_x * self.psi_y * opened_angle) @ h.rot_door
-    self.start_z = float(h.pos_door[2])
+    pos = h.pos_door if closed_pos is None else np.asarray(closed_pos)
+    rot = h.rot_door if closed_rot is None else np.asarray(closed_rot)
+    self.arc = DoorArc(self.psi_x, self.psi_y, pos[:2].copy(),
+                       float(np.arctan2(rot[1, 0], rot[0, 0])), self.cfg.radius_prior)
+    self.start_rot = rot.copy()
+    self.start_z = float(pos[2])
     self.posture = r.q.copy()
+    self.goal_x = None
     self.pi.reset()
 
   def __call__(self, r: Readings) -> controller.Command:
@@ -48,7 +62,9 @@ class DoorOpener:
     self.angle = angle = arc.angle(h.yaw_door)
     radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.radius_prior
     hinge = arc.hinge(h.pos_door, max(angle, 0.0), radius)
-    self.width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
+    if angle > WIDTH_FROM_ANGLE:  # the arc is long enough to trust; smooth the compliance out
+      width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
+      self.width += WIDTH_SMOOTHING * (width - self.width)
     speed = cfg.open_speed if angle < cfg.open_target_angle else 0.0
     twist = arc.opening_twist(max(angle, 0.0), radius, speed)
     # Passive axes: hold the height, and the roll/pitch the leaf would give the hand.
@@ -60,10 +76,20 @@ class DoorOpener:
     yaw = r.base_pose[2]
     goal = base_planner.hold_door_goal(r.base_pose, h.pos_door[:2],
                                        h.frames.arm_base[0], self.width, angle, self.psi_x, cfg)
-    base = base_planner.drive_to(r.base_pose, goal, cfg)
+    # A goal that jumps with every period's force makes the base chatter: low-pass it.
+    self.goal_x = goal[0] if self.goal_x is None else self.goal_x + GOAL_SMOOTHING * (
+        goal[0] - self.goal_x)
+    base = base_planner.drive_to(r.base_pose, (self.goal_x, goal[1]), cfg)
     return controller.step(h.frames, r.q, h.wrench, to_base(twist, yaw), base, self.pi, cfg,
                            posture=self.posture)
 
   @property
   def opened(self) -> bool:
     return self.angle >= self.cfg.open_target_angle
+
+  def step(self, r: Readings):
+    """The subtask interface: a ``Step`` that is done once the door is open."""
+    from mjxdoor.onboard.apf.subtask import DONE, Step
+    cmd = self(r)
+    return Step(cmd, DONE if self.opened else "running",
+                f"door at {np.degrees(self.angle):.0f}° (estimated)")

@@ -1,0 +1,126 @@
+"""ST1: find the handle (class + pose) and bring the base within the arm's reach of it.
+
+Each period's wrist view (depth + the segmentation mask) goes through
+``handle_detection.estimate``; the pose is kept in the door frame (odometry), where a closed
+door's handle does not move, so the estimate survives the frames in which the handle is out
+of view or too close for the camera. The base drives (pure pursuit) to stand
+``approach_reach`` in front of the handle, facing the door's normal, with the hand at most
+``MAX_HAND_LATERAL`` to the side; meanwhile the arm aligns the hand with the door normal at
+the handle's height. With no handle in view the base turns in place to look for one.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import HandleType
+from mjxdoor.onboard import handle_detection as hd
+from mjxdoor.onboard.apf import arm_model, base_planner
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.force_feedback import ForcePI
+from mjxdoor.onboard.apf.grasp_point import Grasp, grasp_point
+from mjxdoor.onboard.apf.readings import Readings, hand_state
+from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, facing, hand_to, rot_z
+
+MAX_HAND_LATERAL = 0.25
+"""Hand offset from the base's centre line while grasping (m); the rest the base absorbs."""
+MIN_VIEW_DISTANCE = 0.45
+"""Estimates from closer than this (camera to handle, m) are not kept: the mounting-surface
+ring leaves the image."""
+SEARCH_RATE = 0.3
+"""Turn rate while looking for a handle (rad/s)."""
+SEARCH_PERIODS = 40
+
+
+def _to_door(base_pose, vec, point: bool):
+  x, y, yaw = base_pose
+  out = rot_z(yaw) @ vec
+  return out + np.array([x, y, 0.0]) if point else out
+
+
+def _to_base(base_pose, vec, point: bool):
+  x, y, yaw = base_pose
+  v = np.asarray(vec) - (np.array([x, y, 0.0]) if point else 0.0)
+  return rot_z(-yaw) @ v
+
+
+class Approach:
+  def __init__(self, cfg: APFConfig, handle: HandleType, seed: int = 0):
+    self.cfg, self.handle = cfg, handle
+    self.rng = np.random.default_rng(seed)
+    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.grasp_door: Grasp | None = None  # in the door frame
+    self.estimate_base: hd.HandleEstimate | None = None
+    self.misses = 0
+    home = arm_model.forward(np.array(rs.HOME_QPOS))
+    self.home_pos = home.ee_pos
+
+  def observe(self, r: Readings, view) -> str | None:
+    """Fold one wrist view into the estimate; returns why it was not used, if it was not."""
+    _, depth, mask, k, base_from_cam = view
+    try:
+      est = hd.estimate(depth, mask, k, base_from_cam, rng=self.rng)
+    except hd.NoHandle as e:
+      return str(e)
+    if np.linalg.norm(est.position - base_from_cam[:3, 3]) < MIN_VIEW_DISTANCE:
+      return "handle too close to the camera"
+    pts = hd.backproject(np.asarray(depth, float), np.asarray(mask, bool), k)
+    pts = pts @ base_from_cam[:3, :3].T + base_from_cam[:3, 3]
+    g = grasp_point(pts, est.position, est.normal, est.vertical, self.handle)
+    pose = r.base_pose
+    self.estimate_base = est
+    self.grasp_door = Grasp(_to_door(pose, g.position, True), _to_door(pose, g.normal, False),
+                            g.lever_side, g.lever_radius)
+    return None
+
+  def grasp_in_base(self, base_pose) -> Grasp:
+    g = self.grasp_door
+    side_door = _to_door(base_pose, np.array([0.0, g.lever_side, 0.0]), False)
+    return Grasp(_to_base(base_pose, g.position, True), _to_base(base_pose, g.normal, False),
+                 float(np.sign(_to_base(base_pose, side_door, False)[1]) or 1.0), g.lever_radius)
+
+  def door_yaw(self) -> float:
+    """Heading (door frame) that faces the door: against its normal."""
+    n = self.grasp_door.normal
+    return float(np.arctan2(-n[1], -n[0]))
+
+  def goal(self) -> np.ndarray:
+    """Base position (door frame) in front of the handle."""
+    g, yaw = self.grasp_door, self.door_yaw()
+    ahead = np.array([np.cos(yaw), np.sin(yaw)])
+    left = np.array([-ahead[1], ahead[0]])
+    stand = g.position[:2] - self.cfg.approach_reach * ahead
+    # Toward the doorway's centre line (y = 0), leaving the hand at most MAX_HAND_LATERAL aside.
+    lateral = stand @ left
+    return stand - np.clip(lateral, -MAX_HAND_LATERAL, MAX_HAND_LATERAL) * left
+
+  def __call__(self, r: Readings, view) -> Step:
+    cfg = self.cfg
+    reason = self.observe(r, view) if view is not None else "no view"
+    if self.grasp_door is None:
+      self.misses += 1
+      if self.misses > SEARCH_PERIODS:
+        return Step(_still(r, cfg, self.pi, self.home_pos), FAILED, f"no handle found: {reason}")
+      turn = SEARCH_RATE if (self.misses // 15) % 2 == 0 else -SEARCH_RATE
+      return Step(_still(r, cfg, self.pi, self.home_pos, base=(0.0, turn)))
+    goal, yaw = self.goal(), self.door_yaw()
+    pose = r.base_pose
+    err = float(np.linalg.norm(goal - pose[:2]))
+    yaw_err = abs(float(np.angle(np.exp(1j * (yaw - pose[2])))))
+    base = base_planner.drive_to(pose, goal, cfg, final_yaw=yaw, max_v=cfg.approach_speed,
+                                deadband=cfg.approach_tolerance / 2)
+    if err < cfg.approach_tolerance:
+      base = (0.0, float(np.clip(cfg.heading_gain * (yaw - pose[2]), -cfg.base_max_omega,
+                                 cfg.base_max_omega)))
+    # The arm aligns: hand at the handle's height, approach axis along the door normal.
+    g = self.grasp_in_base(pose)
+    target = np.array([self.home_pos[0], self.home_pos[1], g.position[2]])
+    cmd = hand_to(hand_state(r), r, target, facing(yaw - pose[2]), cfg, self.pi, base=base,
+                  carried=True)
+    done = err < cfg.approach_tolerance and yaw_err < cfg.approach_heading_tolerance
+    return Step(cmd, DONE if done else "running",
+                f"handle at {np.round(g.position, 3)} m (base frame)" if done else "")
+
+
+def _still(r, cfg, pi, home_pos, base=(0.0, 0.0)):
+  return hand_to(hand_state(r), r, home_pos, np.eye(3), cfg, pi, base=base, carried=True)

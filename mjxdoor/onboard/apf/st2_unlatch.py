@@ -1,0 +1,148 @@
+"""ST2: reach slowly until the wrist feels the handle, grasp, and unlatch it by type.
+
+Phases: ``pregrasp`` (hand ``pregrasp_distance`` in front of the grasp point, facing the
+door), ``reach`` (a target creeping along the door normal until the wrist force passes
+``contact_force``), ``grasp`` (close the fingers, wait), ``unlatch`` (lever: press the grasp
+point down on its arc about the lever's axis; knob: twist about the approach axis; bar:
+nothing). Unlatching is the APF controller with high limits on the handle's manipulation axes
+(z and roll for a lever, roll for a knob) and low ones elsewhere; it stops when the
+manipulation axis' force or torque reaches its threshold Ω, Λ — the handle's end stop. A stop
+before ``unlatch_min_turn`` is a failed unlatch (a stuck or locked handle), and so is a hand
+that presses on without ever meeting a stop (nothing held).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor.door_types import HandleType
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.force_feedback import ForcePI
+from mjxdoor.onboard.apf.grasp_point import Grasp
+from mjxdoor.onboard.apf.readings import Readings, hand_state
+from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, rot_z
+
+GRIPPER_OPEN = 0.09  # m
+GRIPPER_CLOSED = 0.0
+GRASP_PERIODS = 4
+MAX_PRESS = 0.14
+"""Lever: pressing further than this (m) without meeting the stop means nothing is held."""
+MAX_TWIST = 1.6
+"""Knob: twisting further than this (rad) without meeting the stop means nothing is held."""
+
+
+def _roll(rot: np.ndarray) -> float:
+  """Rotation of the hand about the base's x axis, from its z axis (up at the start)."""
+  return float(np.arctan2(-rot[1, 2], rot[2, 2]))
+
+
+class GraspAndUnlatch:
+  def __init__(self, cfg: APFConfig, handle: HandleType, grasp: Grasp, door_yaw_base: float):
+    self.cfg, self.handle, self.g = cfg, handle, grasp
+    self.rot = rot_z(door_yaw_base)  # hand axes: approach into the door, z up
+    self.approach = -grasp.normal / np.linalg.norm(grasp.normal)
+    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.phase, self.t = "pregrasp", 0.0
+    self.reach_target = None
+    self.press = 0.0
+    self.turn_start = None
+    self.result_turn = 0.0
+
+  def _enter(self, phase: str):
+    self.phase, self.t = phase, 0.0
+    self.pi.reset()
+
+  def __call__(self, r: Readings) -> Step:
+    cfg, g = self.cfg, self.g
+    h = hand_state(r)
+    self.t += cfg.control_dt
+    if self.phase == "pregrasp":
+      target = g.position - self.approach * cfg.pregrasp_distance
+      cmd = hand_to(h, r, target, self.rot, cfg, self.pi)
+      err = np.linalg.norm(target - h.frames.ee_pos)
+      if err < 0.01 or self.t > 6.0:
+        self._enter("reach")
+        self.reach_target = h.frames.ee_pos.copy()
+      return Step(cmd, gripper=GRIPPER_OPEN)
+    if self.phase == "reach":
+      self.reach_target = self.reach_target + self.approach * cfg.reach_speed * cfg.control_dt
+      cmd = hand_to(h, r, self.reach_target, self.rot, cfg, self.pi, max_linear=cfg.reach_speed)
+      if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
+        self._enter("grasp")
+        self.hold = h.frames.ee_pos.copy()
+        return Step(cmd, note="contact")
+      past = (h.frames.ee_pos - g.position) @ self.approach
+      if past > cfg.reach_overshoot:
+        return Step(cmd, FAILED, f"no contact {past:.3f} m past the estimated grasp point")
+      return Step(cmd)
+    if self.phase == "grasp":
+      cmd = hand_to(h, r, self.hold, self.rot, cfg, self.pi)
+      if self.t >= GRASP_PERIODS * cfg.control_dt - 1e-9:
+        if self.handle is HandleType.BAR:
+          return Step(cmd, DONE, "bar: nothing to unlatch", gripper=GRIPPER_CLOSED)
+        self._enter("unlatch")
+        self.start_pos, self.start_rot = h.frames.ee_pos.copy(), h.frames.ee_rot.copy()
+        self.turn_start = _roll(h.frames.ee_rot)
+      return Step(cmd, gripper=GRIPPER_CLOSED)
+    return self._unlatch(r, h)
+
+  def _unlatch(self, r: Readings, h) -> Step:
+    """Drive a handle-turn target φ forward; the position controller follows it, so a handle
+    at its stop builds force until the threshold says so."""
+    cfg, g = self.cfg, self.g
+    lever = self.handle is HandleType.LEVER
+    lim = np.array([cfg.force_limit_passive] * 3 + [cfg.torque_limit_passive] * 3)
+    if lever:
+      # Press the grip down (z: the manipulation axis, position-controlled so that the end
+      # stop builds force); let it swing in y and roll as the lever turns, with a roll
+      # feed-forward from the estimated lever radius — the radius is uncertain, so the
+      # hand's y and roll follow the handle rather than a computed arc.
+      lim[2] = 2 * cfg.unlatch_force_threshold
+      self.press += cfg.unlatch_speed * cfg.control_dt
+      target_pos = np.array([self.start_pos[0], h.frames.ee_pos[1], self.start_pos[2] - self.press])
+      beta = _roll(h.frames.ee_rot) - self.turn_start
+      roll_rate = -g.lever_side * cfg.unlatch_speed / g.lever_radius
+    else:
+      lim[3] = 2 * cfg.unlatch_torque_threshold
+      self.press += cfg.unlatch_rate * cfg.control_dt
+      beta = self.press
+      target_pos = self.start_pos
+      roll_rate = 0.0
+    target_rot = _rot_x(beta) @ self.start_rot
+    cmd = hand_to(h, r, target_pos, target_rot, cfg, self.pi, limits=lim,
+                  feedforward=np.array([0.0, 0.0, 0.0, roll_rate, 0.0, 0.0]))
+    turn = abs(_roll(h.frames.ee_rot) - self.turn_start)
+    # What resists the turn: a lift at the lever's grip, a counter-torque at the knob.
+    if lever:
+      pushback = h.wrench[2]
+    else:
+      pushback = -np.sign(beta) * h.wrench[3]
+    self.pushback = pushback
+    threshold = cfg.unlatch_force_threshold if lever else cfg.unlatch_torque_threshold
+    self.result_turn = turn
+    if pushback > threshold:
+      if turn < cfg.unlatch_min_turn:
+        return Step(_hold_still(h, r, cfg, self.pi), FAILED,
+                    f"handle stopped after {np.degrees(turn):.0f}°: not unlatched",
+                    gripper=GRIPPER_CLOSED)
+      return Step(_hold_still(h, r, cfg, self.pi), DONE,
+                  f"unlatched: handle turned {np.degrees(turn):.0f}° to its stop",
+                  gripper=GRIPPER_CLOSED)
+    if not lever and self.press - turn > 0.8:
+      return Step(_hold_still(h, r, cfg, self.pi), FAILED,
+                  f"handle does not follow (turned {np.degrees(turn):.0f}°, pressure below the threshold)",
+                  gripper=GRIPPER_CLOSED)
+    if turn > (MAX_PRESS / max(g.lever_radius, 0.05) if lever else MAX_TWIST):
+      return Step(cmd, FAILED, "no end stop met: the handle is not held", gripper=GRIPPER_CLOSED)
+    if self.t > cfg.unlatch_timeout:
+      return Step(cmd, FAILED, f"unlatch timed out after {np.degrees(turn):.0f}°",
+                  gripper=GRIPPER_CLOSED)
+    return Step(cmd, gripper=GRIPPER_CLOSED)
+
+
+def _rot_x(a: float) -> np.ndarray:
+  c, s = np.cos(a), np.sin(a)
+  return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _hold_still(h, r, cfg, pi):
+  return hand_to(h, r, h.frames.ee_pos, h.frames.ee_rot, cfg, pi)

@@ -1,0 +1,184 @@
+"""The task state machine: ST1 → ST2 → ST3 → ST4 → PASS → DRIVE, each entry and exit
+explicit and logged, and the safety check before every command.
+
+``run_task`` drives any robot interface with ``joint_states``, ``wrist_wrench``,
+``odometry`` (door frame), ``handle_view``, ``handle_class``, ``lidar_scan`` (for an RL ST4),
+``command``, ``gripper``, ``step`` and ``control_dt`` — the simulated robot or a real driver.
+A fault (non-finite or saturated reading, hard force/torque limit) stops the robot at once:
+zero joint and base velocities, state ``STOPPED``.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mjxdoor.door_types import HandleType
+from mjxdoor.onboard.apf import arm_model, readings as rd
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.opener import DoorOpener
+from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
+from mjxdoor.onboard.apf.st1_approach import Approach
+from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
+from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
+from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step
+from mjxdoor.onboard.spatial import wrap_angle
+
+log = logging.getLogger("mjxdoor.apf")
+
+SUBTASKS = ("ST1", "ST2", "ST3", "ST4", "PASS", "DRIVE")
+
+
+@dataclass
+class Record:
+  name: str
+  entered_s: float
+  exited_s: float | None = None
+  outcome: str = ""
+  note: str = ""
+
+  @property
+  def duration_s(self) -> float:
+    return (self.exited_s or self.entered_s) - self.entered_s
+
+
+@dataclass
+class TaskResult:
+  state: str  # "DONE", "FAILED" or "STOPPED"
+  records: list[Record] = field(default_factory=list)
+  handle_class: str = ""
+  grasp_door: np.ndarray | None = None    # estimated grasp point, door frame (m)
+  normal_door: np.ndarray | None = None   # estimated door normal, door frame
+  psi_x: int = 0
+  psi_y: int = 0
+  opening: str = ""
+  reason: str = ""
+
+  @property
+  def passed(self) -> bool:
+    return self.state == "DONE"
+
+
+class TaskMachine:
+  """Which subtask runs; each transition is logged and kept."""
+
+  def __init__(self):
+    self.records: list[Record] = []
+    self.state = "IDLE"
+
+  def enter(self, name: str, t: float):
+    self.state = name
+    self.records.append(Record(name, t))
+    log.info("%6.1f s  enter %s", t, name)
+
+  def exit(self, outcome: str, note: str, t: float):
+    rec = self.records[-1]
+    rec.exited_s, rec.outcome, rec.note = t, outcome, note
+    log.info("%6.1f s  exit  %s: %s %s", t, rec.name, outcome, note)
+
+  def finish(self, state: str):
+    self.state = state
+    log.info("task %s", state)
+
+
+def _rl_st4(policy, robot, r: rd.Readings):
+  """One period of an exported RL policy on the same readings (and the LiDAR)."""
+  from mjxdoor.onboard import build_observation
+  f = arm_model.forward(r.q)
+  ranges, angles = robot.lidar_scan()
+  obs = build_observation(joint_pos=r.q, joint_vel=r.qd, joint_effort=r.effort,
+                          ee_pos_base=f.ee_pos, ee_rot_base=f.ee_rot, lidar_ranges=ranges,
+                          lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
+  a = policy.to_physical(policy.act(obs))
+  return a[:7], float(a[7]), float(a[8])
+
+
+def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
+             on_step=None, seed: int = 0) -> TaskResult:
+  """Run the whole task on ``robot``; ``policy`` (an ``onboard.Policy``) runs ST4 instead of
+  the APF opener. ``on_step()`` is called after every period (logging, video)."""
+  m = TaskMachine()
+  handle = HandleType.parse(robot.handle_class())
+  result = TaskResult("FAILED", m.records, handle_class=handle.value)
+  t = 0.0
+  st1 = Approach(cfg, handle, seed=seed)
+  current = st1
+  m.enter("ST1", t)
+  opener = st3 = None
+  st4_t = 0.0
+  while True:
+    r = rd.Readings.from_robot(robot)
+    why = rd.fault(r, cfg)
+    if why:
+      robot.command(np.zeros(7), 0.0, 0.0)
+      robot.step()
+      m.exit("stopped", why, t)
+      m.finish("STOPPED")
+      result.state, result.reason = "STOPPED", why
+      return result
+    name = m.state
+    if name == "ST1":
+      step = current(r, robot.handle_view())
+    elif name == "ST4" and policy is not None:
+      qd, v, w = _rl_st4(policy, robot, r)
+      h = rd.hand_state(r)
+      opener.angle = opener.arc.angle(h.yaw_door)
+      step = Step(_raw(qd, v, w), DONE if opener.opened else "running",
+                  f"door at {np.degrees(opener.angle):.0f}° (estimated)")
+    elif name == "ST4":
+      step = opener.step(r)
+    else:
+      step = current(r)
+    if step.gripper is not None:
+      robot.gripper(step.gripper)
+    c = step.command
+    robot.command(c.joint_velocity, c.v, c.omega)
+    robot.step()
+    t += cfg.control_dt
+    if name == "ST4":
+      st4_t += cfg.control_dt
+      if step.status != DONE and st4_t >= cfg.st4_timeout:
+        step = Step(c, FAILED, f"door not open after {cfg.st4_timeout:.0f} s "
+                               f"({np.degrees(opener.angle):.0f}° estimated)")
+    if on_step:
+      on_step()
+    if step.status == FAILED or t > max_time:
+      note = step.note if step.status == FAILED else f"time limit {max_time} s"
+      m.exit("failed", note, t)
+      m.finish("FAILED")
+      result.reason = f"{name}: {note}"
+      robot.command(np.zeros(7), 0.0, 0.0)
+      return result
+    if step.status != DONE:
+      continue
+    m.exit("done", step.note, t)
+    r = rd.Readings.from_robot(robot)
+    if name == "ST1":
+      g = st1.grasp_door
+      result.grasp_door, result.normal_door = g.position.copy(), g.normal.copy()
+      gb = st1.grasp_in_base(r.base_pose)
+      current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(st1.door_yaw() - r.base_pose[2])))
+    elif name == "ST2":
+      current = st3 = ExploreDoor(cfg, r)
+    elif name == "ST3":
+      result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
+      result.opening = opening_type(st3.psi_x, st3.psi_y).value
+      opener = DoorOpener(cfg, st3.psi_x, st3.psi_y)
+      opener.begin(r, st3.start_pos_door, st3.start_rot_door)
+      current = opener
+    elif name == "ST4":
+      current = PassThrough(cfg, r)
+    elif name == "PASS":
+      current = Drive(cfg)
+    elif name == "DRIVE":
+      m.finish("DONE")
+      result.state = "DONE"
+      robot.command(np.zeros(7), 0.0, 0.0)
+      return result
+    m.enter(SUBTASKS[SUBTASKS.index(name) + 1], t)
+
+
+def _raw(qd, v, w):
+  from mjxdoor.onboard.apf.controller import Command
+  return Command(np.asarray(qd, float), v, w, np.zeros(6), np.zeros(6))
