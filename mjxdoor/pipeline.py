@@ -71,9 +71,9 @@ def run(name: str, sets=(), out=None, progress: bool = True, command: str | None
   result = benchmark.run(bench.replace(policy=str(policy)), run_dir, progress=progress,
                          command=command)
   record["stages"]["benchmark_s"] = time.perf_counter() - t
-  record["grid_success"] = {f"{c['controller']}/{c['opening']}": None for c in result["cells"]}
-  for key in record["grid_success"]:
-    rates = [c["success_rate"] for c in result["cells"] if f"{c['controller']}/{c['opening']}" == key]
-    record["grid_success"][key] = sum(rates) / len(rates)
+  rates: dict[str, list[float]] = {}
+  for c in result["cells"]:
+    rates.setdefault(f"{c['controller']}/{c['opening']}", []).append(c["success_rate"])
+  record["grid_success"] = {k: sum(v) / len(v) for k, v in rates.items()}
   (run_dir / "run.json").write_text(json.dumps(record, indent=1), encoding="utf-8")
   return {"run_dir": run_dir, "record": record, "benchmark": result, "train": trained}

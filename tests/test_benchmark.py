@@ -92,6 +92,8 @@ def test_config_sources_toml_then_sets_then_flags(tmp_path):
   assert cfg.openings == ("pull_cw",)
   with pytest.raises(ValueError, match="benchmark takes only"):
     bconfig.load(f, ["train.num_envs=4"])
+  with pytest.raises(ValueError, match=r"no \[benchmark\] table"):
+    bconfig.load("smoke_cpu")  # an experiment without one: say so, don't run the defaults
   assert bconfig.from_dict(
       __import__("tomllib").loads(bconfig.dumps(cfg))["benchmark"]) == cfg  # round trip
 
@@ -199,6 +201,7 @@ def test_rl_c_end_to_end_writes_schema_json_md_png(tmp_path, policy_file):
   assert strict["meta"]["config"]["seed"] == 7
   md = (tmp_path / "grid.md").read_text()
   assert "## rl-c, push_ccw" in md and "0.8 m" in md and "APF versus RL" not in md
+  assert "trained on door_push_ccw" in md
   png = (tmp_path / "grid.png").read_bytes()
   assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
 

@@ -150,6 +150,9 @@ def read_table(path) -> dict:
 def load(path=None, sets=(), **flags) -> BenchmarkConfig:
   """Defaults ← ``[benchmark]`` of ``path`` ← ``--set benchmark.*`` ← flags not None."""
   values = read_table(path) if path else {}
+  if path and not values:
+    raise ValueError(f"{path}: no [{SECTION}] table to read the grid from (keys: "
+                     f"{[f.name for f in dataclasses.fields(BenchmarkConfig)]})")
   table, rest = split_sets(sets)
   if rest:
     raise ValueError(f"--set {rest}: benchmark takes only benchmark.<key>=<value>")

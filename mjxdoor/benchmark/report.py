@@ -147,7 +147,9 @@ def markdown(result: dict) -> str:
   if meta.get("command"):
     out.append(f"Command: `{meta['command']}`")
   if meta.get("policy"):
-    out.append(f"Policy: `{meta['policy']['path']}` (checksum {str(meta['policy']['checksum'])[:12]})")
+    pol = meta["policy"]
+    trained = f", trained on {pol['env']}" if pol.get("env") else ""
+    out.append(f"Policy: `{pol['path']}` (checksum {str(pol['checksum'])[:12]}{trained})")
   out += ["", "Cells: success rate / mean time to open (s) over the successful episodes."]
   for controller, opening in groups(result):
     cells = [c for c in result["cells"] if (c["controller"], c["opening"]) == (controller, opening)]
@@ -188,11 +190,12 @@ def plot(result: dict, path) -> None:
       i, j = yaws.index(c["yaw"]), widths.index(c["width"])
       sr[i, j] = c["success_rate"]
       t[i, j] = c["mean_time_s"] if _finite(c["mean_time_s"]) else np.nan
+    t_max = result["meta"]["config"]["steps"] * 0.2  # the episode's length (s)
     for ax, data, title, cmap, lim in ((ax_s, sr, "success rate", "RdYlGn", (0, 1)),
-                                       (ax_t, t, "time to open (s)", "viridis_r", (0, 20))):
+                                       (ax_t, t, "time to open (s)", "viridis_r", (0, t_max))):
       im = ax.imshow(data, cmap=cmap, vmin=lim[0], vmax=lim[1], aspect="auto")
       for (i, j), v in np.ndenumerate(data):
-        ax.text(j, i, "–" if np.isnan(v) else f"{v:.2f}" if lim[1] == 1 else f"{v:.1f}",
+        ax.text(j, i, "–" if np.isnan(v) else f"{v:.2f}" if ax is ax_s else f"{v:.1f}",
                 ha="center", va="center", fontsize=9)
       ax.set_xticks(range(len(widths)), [f"{w:g}" for w in widths])
       ax.set_yticks(range(len(yaws)), [f"{y:+.2f}" for y in yaws])

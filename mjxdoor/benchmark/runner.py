@@ -1,7 +1,8 @@
 """Run a benchmark: every controller × opening × grid cell × episode, then the cell records.
 
 A cell record holds the controller, opening, handle, width, yaw, episodes, success_rate,
-collision_rate, mean_time_s / std_time_s (over the successful episodes; None if none), the
+collision_rate, mean_time_s / std_time_s (mean and population standard deviation over the
+successful episodes; None if none), the
 interaction metrics (mean over the cell's episodes of each episode's value; None where the
 simulator does not measure them: MJX has no wrist force/torque here) and the episodes.
 """
@@ -116,6 +117,7 @@ def run(cfg: BenchmarkConfig, out_dir=None, progress: bool = True, video_dir=Non
           "command": command, "config": cfg.to_dict(), "wall_s": wall,
           "policy": None if policy is None else {
               "path": str(policy_path), "checksum": policy.metadata.get("checksum"),
+              "env": (policy.metadata.get("env") or {}).get("name"),
               "provenance": policy.metadata.get("provenance")}}
   if "rl-mjx" in cfg.controllers:
     import jax
