@@ -245,3 +245,16 @@ def test_render_writes_one_episode(tmp_path, policy_file, capsys):
   assert "rl-c, push_ccw, 1.1 m, yaw -0.10" in capsys.readouterr().out
   with Image.open(video) as im:
     assert 2 <= im.n_frames <= 4  # the start and one frame per step taken
+
+
+def test_apf_versus_rl_falls_back_to_mjx_without_forces():
+  result = _synthetic_result()
+  for c in result["cells"]:
+    if c["controller"] == "rl-c":
+      c["controller"] = "rl-mjx"
+      for e in c["per_episode"]:
+        e.update(mean_force=None, peak_force=None, mean_torque=None, peak_torque=None)
+  comp = report.markdown(result).split("## APF versus RL")[1]
+  assert comp.startswith(" (APF on the MuJoCo C robot, RL in MJX")
+  assert _row(comp, "peak wrist force")[1:4] == ["4.00", "–", "–"]
+  assert _row(comp, "mean joint effort")[1:4] == ["4.00", "2.00", "2.00"]

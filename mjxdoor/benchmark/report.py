@@ -105,16 +105,18 @@ def _pooled(cells: list[dict], metric: str) -> float | None:
 
 
 def comparison(result: dict, opening: str) -> dict | None:
-  """APF vs RL (on the C robot) over the doors both ran: metric -> (APF, RL), pooled over
-  episodes; peaks are the mean of each episode's peak; time over successful episodes."""
+  """APF vs RL over the doors both ran: metric -> (APF, RL), pooled over episodes; peaks are
+  the mean of each episode's peak; time over successful episodes. RL is ``rl-c`` (the same
+  simulator as APF) where it ran, else ``rl-mjx`` (no wrist force/torque there)."""
   by = {k: [c for c in result["cells"] if (c["controller"], c["opening"]) == (k, opening)]
-        for k in ("apf", "rl-c")}
-  common = {(c["width"], c["yaw"]) for c in by["apf"]} & {(c["width"], c["yaw"]) for c in by["rl-c"]}
+        for k in ("apf", "rl-c", "rl-mjx")}
+  rl = "rl-c" if by["rl-c"] else "rl-mjx"
+  common = {(c["width"], c["yaw"]) for c in by["apf"]} & {(c["width"], c["yaw"]) for c in by[rl]}
   if not common:
     return None
   pick = lambda k: [c for c in by[k] if (c["width"], c["yaw"]) in common]
-  return {"doors": sorted(common),
-          "rows": {m: (_pooled(pick("apf"), m), _pooled(pick("rl-c"), m))
+  return {"doors": sorted(common), "rl": rl,
+          "rows": {m: (_pooled(pick("apf"), m), _pooled(pick(rl), m))
                    for m, _, _ in COMPARISON_ROWS}}
 
 
@@ -166,7 +168,9 @@ def markdown(result: dict) -> str:
     comp = comparison(result, opening)
     if comp is None:
       continue
-    out += ["", f"## APF versus RL on the MuJoCo C robot, {opening}", "",
+    where = ("on the MuJoCo C robot" if comp["rl"] == "rl-c"
+             else "(APF on the MuJoCo C robot, RL in MJX: no wrist force/torque there)")
+    out += ["", f"## APF versus RL {where}, {opening}", "",
             f"Over the {len(comp['doors'])} door(s) both ran, all episodes pooled; a peak is the "
             "mean of each episode's peak; time over the successful episodes. The paper's "
             "columns: its real robot, Push-CCW 0.9 m lever door.", ""]
