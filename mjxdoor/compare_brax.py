@@ -50,6 +50,10 @@ def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 2
   env = envs.make(env_name)
   settings = {**BRAX_SETTINGS, **overrides}
   curve: list[dict] = []
+  out = pathlib.Path(out_dir)
+  out.mkdir(parents=True, exist_ok=True)
+  record = lambda: (out / "brax_sac_curve.json").write_text(
+      json.dumps({"settings": settings, "curve": curve}, indent=1))
   t0 = time.perf_counter()
 
   def progress(step, metrics):
@@ -58,6 +62,7 @@ def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 2
                   "success": float(metrics.get("eval/episode_opened", float("nan")))})
     print(f"brax SAC: {step:,} steps, {wall:.0f} s, success {curve[-1]['success']:.2f}",
           flush=True)
+    record()  # after every evaluation, so a run cut short keeps its curve
     if wall > budget_s:
       raise _Budget
 
@@ -67,10 +72,7 @@ def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 2
               progress_fn=progress, seed=0, **settings)
   except _Budget:
     pass
-  out = pathlib.Path(out_dir)
-  out.mkdir(parents=True, exist_ok=True)
-  (out / "brax_sac_curve.json").write_text(json.dumps({"settings": settings, "curve": curve},
-                                                      indent=1))
+  record()
   return curve
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
+import os
 import pathlib
 import subprocess
 
@@ -23,6 +24,10 @@ from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION, chec
 
 
 def _commit() -> str:
+  """The code's commit: ``MJXDOOR_COMMIT`` if set (a copied working tree, as on a rented GPU
+  machine, may carry a stale ``.git``), else git's HEAD."""
+  if os.environ.get("MJXDOOR_COMMIT"):
+    return os.environ["MJXDOOR_COMMIT"]
   try:
     return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                           text=True, check=True, cwd=pathlib.Path(__file__).parent).stdout.strip()
