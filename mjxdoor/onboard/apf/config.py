@@ -13,6 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 
+MAY_BE_ZERO = ("ki_force", "ki_torque")
+"""Fields that may be 0 (a P-only feedback); every other number must be positive."""
+
+
 @dataclass(frozen=True)
 class APFConfig:
   # ------------------------------------------------------------------ timing
@@ -32,13 +36,16 @@ class APFConfig:
   """Consecutive frames without a handle before ST1 gives up."""
 
   # ------------------------------------------------------------------ ST2 reach, grasp, unlatch
+  grasp_yaw: float = 0.45
+  """The hand grasps turned this far toward the latch side (rad), so that its wrist, which
+  swings toward the latch jamb as the leaf turns, starts well clear of it."""
   pregrasp_distance: float = 0.10
   """Hand stops this far in front of the estimated grasp point before the slow reach (m)."""
   reach_speed: float = 0.04
   """Slow reach along the door normal until contact (m/s)."""
   reach_overshoot: float = 0.06
   """Reach this far past the estimate without contact: report 'no contact' (m)."""
-  contact_force: float = 3.0
+  contact_force: float = 1.0
   """Wrist force magnitude that means the palm touches the handle (N)."""
   unlatch_speed: float = 0.05
   """Lever: speed the grasp point is pressed down (m/s)."""
@@ -72,6 +79,8 @@ class APFConfig:
   """ST4 fails if the door is not open after this long (s); the RL episode has 20 s."""
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
+  open_enough_angle: float = 1.4
+  """A door stalled beyond this estimated angle counts as open (rad)."""
   radius_prior: float = 0.8
   """Hinge-to-handle radius assumed until the arc measures it (m)."""
   pose_gain: float = 1.5
@@ -110,13 +119,13 @@ class APFConfig:
   """Λ_ee on yaw (N·m)."""
   torque_limit_passive: float = 0.4
   """Λ_ee on roll and pitch (N·m)."""
-  kp_force: float = 0.004
+  kp_force: float = 0.002
   """K_p on force excess ((m/s)/N)."""
-  ki_force: float = 0.002
+  ki_force: float = 0.001
   """K_i on integrated force excess ((m/s)/(N·s))."""
-  kp_torque: float = 0.04
+  kp_torque: float = 0.02
   """K_p on torque excess ((rad/s)/(N·m))."""
-  ki_torque: float = 0.02
+  ki_torque: float = 0.01
   """K_i on integrated torque excess ((rad/s)/(N·m·s))."""
   integral_limit: float = 30.0
   """Anti-windup bound of each integrated excess (N·s or N·m·s)."""
@@ -155,7 +164,7 @@ class APFConfig:
         raise ValueError(f"APFConfig.{f.name} must be a number, got {value!r}")
       if kind is int and not float(value).is_integer():
         raise ValueError(f"APFConfig.{f.name} must be an integer, got {value!r}")
-      if not np.isfinite(value) or value <= 0:
+      if not np.isfinite(value) or value < 0 or (value == 0 and f.name not in MAY_BE_ZERO):
         raise ValueError(f"APFConfig.{f.name} must be finite and > 0, got {value!r}")
     if self.reach_min >= self.reach_max:
       raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")

@@ -26,6 +26,9 @@ WIDTH_FROM_ANGLE = 0.3
 """Door angle (rad) from which the arc's width estimate is used."""
 WIDTH_SMOOTHING = 0.2
 """Per-period weight of a new width estimate."""
+STALL_PERIODS = 10
+STALL_ANGLE = 0.01
+"""A door that turned less than this (rad) over STALL_PERIODS periods has stopped."""
 GOAL_SMOOTHING = 0.3
 """Per-period weight of a new base goal."""
 
@@ -41,28 +44,30 @@ class DoorOpener:
     # Until the arc measures it, assume the narrowest door: the base keeps most clearance.
     self.width = rs.DOOR_WIDTH_RANGE[0]
 
-  def begin(self, r: Readings, closed_pos=None, closed_rot=None):
+  def begin(self, r: Readings, closed_pos=None, closed_rot=None, normal=(1.0, 0.0, 0.0)):
     """Start opening from the readings ``r``. ``closed_pos`` (3,) and ``closed_rot`` (3, 3):
     the hand's pose in the door frame while the door was still closed (before ST3 moved
-    it), the arc's origin; by default the pose in ``r`` (a closed door)."""
+    it), the arc's origin; by default the pose in ``r`` (a closed door). ``normal``: the
+    closed door's normal in the door frame (ST1's estimate)."""
     h = hand_state(r)
     pos = h.pos_door if closed_pos is None else np.asarray(closed_pos)
     rot = h.rot_door if closed_rot is None else np.asarray(closed_rot)
-    self.arc = DoorArc(self.psi_x, self.psi_y, pos[:2].copy(),
-                       float(np.arctan2(rot[1, 0], rot[0, 0])), self.cfg.radius_prior)
+    self.arc = DoorArc.start(self.psi_x, self.psi_y, pos, rot, normal, self.cfg.radius_prior)
     self.start_rot = rot.copy()
     self.start_z = float(pos[2])
     self.posture = r.q.copy()
     self.goal_x = None
+    self.history: list[float] = []
     self.pi.reset()
 
   def __call__(self, r: Readings) -> controller.Command:
     cfg, arc = self.cfg, self.arc
     h = hand_state(r)
-    self.angle = angle = arc.angle(h.yaw_door)
+    self.angle = angle = arc.angle(h.rot_door)
+    self.history.append(angle)
     radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.radius_prior
-    hinge = arc.hinge(h.pos_door, max(angle, 0.0), radius)
-    if angle > WIDTH_FROM_ANGLE:  # the arc is long enough to trust; smooth the compliance out
+    hinge = arc.hinge(h.pos_door, angle)
+    if hinge is not None and angle > WIDTH_FROM_ANGLE:  # long enough an arc; smooth it
       width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
       self.width += WIDTH_SMOOTHING * (width - self.width)
     speed = cfg.open_speed if angle < cfg.open_target_angle else 0.0
@@ -85,7 +90,11 @@ class DoorOpener:
 
   @property
   def opened(self) -> bool:
-    return self.angle >= self.cfg.open_target_angle
+    """At the target angle, or wide open and no longer opening (a stop, a wall)."""
+    hist = self.history[-STALL_PERIODS:]
+    stalled = len(hist) == STALL_PERIODS and max(hist) - min(hist) < STALL_ANGLE
+    return self.angle >= self.cfg.open_target_angle or (
+        self.angle >= self.cfg.open_enough_angle and stalled)
 
   def step(self, r: Readings):
     """The subtask interface: a ``Step`` that is done once the door is open."""

@@ -65,7 +65,8 @@ class GraspAndUnlatch:
       return Step(cmd, gripper=GRIPPER_OPEN)
     if self.phase == "reach":
       self.reach_target = self.reach_target + self.approach * cfg.reach_speed * cfg.control_dt
-      cmd = hand_to(h, r, self.reach_target, self.rot, cfg, self.pi, max_linear=cfg.reach_speed)
+      cmd = hand_to(h, r, self.reach_target, self.rot, cfg, self.pi,
+                    max_linear=2 * cfg.reach_speed)
       if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
         self._enter("grasp")
         self.hold = h.frames.ee_pos.copy()

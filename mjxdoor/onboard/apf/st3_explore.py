@@ -17,6 +17,7 @@ import numpy as np
 
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.door_arc import DoorArc
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, rot_z
@@ -34,13 +35,16 @@ def opening_type(psi_x: int, psi_y: int) -> OpeningType:
 
 
 class ExploreDoor:
-  def __init__(self, cfg: APFConfig, r: Readings):
+  def __init__(self, cfg: APFConfig, r: Readings, normal=(1.0, 0.0, 0.0)):
+    """``normal``: the closed door's horizontal normal in the door frame (ST1)."""
     self.cfg = cfg
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     h = hand_state(r)
     self.start_pos, self.start_rot = h.frames.ee_pos.copy(), h.frames.ee_rot.copy()
-    self.start_pos_door, self.start_yaw_door = h.pos_door.copy(), h.yaw_door
-    self.start_rot_door = h.rot_door.copy()
+    self.start_pos_door, self.start_rot_door = h.pos_door.copy(), h.rot_door.copy()
+    self.normal = np.asarray(normal, float)
+    # The handle's axis, fixed in the hand, turns with the leaf only (door_arc).
+    self.arc = DoorArc.start(1, 1, h.pos_door, h.rot_door, self.normal, cfg.radius_prior)
     self.phase, self.t, self.offset = "push", 0.0, 0.0
     self.blocked: list[int] = []
     self.psi_x = self.psi_y = 0
@@ -95,7 +99,7 @@ class ExploreDoor:
     target_rot = rot_z(yaw) @ rot_z(-np.arctan2(self.start_rot[1, 0], self.start_rot[0, 0])) @ self.start_rot
     cmd = hand_to(h, r, target, target_rot, cfg, self.pi, limits=self._limits(True))
     if self.psi_x * moved >= cfg.delta_x:
-      self.turn = float(np.angle(np.exp(1j * (h.yaw_door - self.start_yaw_door))))
+      self.turn = self.arc.angle(h.rot_door)  # counter-clockwise positive (rotation +1)
       self.lateral = float((h.pos_door - self.start_pos_door)[1])
       if abs(self.turn) < MIN_TURN:
         return Step(cmd, FAILED, f"door turned only {self.turn:.3f} rad after δ_x: no ψy")

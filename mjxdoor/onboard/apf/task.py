@@ -123,7 +123,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     elif name == "ST4" and policy is not None:
       qd, v, w = _rl_st4(policy, robot, r)
       h = rd.hand_state(r)
-      opener.angle = opener.arc.angle(h.yaw_door)
+      opener.angle = opener.arc.angle(h.rot_door)
       step = Step(_raw(qd, v, w), DONE if opener.opened else "running",
                   f"door at {np.degrees(opener.angle):.0f}° (estimated)")
     elif name == "ST4":
@@ -158,14 +158,17 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       g = st1.grasp_door
       result.grasp_door, result.normal_door = g.position.copy(), g.normal.copy()
       gb = st1.grasp_in_base(r.base_pose)
-      current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(st1.door_yaw() - r.base_pose[2])))
+      # The handle is on the latch side of the doorway's centre line (door frame y = 0).
+      latch_side = float(np.sign(g.position[1]) or 1.0)
+      hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.grasp_yaw
+      current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(hand_yaw)))
     elif name == "ST2":
-      current = st3 = ExploreDoor(cfg, r)
+      current = st3 = ExploreDoor(cfg, r, normal=_horizontal(result.normal_door))
     elif name == "ST3":
       result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
       result.opening = opening_type(st3.psi_x, st3.psi_y).value
       opener = DoorOpener(cfg, st3.psi_x, st3.psi_y)
-      opener.begin(r, st3.start_pos_door, st3.start_rot_door)
+      opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
       current = PassThrough(cfg, r)
@@ -177,6 +180,11 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       robot.command(np.zeros(7), 0.0, 0.0)
       return result
     m.enter(SUBTASKS[SUBTASKS.index(name) + 1], t)
+
+
+def _horizontal(v) -> np.ndarray:
+  v = np.array([v[0], v[1], 0.0])
+  return v / np.linalg.norm(v)
 
 
 def _raw(qd, v, w):
