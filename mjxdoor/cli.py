@@ -137,6 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
   ss.add_argument("--json", help="write the per-cell results here")
   ss.add_argument("--lidar-rays", type=_positive, help="LiDAR beams per sector in MJX (default: the env's)")
   ss.set_defaults(func=_sim2sim)
+  from mjxdoor.sim import apf_cli  # apf
+  apf_cli.add_parser(sub)
   from mjxdoor.benchmark import cli as benchmark_cli  # benchmark, render, run
   benchmark_cli.add_commands(sub)
   return parser
