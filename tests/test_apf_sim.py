@@ -1,0 +1,105 @@
+"""The APF pipeline on the simulated robot: ST3 on every opening type, a short full run,
+the safety stop, and the clear states for a blind or broken sensor."""
+import numpy as np
+import pytest
+
+from mjxdoor.door_types import HandleType, OpeningType
+from mjxdoor.onboard.apf import readings as rd
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.st1_approach import SEARCH_PERIODS, Approach
+from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
+from mjxdoor.onboard.apf.subtask import DONE, FAILED
+from mjxdoor.onboard.apf.task import run_task
+from mjxdoor.sim import full_scene
+from mjxdoor.sim.apf_full import run_full
+from mjxdoor.sim.robot import SimRobot
+
+
+@pytest.mark.parametrize("kind", list(OpeningType))
+def test_st3_names_every_opening_type(kind):
+  # From the RL start: hand on the handle, latch released, door closed.
+  robot = SimRobot.st4(0.9, 0.0, kind)
+  st3 = ExploreDoor(APFConfig(), rd.Readings.from_robot(robot))
+  for _ in range(150):
+    step = st3(rd.Readings.from_robot(robot))
+    robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
+    robot.step()
+    if step.status != "running":
+      break
+  assert step.status == DONE, step.note
+  assert opening_type(st3.psi_x, st3.psi_y) is kind
+  assert robot.door_angle() > 0.02 and not robot.collided  # it found out by opening the door
+
+
+def test_st3_reports_a_latched_door_as_failed_unlatch():
+  robot = SimRobot(SimRobot.st4(0.9, 0.0).cfg.replace(latched=True))
+  from mjxdoor import kinematics
+  kinematics.place_for_grasp(robot.m, robot.d, 0.0, 1)
+  st3 = ExploreDoor(APFConfig(), rd.Readings.from_robot(robot))
+  for _ in range(150):
+    step = st3(rd.Readings.from_robot(robot))
+    robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
+    robot.step()
+    if step.status != "running":
+      break
+  assert step.status == FAILED and "latched" in step.note
+  assert abs(robot.door_angle()) < 0.01
+
+
+def test_a_short_full_sequence_succeeds():
+  r = run_full("push_ccw", "lever", 0.9, seed=0)
+  assert r.success, r.task.reason
+  names = [rec.name for rec in r.task.records]
+  assert names == ["ST1", "ST2", "ST3", "ST4", "PASS", "DRIVE"]
+  assert all(rec.outcome == "done" and rec.exited_s >= rec.entered_s for rec in r.task.records)
+  assert r.task.opening == "push_ccw" and r.grasp_error() < 0.03
+  assert r.final_base_x > 0.5 and r.max_clear_width >= 0.66 and not r.collided
+
+
+def test_hard_force_limit_stops_the_robot():
+  cfg = APFConfig(hard_force_limit=2.0)  # the palm touching the handle already exceeds it
+  robot = full_scene.make_robot("push_ccw", "lever", 0.9, seed=0, control_dt=cfg.control_dt)
+  res = run_task(robot, cfg, max_time=40.0)
+  assert res.state == "STOPPED" and "hard force limit" in res.reason
+  assert res.records[-1].name == "ST2" and res.records[-1].outcome == "stopped"
+  np.testing.assert_array_equal(robot._cmd, 0.0)  # pylint: disable=protected-access
+  assert np.all(robot._base_target == 0.0)  # pylint: disable=protected-access
+  for _ in range(3):
+    robot.step()
+  assert np.abs(robot.joint_states()[1]).max() < 0.05
+
+
+class _SaturatedSensor:
+  """The simulated robot with a wrist sensor stuck at its end of range."""
+
+  def __init__(self, robot):
+    self._robot = robot
+
+  def __getattr__(self, name):
+    return getattr(self._robot, name)
+
+  def wrist_wrench(self):
+    return np.array([0.0, 0.0, 250.0]), np.zeros(3)
+
+
+def test_saturated_force_reading_is_a_sensor_fault_not_a_motion():
+  robot = full_scene.make_robot("push_ccw", "lever", 0.9, seed=0)
+  start = robot.odometry()[0].copy()
+  res = run_task(_SaturatedSensor(robot))
+  assert res.state == "STOPPED" and "sensor fault" in res.reason and "saturated" in res.reason
+  assert np.allclose(robot.odometry()[0], start, atol=1e-3)
+
+
+@pytest.mark.parametrize("broken", ["empty mask", "nan depth"])
+def test_blind_camera_gives_no_handle_never_a_pose(broken):
+  robot = full_scene.make_robot("push_ccw", "knob", 0.9, seed=0)
+  rgb, depth, mask, k, pose = robot.handle_view()
+  assert mask.sum() > 30  # the real view shows the handle
+  view = (rgb, np.full_like(depth, np.nan), mask, k, pose) if broken == "nan depth" else (
+      rgb, depth, np.zeros_like(mask), k, pose)
+  st1 = Approach(APFConfig(), HandleType.KNOB)
+  r = rd.Readings.from_robot(robot)
+  for _ in range(SEARCH_PERIODS + 1):
+    step = st1(r, view)
+  assert step.status == FAILED and "no handle" in step.note
+  assert st1.grasp_door is None  # nothing was guessed

@@ -1,0 +1,135 @@
+"""APF building blocks (numpy, no simulator): config validation, IK, force feedback, the arc
+estimate, sensor faults, numpy-only import, back-projection."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mjxdoor.onboard import handle_detection as hd
+from mjxdoor.onboard.apf import arm_model, ik
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.door_arc import DoorArc
+from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
+from mjxdoor.onboard.apf.readings import Readings, fault
+
+DT = 0.2
+READY = np.array([0.3, 0.6, 3.0, -1.6, 0.2, 1.0, 1.5])  # a posture away from singularities
+
+
+@pytest.mark.parametrize("change, match", [
+    (dict(kp_force=-0.1), "kp_force"), (dict(control_dt=float("nan")), "control_dt"),
+    (dict(reach_min=0.9), "reach_min"), (dict(hard_force_limit=500.0), "sensor"),
+    (dict(detection_retries=True), "number"), (dict(joint_velocity_scale=1.5), "fraction"),
+    (dict(force_limit_passive=50.0), "passive")])
+def test_config_rejects_bad_values(change, match):
+  with pytest.raises(ValueError, match=match):
+    APFConfig(**change)
+
+
+def test_config_limits_are_high_on_manipulation_axes():
+  lim = APFConfig().wrench_limits
+  assert lim[0] == lim[1] > lim[2] and lim[5] > lim[3] == lim[4]
+
+
+def test_ik_tracks_a_commanded_twist():
+  twist = np.array([0.05, -0.03, 0.02, 0.0, 0.1, -0.1])
+  f = arm_model.forward(READY)
+  qd = ik.solve(f.jacobian, twist, READY, DT, damping=0.01, limit_margin=0.05)
+  np.testing.assert_allclose(f.jacobian @ qd, twist, atol=2e-3)
+  # Integrated over a short time the hand really moves by the twist (the Jacobian is right).
+  after = arm_model.forward(READY + qd * 0.01)
+  np.testing.assert_allclose((after.ee_pos - f.ee_pos) / 0.01, twist[:3], atol=5e-3)
+
+
+def test_ik_respects_velocity_limits_and_keeps_direction():
+  f = arm_model.forward(READY)
+  twist = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # far beyond what the joints can give
+  qd = ik.solve(f.jacobian, twist, READY, DT, damping=0.01, limit_margin=0.05, velocity_scale=0.5)
+  assert np.all(np.abs(qd) <= 0.5 * arm_model.MAX_VELOCITY + 1e-9)
+  achieved = f.jacobian @ qd
+  assert achieved[0] > 0.05 and np.linalg.norm(achieved[1:3]) < 0.1 * achieved[0]
+
+
+def test_ik_never_drives_a_joint_past_its_limit():
+  q = READY.copy()
+  q[3] = arm_model.UPPER[3] - 0.06  # joint 4 nearly at its limit (margin 0.05)
+  f = arm_model.forward(q)
+  rng = np.random.default_rng(0)
+  for _ in range(50):
+    twist = rng.normal(size=6) * [0.2, 0.2, 0.2, 0.5, 0.5, 0.5]
+    qd = ik.solve(f.jacobian, twist, q, DT, damping=0.02, limit_margin=0.05)
+    nxt = q + qd * DT
+    finite = np.isfinite(arm_model.UPPER)
+    assert np.all(nxt[finite] <= arm_model.UPPER[finite] - 0.05 + 1e-9)
+    assert np.all(nxt[finite] >= arm_model.LOWER[finite] + 0.05 - 1e-9)
+
+
+def test_force_feedback_acts_only_beyond_the_limit_and_yields_to_the_push():
+  lim = APFConfig().wrench_limits
+  np.testing.assert_array_equal(excess(0.9 * lim, lim), 0.0)
+  pi = ForcePI(*APFConfig().feedback_gains, 30.0)
+  assert np.all(pi(0.5 * lim, lim, DT) == 0.0)
+  push = np.array([-40.0, 0, 0, 0, 0, 0])  # the world pushes the hand back along −x
+  v1, v2 = pi(push, lim, DT), pi(push, lim, DT)
+  assert v1[0] < 0 and v2[0] < v1[0]  # it yields, and more as the excess persists (the I term)
+  assert np.all(v1[1:] == 0.0)
+
+
+def test_door_arc_recovers_hinge_and_angle_from_a_rigid_rotation():
+  hinge = np.array([0.02, 0.45])
+  p0 = np.array([-0.1, -0.32, 1.0])
+  rot0 = np.eye(3)
+  arc = DoorArc.start(1, 1, p0, rot0, (1.0, 0.0, 0.0), 0.8)
+  for theta in (0.3, 0.9, 1.4):
+    c, s = np.cos(theta), np.sin(theta)
+    rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    p = np.r_[hinge + rz[:2, :2] @ (p0[:2] - hinge), 1.0]
+    # The handle also turns in the hand about the door normal (a pressed lever springing back).
+    roll = np.array([[1, 0, 0], [0, np.cos(0.5), -np.sin(0.5)], [0, np.sin(0.5), np.cos(0.5)]])
+    assert arc.angle(rz @ roll) == pytest.approx(theta, abs=1e-9)
+    np.testing.assert_allclose(arc.hinge(p, theta), hinge, atol=1e-9)
+
+
+def _readings(**change):
+  base = dict(q=READY, qd=np.zeros(7), effort=np.zeros(7), force=np.zeros(3), torque=np.zeros(3),
+              base_pose=np.zeros(3), base_vel=np.zeros(3))
+  base.update(change)
+  return Readings(**base)
+
+
+def test_faults_name_the_reason():
+  cfg = APFConfig()
+  assert fault(_readings(), cfg) is None
+  assert "saturated" in fault(_readings(force=np.array([0.0, cfg.sensor_force_range, 0.0])), cfg)
+  assert "non-finite" in fault(_readings(torque=np.array([np.nan, 0, 0])), cfg)
+  assert "non-finite q" in fault(_readings(q=np.full(7, np.inf)), cfg)
+  assert "hard force limit" in fault(_readings(force=np.array([0.0, 0.0, 95.0])), cfg)
+  assert "hard torque limit" in fault(_readings(torque=np.array([16.0, 0, 0])), cfg)
+
+
+def test_backprojection_inverts_projection():
+  k = hd.Intrinsics.from_fovy(58.0, 320, 240)
+  rng = np.random.default_rng(3)
+  flat = np.sort(rng.choice(240 * 320, 50, replace=False))  # row-major, as np.nonzero returns
+  rows, cols = flat // 320, flat % 320
+  z = rng.uniform(0.5, 3.0, 50)
+  # Camera points (x right, y up, looking along −z) through the pinhole model onto the pixels...
+  pts = np.stack([(cols + 0.5 - k.cx) * z / k.fx, -(rows + 0.5 - k.cy) * z / k.fy, -z], 1)
+  depth = np.full((240, 320), np.nan)
+  mask = np.zeros((240, 320), bool)
+  depth[rows, cols], mask[rows, cols] = z, True
+  np.testing.assert_allclose(k.fx * pts[:, 0] / -pts[:, 2] + k.cx - 0.5, cols, atol=1e-9)
+  np.testing.assert_allclose(k.cy - 0.5 - k.fy * pts[:, 1] / -pts[:, 2], rows, atol=1e-9)
+  # ... and back: the same points.
+  np.testing.assert_allclose(hd.backproject(depth, mask, k), pts, atol=1e-12)
+
+
+def test_apf_imports_with_numpy_alone():
+  code = ("import sys\n"
+          "for m in ('jax', 'flax', 'brax', 'mujoco', 'mujoco.mjx'):\n"
+          "  sys.modules[m] = None\n"
+          "from mjxdoor.onboard.apf import task, opener, st1_approach, st2_unlatch, st3_explore\n"
+          "print('ok')\n")
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+  assert out.stdout.strip() == "ok"
