@@ -59,6 +59,8 @@ def check_fits(capacity: int, obs_size: int, action_size: int, devices) -> None:
   """Raise before training if the buffer would not fit in device memory (with headroom)."""
   need = capacity * bytes_per_transition(obs_size, action_size)
   for dev in devices:
+    if dev.process_index != jax.process_index():
+      continue  # another host's device: that host checks it
     stats = dev.memory_stats() if hasattr(dev, "memory_stats") else None
     limit = (stats or {}).get("bytes_limit")
     if limit is None:  # CPU: the host's physical memory

@@ -18,6 +18,9 @@ def _throughput(args) -> int:
 
 
 def _train(args) -> int:
+  if args.distributed:  # before anything else initialises JAX
+    from mjxdoor import distributed
+    distributed.initialize(args.coordinator, args.num_processes, args.process_id)
   from agents.sac import runner
   from mjxdoor import experiment
   if args.resume:
@@ -29,6 +32,8 @@ def _train(args) -> int:
     cfg = experiment.load(args.experiment, args.set)
     out = args.out or f"runs/{cfg.name}"
     result = runner.train(cfg, out, progress=not args.quiet)
+  if args.distributed and not distributed.is_primary():
+    return 0
   print(f"{result['env_steps']:,} environment steps, {result['grad_steps']:,} gradient steps "
         f"in {result['wall_s']:.0f} s")
   if "grid" in result:
@@ -106,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
   tr.add_argument("--out", help="run directory (default runs/<experiment name>)")
   tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
   tr.add_argument("--quiet", action="store_true")
+  tr.add_argument("--distributed", action="store_true",
+                  help="multi-host: join the other processes through jax.distributed (one "
+                       "process per host; found from the cluster or JAX_* variables)")
+  tr.add_argument("--coordinator", metavar="HOST:PORT",
+                  help="with --distributed: process 0's address")
+  tr.add_argument("--num-processes", type=_positive, help="with --distributed")
+  tr.add_argument("--process-id", type=int, help="with --distributed: this process's index")
   tr.set_defaults(func=_train)
   cb = sub.add_parser("compare-brax", help="train brax's own SAC for a wall-clock budget")
   cb.add_argument("--env", default="door_push_ccw")

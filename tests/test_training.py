@@ -210,3 +210,34 @@ def test_run_stops_at_the_first_evaluation_that_reaches_the_target(tmp_path, mon
 def test_stop_at_success_out_of_range_is_rejected():
   with pytest.raises(ValueError, match="stop_at_success"):
     experiment.load("paper_push_ccw", ["train.stop_at_success=1.5"])
+
+
+def _free_port() -> int:
+  import socket
+  with socket.socket() as s:
+    s.bind(("127.0.0.1", 0))
+    return s.getsockname()[1]
+
+
+def test_two_processes_train_one_run_through_jax_distributed(tmp_path):
+  """Multi-host in miniature: two CPU processes of one device each form one 2-device mesh."""
+  exp_file = _write_experiment(tmp_path / "reach.toml", checkpoint_every=3200)
+  out, port = tmp_path / "run", _free_port()
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             XLA_FLAGS="--xla_force_host_platform_device_count=1 --xla_cpu_use_fusion_emitters=false")
+  procs = [subprocess.Popen(
+      [sys.executable, "-m", "mjxdoor.cli", "train", str(exp_file), "--out", str(out), "--quiet",
+       "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+       "--process-id", str(i)], cwd=REPO, env=env, stdout=subprocess.PIPE,
+      stderr=subprocess.PIPE, text=True) for i in range(2)]
+  outputs = [p.communicate(timeout=600) for p in procs]
+  for p, (stdout, stderr) in zip(procs, outputs):
+    assert p.returncode == 0, stderr[-3000:]
+  assert "6,400 environment steps" in outputs[0][0]
+  assert "environment steps" not in outputs[1][0]  # only process 0 reports
+  import csv
+  rows = list(csv.DictReader(open(out / "metrics.csv", encoding="utf-8")))
+  steps = [int(float(r["env_steps"])) for r in rows]
+  assert steps == sorted(set(steps)) and steps[-1] == 6400  # written once, by one process
+  assert float(rows[-1]["reward"]) > -0.3  # it learned (random steering: about -0.55)
+  assert Checkpointer(out / "checkpoints").latest_step() == 6400

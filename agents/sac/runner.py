@@ -20,6 +20,7 @@ from agents import plots
 from agents.checkpoint import Checkpointer
 from agents.evaluate import format_grid, make_grid_evaluator
 from agents.sac.train import Trainer
+from mjxdoor import distributed
 from mjxdoor import experiment as exp
 
 METRIC_COLUMNS = ("env_steps", "grad_steps", "wall_s", "env_steps_per_s", "grad_steps_per_s",
@@ -31,8 +32,10 @@ EVAL_COLUMNS = ("env_steps", "wall_s", "grid_success", "grid_time_s", "grid_coll
 class _CsvLog:
   """Append-only CSV that, on resume, drops rows written after the restored checkpoint."""
 
-  def __init__(self, path: pathlib.Path, columns, resume_step: int | None):
-    self.path, self.columns = path, list(columns)
+  def __init__(self, path: pathlib.Path, columns, resume_step: int | None, enabled=True):
+    self.path, self.columns, self.enabled = path, list(columns), enabled
+    if not enabled:  # another process of a multi-host run writes the files
+      return
     if resume_step is not None and path.exists():
       with open(path, newline="", encoding="utf-8") as f:
         rows = [r for r in csv.DictReader(f) if float(r["env_steps"]) <= resume_step]
@@ -47,6 +50,8 @@ class _CsvLog:
       w.writerows(rows)
 
   def append(self, row: dict):
+    if not self.enabled:
+      return
     with open(self.path, "a", newline="", encoding="utf-8") as f:
       csv.DictWriter(f, self.columns, extrasaction="ignore").writerow(row)
 
@@ -96,6 +101,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   continued with ``resume=True``.
   """
   t_start = time.perf_counter()  # the wall-clock budget counts compilation too
+  primary = distributed.is_primary()  # process 0 writes files; all take part in checkpoints
   run_dir = pathlib.Path(run_dir)
   config_path = run_dir / "config.toml"
   ckpt_dir = run_dir / "checkpoints"
@@ -110,7 +116,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       raise ValueError(f"{run_dir} already holds a run; resume it (--resume) or choose "
                        "another --out, so nothing saved is overwritten")
     run_dir.mkdir(parents=True, exist_ok=True)
-    config_path.write_text(exp.dumps(cfg), encoding="utf-8")
+    if primary:
+      config_path.write_text(exp.dumps(cfg), encoding="utf-8")
   tc = cfg.train
   env = cfg.make_env()
   trainer = Trainer(env, cfg.sac, tc)
@@ -119,9 +126,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   resume_step = None
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
-  metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step)
-  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS, resume_step)
-  writer = _tensorboard(run_dir)
+  metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
+  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS, resume_step, primary)
+  writer = _tensorboard(run_dir) if primary else None
 
   def act(params, obs):
     policy_params, stats = params
@@ -140,8 +147,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
            "grid_time_s": float(np.nanmean(res["mean_time_s"])) if np.isfinite(res["mean_time_s"]).any() else float("nan"),
            "grid_collision": float(res["collision_rate"].mean())}
     eval_log.append(row)
-    (run_dir / "eval_grid.json").write_text(json.dumps(
-        {k: v.tolist() for k, v in res.items()} | {"env_steps": int(ts.env_steps)}, indent=1))
+    if primary:
+      (run_dir / "eval_grid.json").write_text(json.dumps(
+          {k: v.tolist() for k, v in res.items()} | {"env_steps": int(ts.env_steps)}, indent=1))
     if writer:
       writer.add_scalar("eval/grid_success", succ, int(ts.env_steps))
     return res, row
@@ -153,7 +161,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
                if tc.checkpoint_every else None)
   t0 = t_start  # logged wall-clock includes building, compiling and prefilling
   bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
-             disable=not progress, dynamic_ncols=True, desc=cfg.name)
+             disable=not (progress and primary), dynamic_ncols=True, desc=cfg.name)
   chunks, last, reached = 0, {}, None
   steps0, grads0, t_prev = int(ts.env_steps), int(ts.grad_steps), time.perf_counter()
   try:
@@ -178,7 +186,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
       if next_eval is not None and steps >= next_eval and evaluator is not None:
         _, erow = evaluate(ts, now - t0)
-        bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success {erow['grid_success']:.2f}")
+        if primary:
+          bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success "
+                    f"{erow['grid_success']:.2f}")
         next_eval += tc.eval_every
         if tc.stop_at_success and erow["grid_success"] >= tc.stop_at_success:
           reached = erow
@@ -194,7 +204,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   if reached is not None:
     result["target_reached"] = {"env_steps": reached["env_steps"], "wall_s": reached["wall_s"],
                                 "grid_success": reached["grid_success"]}
-    (run_dir / "target_reached.json").write_text(json.dumps(result["target_reached"], indent=1))
+    if primary:
+      (run_dir / "target_reached.json").write_text(json.dumps(result["target_reached"],
+                                                              indent=1))
   if finished:
     res, erow = evaluate(ts, time.perf_counter() - t0)
     if res is not None:
@@ -202,8 +214,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     result["grid_success"] = erow["grid_success"]
     if ckpt.latest_step() != int(ts.env_steps):
       ckpt.save(int(ts.env_steps), ts)
-    plots.plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_dir / "eval.csv",
-                      title=cfg.name)
+    if primary:
+      plots.plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_dir / "eval.csv",
+                        title=cfg.name)
   elif chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
     ckpt.save(int(ts.env_steps), ts)
   ckpt.close()

@@ -123,8 +123,18 @@ class Trainer:
                            data=jax.tree.map(lambda _: P(AXIS), state.buffer.data)))
 
   def place(self, state: TrainState) -> TrainState:
+    """Lay ``state`` out over the mesh. Every process holds the same full values (same
+    seeds), and each contributes the rows of its own devices: this also works when the
+    mesh spans several hosts, where a plain ``device_put`` cannot reach remote devices."""
     shardings = jax.tree.map(lambda s: NamedSharding(self.mesh, s), self.specs(state))
-    return jax.device_put(state, shardings)
+    if jax.process_count() == 1:
+      return jax.device_put(state, shardings)
+
+    def to_global(x, sharding):
+      host = np.asarray(x)
+      return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+    return jax.tree.map(to_global, state, shardings)
 
   def _local_buffer(self, buffer: ReplayBuffer) -> ReplayBuffer:
     # Inside shard_map each device sees its own rows: a ring of local capacity.
