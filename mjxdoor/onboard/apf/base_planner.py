@@ -16,6 +16,10 @@ from mjxdoor.onboard import spatial
 from mjxdoor.onboard.apf.config import APFConfig
 
 HALF_WIDTH = rs.ROBOT_WIDTH / 2
+NEARLY_OPEN = 1.3
+"""Push-door angle (rad) from which the base's front may enter the wall's thickness."""
+BETWEEN_JAMBS = -0.01
+"""How far that is (m, the wall spans x ∈ ±WALL_THICKNESS/2)."""
 DEADBAND = 0.04
 """Depth error (m) the base leaves alone: chasing less makes it chatter."""
 
@@ -68,4 +72,9 @@ def hold_door_goal(base_pose, hand_xy, arm_base_ahead: float, width: float, angl
   # Turning sweeps the front corners ahead of the front edge: keep clear until centred.
   if not (centred and abs(base_pose[2]) < 0.1):
     x_front -= 0.12
+  if (psi_x > 0 and angle > NEARLY_OPEN and abs(base_pose[2]) < 0.06
+      and abs(base_pose[1]) < width / 2 - HALF_WIDTH - 0.01):
+    # A narrow door leaves no room beside the leaf; nearly open, the centred base may put its
+    # front between the jambs (inside the wall's thickness, where no leaf is) to lend reach.
+    x_front = max(x_front, BETWEEN_JAMBS - rs.BASE_LENGTH_FRONT)
   return np.array([min(x_reach, x_front), 0.0])

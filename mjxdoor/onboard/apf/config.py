@@ -123,9 +123,9 @@ class APFConfig:
   """K_p on force excess ((m/s)/N)."""
   ki_force: float = 0.001
   """K_i on integrated force excess ((m/s)/(N·s))."""
-  kp_torque: float = 0.02
+  kp_torque: float = 0.01
   """K_p on torque excess ((rad/s)/(N·m))."""
-  ki_torque: float = 0.01
+  ki_torque: float = 0.005
   """K_i on integrated torque excess ((rad/s)/(N·m·s))."""
   integral_limit: float = 30.0
   """Anti-windup bound of each integrated excess (N·s or N·m·s)."""
@@ -141,6 +141,9 @@ class APFConfig:
   """Null-space pull toward the reference posture (1/s)."""
 
   # ------------------------------------------------------------------ ST4 pass and hand-back
+  pass_clearance: float = 0.04
+  """A stalled door counts as open once its estimated clear width exceeds the robot's
+  width by this (m)."""
   pass_distance: float = 0.9
   """After release the base drives on until it is this far past the wall plane (m)."""
   home_tolerance: float = 0.05

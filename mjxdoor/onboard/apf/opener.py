@@ -90,11 +90,12 @@ class DoorOpener:
 
   @property
   def opened(self) -> bool:
-    """At the target angle, or wide open and no longer opening (a stop, a wall)."""
+    """At the target angle, or no longer opening (a stop, a wall) but wide enough to pass."""
     hist = self.history[-STALL_PERIODS:]
     stalled = len(hist) == STALL_PERIODS and max(hist) - min(hist) < STALL_ANGLE
+    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + self.cfg.pass_clearance
     return self.angle >= self.cfg.open_target_angle or (
-        self.angle >= self.cfg.open_enough_angle and stalled)
+        self.angle >= self.cfg.open_enough_angle and stalled and wide)
 
   def step(self, r: Readings):
     """The subtask interface: a ``Step`` that is done once the door is open."""
