@@ -79,6 +79,8 @@ class APFConfig:
   """ST4 fails if the door is not open after this long (s); the RL episode has 20 s."""
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
+  pull_release_angle: float = 1.0
+  """A pull door is let go at this angle (rad) and pushed on from its inner face."""
   open_enough_angle: float = 1.4
   """A door stalled beyond this estimated angle counts as open (rad)."""
   radius_prior: float = 0.8

@@ -21,12 +21,17 @@ ADVANCE_TIME = 6.0
 
 
 class PassThrough:
-  def __init__(self, cfg: APFConfig, r: Readings):
+  def __init__(self, cfg: APFConfig, r: Readings, retreat_door=None):
+    """``retreat_door``: for a hand that holds nothing (it pushed the leaf), the door-frame
+    direction (3,) to back off in; it skips moving in and letting go."""
     self.cfg = cfg
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     h = hand_state(r)
     self.hold_pos, self.hold_rot = h.pos_door.copy(), h.rot_door.copy()
     self.phase, self.t = "advance", 0.0
+    self.retreat_door = None if retreat_door is None else np.asarray(retreat_door, float)
+    if self.retreat_door is not None:
+      self.phase = "retreat"
 
   def _next(self, phase: str):
     self.phase, self.t = phase, 0.0
@@ -54,7 +59,9 @@ class PassThrough:
         cmd = hand_to(h, r, target, rot, cfg, self.pi)
         return Step(cmd, gripper=GRIPPER_OPEN)
       else:
-        target = target - RETREAT * min(self.t / 1.5, 1.0) * rot[:, 0]
+        away = (rot[:, 0] if self.retreat_door is None
+                else -to_base(self.retreat_door, pose[2]))
+        target = target - RETREAT * min(self.t / 1.5, 1.0) * away
         if self.t > 1.6:
           self._next("home")
       return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))

@@ -50,13 +50,12 @@ class ExploreDoor:
     self.psi_x = self.psi_y = 0
     self.lateral = self.turn = 0.0
 
-  def _limits(self, compliant: bool) -> np.ndarray:
+  def _limits(self) -> np.ndarray:
+    """High on x, where the door's resistance is measured; low elsewhere, y and yaw
+    included, so that the hand follows the arc of a door that gives way."""
     c = self.cfg
-    lim = np.array([c.explore_force_threshold * 1.5, c.force_limit_passive, c.force_limit_passive,
-                    c.torque_limit_passive, c.torque_limit_passive, c.torque_limit_passive])
-    if not compliant:
-      lim[1], lim[5] = c.force_limit_manipulation, c.torque_limit_manipulation
-    return lim
+    return np.array([c.explore_force_threshold * 1.5, c.force_limit_passive, c.force_limit_passive,
+                     c.torque_limit_passive, c.torque_limit_passive, c.torque_limit_passive])
 
   def __call__(self, r: Readings) -> Step:
     cfg = self.cfg
@@ -70,7 +69,10 @@ class ExploreDoor:
       else:
         self.offset += sign * cfg.explore_speed * cfg.control_dt
       target = self.start_pos + np.array([self.offset, 0.0, 0.0])
-      cmd = hand_to(h, r, target, self.start_rot, cfg, self.pi, limits=self._limits(False))
+      # y and yaw yield here too: a door that gives way does so on an arc, and a straight
+      # pull against the arc would read as a blocked door.
+      cmd = hand_to(h, r, np.r_[target[0], h.frames.ee_pos[1], target[2]], self._follow_rot(h),
+                    cfg, self.pi, limits=self._limits())
       if self.phase == "return":
         if abs(self.offset) < 1e-9 and abs(moved) < 0.005:
           self.phase, self.t = "pull", 0.0
@@ -95,9 +97,7 @@ class ExploreDoor:
     # Compliant opening along ψx: y and yaw yield to the leaf.
     self.offset += self.psi_x * cfg.explore_speed * cfg.control_dt
     target = self.start_pos + np.array([self.offset, h.frames.ee_pos[1] - self.start_pos[1], 0.0])
-    yaw = float(np.arctan2(h.frames.ee_rot[1, 0], h.frames.ee_rot[0, 0]))
-    target_rot = rot_z(yaw) @ rot_z(-np.arctan2(self.start_rot[1, 0], self.start_rot[0, 0])) @ self.start_rot
-    cmd = hand_to(h, r, target, target_rot, cfg, self.pi, limits=self._limits(True))
+    cmd = hand_to(h, r, target, self._follow_rot(h), cfg, self.pi, limits=self._limits())
     if self.psi_x * moved >= cfg.delta_x:
       self.turn = self.arc.angle(h.rot_door)  # counter-clockwise positive (rotation +1)
       self.lateral = float((h.pos_door - self.start_pos_door)[1])
@@ -111,6 +111,12 @@ class ExploreDoor:
     if self.t > 3 * cfg.explore_timeout:
       return Step(cmd, FAILED, "compliant opening did not reach δ_x")
     return Step(cmd)
+
+  def _follow_rot(self, h) -> np.ndarray:
+    """The start orientation turned to the hand's present heading: yaw is left free."""
+    yaw = float(np.arctan2(h.frames.ee_rot[1, 0], h.frames.ee_rot[0, 0]))
+    start = float(np.arctan2(self.start_rot[1, 0], self.start_rot[0, 0]))
+    return rot_z(yaw - start) @ self.start_rot
 
   @property
   def opened_angle(self) -> float:

@@ -19,6 +19,7 @@ from mjxdoor.onboard.apf import arm_model, readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
 from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
+from mjxdoor.onboard.apf.pull_then_push import PullThenPush
 from mjxdoor.onboard.apf.st1_approach import Approach
 from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
 from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
@@ -167,11 +168,12 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     elif name == "ST3":
       result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
       result.opening = opening_type(st3.psi_x, st3.psi_y).value
-      opener = DoorOpener(cfg, st3.psi_x, st3.psi_y)
+      pull = st3.psi_x < 0 and policy is None
+      opener = (PullThenPush if pull else DoorOpener)(cfg, st3.psi_x, st3.psi_y)
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
-      current = PassThrough(cfg, r)
+      current = PassThrough(cfg, r, getattr(opener, "retreat", None))
     elif name == "PASS":
       current = Drive(cfg)
     elif name == "DRIVE":

@@ -1,0 +1,169 @@
+"""ST4 for a pull door: pull it with the grasp, then push it the rest of the way from inside.
+
+Pulled, the handle swings toward the robot and then around to the far side of the leaf: past
+about 60–70° the hand would have to reach around the leaf to keep holding it. So the hand
+pulls to ``pull_release_angle``, lets go, backs off, goes around the free edge — found from
+the hinge and width the arc measured (``door_arc``) — and pushes the leaf's inner face with the
+side of the gripper, along the arc, until the door is open. The base stays put: the pull
+already backed it out of the leaf's sweep.
+
+Leaf frame: ``u`` runs from the hinge along the leaf to its free edge, ``a`` is the closed
+door's normal into the door (the hand's approach); both turn with the leaf, by ψx·ψy·θ.
+The pull door's leaf sits between its handle face (offset 0 from the hinge axis along ``a``)
+and its inner face (offset DOOR_THICKNESS).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard.apf import workspace
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.force_feedback import ForcePI
+from mjxdoor.onboard.apf.opener import DoorOpener
+from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
+from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to
+
+GRIPPER_OPEN = 0.09
+SIDE = rs.GRIPPER_HALF_WIDTH
+"""Grasp point → the gripper's side face (m): the face that pushes."""
+BACK_OFF = 0.12
+WAYPOINT_TOLERANCE = 0.045
+WAYPOINT_TIME = 6.0
+PUSH_DEPTH = 0.01
+"""How far the push target lies inside the leaf's face (m): keeps the side in contact."""
+
+
+def _rot2(a: float) -> np.ndarray:
+  return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+
+
+class PullThenPush:
+  """The ST4 subtask for ψx = −1; ``begin`` and ``step`` as ``DoorOpener``'s."""
+
+  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int):
+    self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
+    self.rotation = psi_x * psi_y
+    self.pull = DoorOpener(cfg, psi_x, psi_y)
+    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.phase, self.t = "pull", 0.0
+    self.u0 = np.array([0.0, -float(psi_y)])
+    self.a0 = np.array([1.0, 0.0])
+    self.angle = 0.0
+    self.history: list[float] = []
+
+  def begin(self, r: Readings, *args, **kw):
+    self.pull.begin(r, *args, **kw)
+    self.z = self.pull.start_z
+
+  @property
+  def arc(self):
+    return self.pull.arc
+
+  @property
+  def opened(self) -> bool:
+    return self.phase == "done"
+
+  def _u(self, angle):
+    return _rot2(self.rotation * angle) @ self.u0
+
+  def _a(self, angle):
+    return _rot2(self.rotation * angle) @ self.a0
+
+  def _point(self, angle, along, off) -> np.ndarray:
+    """Door-frame point (3,) ``along`` the leaf from the hinge and ``off`` its axis along a."""
+    p = self.hinge + along * self._u(angle) + off * self._a(angle)
+    return np.array([p[0], p[1], self.z])
+
+  def _hand_rot(self, angle) -> np.ndarray:
+    """Hand axes (door frame) pointing along the leaf toward the hinge, z up."""
+    x = -self._u(angle)
+    return np.array([[x[0], -x[1], 0.0], [x[1], x[0], 0.0], [0.0, 0.0, 1.0]])
+
+  def _go(self, r, h, target_door, rot_door, max_linear=None):
+    yaw = r.base_pose[2]
+    target = to_base(target_door - np.r_[r.base_pose[:2], 0.0], yaw)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot_door
+    # Workspace checker: a hand target too close to (or far from) the arm moves the base.
+    cfg = self.cfg
+    v = workspace.reach_speed(target, h.frames.arm_base, cfg.reach_min, cfg.reach_max,
+                              cfg.base_gain)
+    base = (float(np.clip(v, -cfg.base_max_v, cfg.base_max_v)), 0.0)
+    cmd = hand_to(h, r, target, rot, cfg, self.pi, max_linear=max_linear, base=base)
+    return cmd, float(np.linalg.norm(target_door - h.pos_door))
+
+  def _next(self, phase):
+    self.phase, self.t = phase, 0.0
+    self.pi.reset()
+
+  def step(self, r: Readings) -> Step:
+    cfg = self.cfg
+    self.t += cfg.control_dt
+    if self.phase == "pull":
+      s = self.pull.step(r)
+      self.angle = self.pull.angle
+      hist = self.pull.history[-10:]
+      stalled = len(hist) == 10 and max(hist) - min(hist) < 0.01 and self.angle > 0.6
+      if self.angle >= cfg.pull_release_angle or stalled:
+        h = hand_state(r)
+        self.hinge = self.arc.hinge(h.pos_door, self.angle)
+        if self.hinge is None:
+          return Step(s.command, FAILED, "pull door: no hinge estimate")
+        self.width = float(np.clip(2 * abs(self.hinge[1]), *rs.DOOR_WIDTH_RANGE))
+        self.edge = self.width - rs.DOOR_GAP
+        self.release_angle = self.angle
+        self.hold = h.pos_door.copy(), h.rot_door.copy()
+        self._next("release")
+      return Step(s.command, note=s.note)
+    h = hand_state(r)
+    a1 = self.release_angle
+    t_leaf = rs.DOOR_THICKNESS
+    if self.phase == "release":
+      cmd, _ = self._go(r, h, self.hold[0], self.hold[1])
+      if self.t > 3 * cfg.control_dt:
+        self._next("back")
+      return Step(cmd, gripper=GRIPPER_OPEN)
+    if self.phase == "back":
+      target = self.hold[0] - BACK_OFF * min(self.t / 1.2, 1.0) * np.r_[self._a(a1), 0.0]
+      cmd, err = self._go(r, h, target, self.hold[1])
+      if self.t > 1.4:
+        self.waypoints = [
+            (self._point(a1, self.edge + 0.15, -0.10), self._hand_rot(a1)),
+            (self._point(a1, self.edge + 0.15, t_leaf + SIDE + 0.04), self._hand_rot(a1)),
+            (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02), self._hand_rot(a1))]
+        self._next("around")
+      return Step(cmd, gripper=GRIPPER_OPEN)
+    if self.phase == "around":
+      target, rot = self.waypoints[0]
+      cmd, err = self._go(r, h, target, rot)
+      if err < WAYPOINT_TOLERANCE:
+        self.waypoints.pop(0)
+        self.t = 0.0
+        if not self.waypoints:
+          self.along = self.edge - 0.12
+          self.push_angle = a1
+          self._next("push")
+      elif self.t > WAYPOINT_TIME:
+        return Step(cmd, FAILED, f"pull door: hand could not get round the leaf ({err:.2f} m off)")
+      return Step(cmd)
+    # Push: the target runs ahead along the arc at open_speed; the door's angle is read from
+    # where the hand is, its side on the inner face.
+    off = t_leaf + SIDE
+    v = h.pos_door[:2] - self.hinge
+    leaf = self.along * self.u0 + off * self.a0
+    rel = np.arctan2(v[1], v[0]) - np.arctan2(leaf[1], leaf[0])
+    self.angle = float(self.rotation * np.angle(np.exp(1j * rel)))
+    self.history.append(self.angle)
+    step = cfg.open_speed * cfg.control_dt / self.along
+    self.push_angle = min(max(self.push_angle, self.angle) + step, cfg.open_target_angle + 0.05)
+    target = self._point(self.push_angle, self.along, off - PUSH_DEPTH)
+    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle), max_linear=cfg.open_speed)
+    hist = self.history[-10:]
+    stalled = len(hist) == 10 and max(hist) - min(hist) < 0.01
+    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.pass_clearance
+    if self.angle >= cfg.open_target_angle or (stalled and wide):
+      self.phase = "done"
+      self.retreat = np.r_[self._a(self.angle), 0.0]
+      return Step(cmd, DONE, f"door at {np.degrees(self.angle):.0f}° (estimated), pushed from inside")
+    return Step(cmd, note=f"door at {np.degrees(self.angle):.0f}° (estimated)")
