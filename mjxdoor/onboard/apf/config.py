@@ -127,6 +127,9 @@ class APFConfig:
   """K_i on integrated force excess ((m/s)/(N·s))."""
   kp_torque: float = 0.01
   """K_p on torque excess ((rad/s)/(N·m))."""
+  kp_yaw: float = 0.025
+  """K_p on yaw-torque excess ((rad/s)/(N·m)): higher than roll/pitch, since the leaf turns
+  the hand about z and the hand must follow it there fastest."""
   ki_torque: float = 0.005
   """K_i on integrated torque excess ((rad/s)/(N·m·s))."""
   integral_limit: float = 30.0
@@ -197,6 +200,6 @@ class APFConfig:
   @property
   def feedback_gains(self):
     """(K_p, K_i), each (6,), per axis."""
-    kp = np.array([self.kp_force] * 3 + [self.kp_torque] * 3)
+    kp = np.array([self.kp_force] * 3 + [self.kp_torque] * 2 + [self.kp_yaw])
     ki = np.array([self.ki_force] * 3 + [self.ki_torque] * 3)
     return kp, ki

@@ -24,6 +24,10 @@ from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, rot_z
 GRIPPER_OPEN = 0.09  # m
 GRIPPER_CLOSED = 0.0
 GRASP_PERIODS = 4
+EASE_ROLL = 0.08
+EASE_LIFT = 0.008
+"""After the stop: turn back this far (rad) and, for a lever, lift this much (m)."""
+EASE_TIME = 1.0
 MAX_PRESS = 0.14
 """Lever: pressing further than this (m) without meeting the stop means nothing is held."""
 MAX_TWIST = 1.6
@@ -84,6 +88,11 @@ class GraspAndUnlatch:
         self.start_pos, self.start_rot = h.frames.ee_pos.copy(), h.frames.ee_rot.copy()
         self.turn_start = _roll(h.frames.ee_rot)
       return Step(cmd, gripper=GRIPPER_CLOSED)
+    if self.phase == "ease":
+      cmd = hand_to(h, r, *self.ease, cfg, self.pi)
+      if self.t >= EASE_TIME:
+        return Step(cmd, DONE, self.note, gripper=GRIPPER_CLOSED)
+      return Step(cmd, gripper=GRIPPER_CLOSED)
     return self._unlatch(r, h)
 
   def _unlatch(self, r: Readings, h) -> Step:
@@ -125,9 +134,14 @@ class GraspAndUnlatch:
         return Step(_hold_still(h, r, cfg, self.pi), FAILED,
                     f"handle stopped after {np.degrees(turn):.0f}°: not unlatched",
                     gripper=GRIPPER_CLOSED)
-      return Step(_hold_still(h, r, cfg, self.pi), DONE,
-                  f"unlatched: handle turned {np.degrees(turn):.0f}° to its stop",
-                  gripper=GRIPPER_CLOSED)
+      # Ease off the stop: a hand left pressing on it keeps the grasp strained, which would
+      # read as the door turning in ST3.
+      back = (g.lever_side if lever else -np.sign(beta)) * EASE_ROLL
+      self.ease = (h.frames.ee_pos + np.array([0.0, 0.0, EASE_LIFT if lever else 0.0]),
+                   _rot_x(back) @ h.frames.ee_rot)
+      self.phase, self.t = "ease", 0.0
+      self.note = f"unlatched: handle turned {np.degrees(turn):.0f}° to its stop"
+      return Step(_hold_still(h, r, cfg, self.pi), gripper=GRIPPER_CLOSED)
     if not lever and self.press - turn > 0.8:
       return Step(_hold_still(h, r, cfg, self.pi), FAILED,
                   f"handle does not follow (turned {np.degrees(turn):.0f}°, pressure below the threshold)",
