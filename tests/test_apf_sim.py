@@ -6,7 +6,7 @@ import pytest
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard.apf import readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.st1_approach import SEARCH_PERIODS, Approach
+from mjxdoor.onboard.apf.st1_approach import Approach
 from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
 from mjxdoor.onboard.apf.subtask import DONE, FAILED
 from mjxdoor.onboard.apf.task import run_task
@@ -99,7 +99,32 @@ def test_blind_camera_gives_no_handle_never_a_pose(broken):
       rgb, depth, np.zeros_like(mask), k, pose)
   st1 = Approach(APFConfig(), HandleType.KNOB)
   r = rd.Readings.from_robot(robot)
-  for _ in range(SEARCH_PERIODS + 1):
+  for _ in range(APFConfig().detection_retries + 1):
     step = st1(r, view)
   assert step.status == FAILED and "no handle" in step.note
   assert st1.grasp_door is None  # nothing was guessed
+
+
+class _StillPolicy:
+  """The exported-policy interface (act, to_physical), commanding no motion."""
+
+  def __init__(self):
+    self.observations = []
+
+  def act(self, obs):
+    self.observations.append(np.asarray(obs))
+    return np.zeros(9)
+
+  def to_physical(self, action):
+    return action
+
+
+def test_st4_can_be_run_by_an_exported_policy():
+  policy = _StillPolicy()
+  r = run_full("push_ccw", "lever", 0.9, seed=0, cfg=APFConfig(st4_timeout=2.0), policy=policy)
+  names = [rec.name for rec in r.task.records]
+  assert names == ["ST1", "ST2", "ST3", "ST4"] and r.task.opening == "push_ccw"
+  # ST1–ST3 by APF, then one 53-number observation per 0.2 s period for the policy.
+  assert 10 <= len(policy.observations) <= 11
+  assert all(o.shape == (53,) and np.all(np.isfinite(o)) for o in policy.observations)
+  assert r.task.state == "FAILED" and "not open" in r.task.reason  # a still policy opens nothing

@@ -32,8 +32,8 @@ class APFConfig:
   """Position error of the approach that counts as arrived (m)."""
   approach_heading_tolerance: float = 0.05
   """Yaw error to the door normal that counts as aligned (rad)."""
-  detection_retries: int = 3
-  """Consecutive frames without a handle before ST1 gives up."""
+  detection_retries: int = 40
+  """Periods without a handle in view (the base turning to look) before ST1 gives up."""
 
   # ------------------------------------------------------------------ ST2 reach, grasp, unlatch
   grasp_yaw: float = 0.45

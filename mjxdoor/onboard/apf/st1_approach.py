@@ -29,7 +29,6 @@ MIN_VIEW_DISTANCE = 0.45
 ring leaves the image."""
 SEARCH_RATE = 0.3
 """Turn rate while looking for a handle (rad/s)."""
-SEARCH_PERIODS = 40
 
 
 def _to_door(base_pose, vec, point: bool):
@@ -99,7 +98,7 @@ class Approach:
     reason = self.observe(r, view) if view is not None else "no view"
     if self.grasp_door is None:
       self.misses += 1
-      if self.misses > SEARCH_PERIODS:
+      if self.misses > cfg.detection_retries:
         return Step(_still(r, cfg, self.pi, self.home_pos), FAILED, f"no handle found: {reason}")
       turn = SEARCH_RATE if (self.misses // 15) % 2 == 0 else -SEARCH_RATE
       return Step(_still(r, cfg, self.pi, self.home_pos, base=(0.0, turn)))

@@ -7,9 +7,10 @@ blocked both ways, the door is still latched (a failed unlatch). Then the hand o
 compliantly — the low limits on y and yaw let the leaf steer it — until it has moved δ_x
 along x. Held by the handle, the hand turns with the leaf; it also drifts sideways, but after
 δ_x only by R(1 − cos θ) ≈ δ_x²/2R, a few millimetres, whereas its heading has changed by
-δ_x/R ≈ 0.1 rad. ψy (+1 when the handle goes to the robot's left) is read from the heading:
-ψx·ψy = sign of the turn (counter-clockwise positive), and the lateral drift is reported with
-it. CW iff ψx·ψy = −1 (``door_types``).
+δ_x/R ≈ 0.1 rad. ψy (+1 when the handle goes to the robot's left) is read from that turn —
+of the handle's axis, fixed in the hand (``door_arc``): ψx·ψy = its sign (counter-clockwise
+positive). The lateral drift is reported with it, but it is too small, and too much bent by
+the hand's compliance, to decide on. CW iff ψx·ψy = −1 (``door_types``).
 """
 from __future__ import annotations
 
