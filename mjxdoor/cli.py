@@ -84,6 +84,17 @@ def _sim2sim(args) -> int:
   return 0
 
 
+def _train_seg(args) -> int:
+  from mjxdoor.seg import config, train
+  cfg = config.load(args.experiment, args.set)
+  result = train.train(cfg, args.out or f"runs/{cfg.name}", log=(lambda *_: None) if args.quiet else print)
+  h = result["heldout"]
+  print(f"{result['steps']} steps in {result['train_s']:.0f} s; held-out IoU {h['iou_mean']:.3f} "
+        f"(pooled {h['iou_pooled']:.3f}), class accuracy {h['class_accuracy']:.3f}; "
+        f"wrote {result['export']}")
+  return 0
+
+
 def _positive(value: str) -> int:
   n = int(value)
   if n < 1:
@@ -151,6 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
   ss.set_defaults(func=_sim2sim)
   from mjxdoor.sim import apf_cli  # apf
   apf_cli.add_parser(sub)
+  ts = sub.add_parser("train-seg", help="train the handle segmentation network (ST1)")
+  ts.add_argument("experiment", help="a segmentation experiment file, e.g. seg_handles")
+  ts.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                  help="override a config value, e.g. train.steps=100 (repeatable)")
+  ts.add_argument("--out", help="run directory (default runs/<experiment name>)")
+  ts.add_argument("--quiet", action="store_true")
+  ts.set_defaults(func=_train_seg)
   from mjxdoor.benchmark import cli as benchmark_cli  # benchmark, render, run
   benchmark_cli.add_commands(sub)
   return parser

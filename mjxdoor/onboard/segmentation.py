@@ -1,0 +1,373 @@
+"""The learned handle segmentation on the robot: load, validate, predict — numpy only.
+
+``HandleSegmenter.load(path)`` reads the exported network (``docs/EXPORT.md``, "The handle
+segmentation file") and refuses a malformed, truncated or mismatched file with
+``SegmentationFileError``; ``predict(rgb, depth)`` gives the handle's pixel mask at the full
+camera resolution, its class (``lever``/``knob``/``bar``, or ``none``) and a confidence. An
+image the network cannot be trusted on (black, saturated, non-finite, mostly without depth)
+is "no handle" before the network runs, so ST1 never turns it into a pose.
+
+The network (trained in ``mjxdoor.seg``): the RGB-D image → ``preprocess`` (6 channels at
+full resolution, then space-to-depth by ``PATCH``: 80×60 cells of 96 numbers for 320×240) →
+a small encoder–decoder over the cells (``ARCHITECTURE``) → ``PATCH``² mask logits per cell,
+put back to one logit per pixel, and a class head on the pooled encoder features. The same
+``preprocess`` (``xp`` = numpy or jax.numpy) feeds training.
+"""
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjxdoor.onboard.policy import checksum
+
+FORMAT = "mjxdoor-handle-seg"
+SCHEMA_VERSION = 1
+CLASSES = ("none", "lever", "knob", "bar")
+"""Class head outputs, in order; ``none`` = no usable handle in view."""
+IMAGE_SHAPE = (240, 320)
+"""(height, width) of the camera images the network takes (the wrist camera's)."""
+PATCH = 4
+"""Space-to-depth factor: the network runs on (H/PATCH, W/PATCH) cells."""
+INPUT_CHANNELS = 6
+"""Per pixel: RGB, depth, depth relief, depth validity (``preprocess``)."""
+DEPTH_MAX = 4.0
+"""Depth beyond this (m), and missing depth, reads as this."""
+RELIEF_RADIUS = 6
+"""Half-width (pixels) of the box whose mean depth the relief channel subtracts."""
+RELIEF_GAIN = 10.0
+"""Relief channel = clip(GAIN · (local mean depth − depth), −1, 1): a handle 6 cm proud of
+its door reads about 0.6."""
+MIN_MASK_PIXELS = 20
+"""A handle mask smaller than this (after keeping its largest blob) is "no handle"; the
+generator labels views with fewer visible handle pixels as ``none`` too."""
+MIN_CONFIDENCE = 0.5
+"""A class probability below this is "no handle"."""
+
+# (name, kind, kernel size, stride, input): the encoder–decoder over the cells. "cat:a+b"
+# is the channel concatenation of a (upsampled ×2, nearest) and b; "join:a+b" of a and b at
+# the same resolution. ``fuse`` sees each cell's raw pixels again, so the mask can follow a
+# handle's edge within a cell.
+ARCHITECTURE = (
+    ("stem", "conv", 1, 1, "input"),
+    ("enc1", "conv", 3, 1, "stem"),
+    ("down2", "conv", 3, 2, "enc1"),
+    ("enc2", "conv", 3, 1, "down2"),
+    ("down3", "conv", 3, 2, "enc2"),
+    ("enc3", "conv", 3, 1, "down3"),
+    ("dec2", "conv", 3, 1, "cat:enc3+enc2"),
+    ("dec1", "conv", 3, 1, "cat:dec2+enc1"),
+    ("fuse", "conv", 1, 1, "join:dec1+input"),
+    ("head", "conv", 1, 1, "fuse"),          # no ReLU: PATCH² mask logits per cell
+)
+CLASS_HEAD = ("cls_hidden", "cls_out")
+"""Dense layers on [max(enc3), max(dec2)] over the image (ReLU between, logits out): max
+pooling, so that a handle reads the same in a training crop and in the whole frame."""
+LAYERS = tuple(a[0] for a in ARCHITECTURE) + CLASS_HEAD
+
+
+class SegmentationFileError(ValueError):
+  """The segmentation file cannot be used as it is."""
+
+
+# ------------------------------------------------------------------ preprocessing (xp)
+def _box_mean(d, radius: int, xp):
+  """Mean over a (2r+1)² box, edge-padded; sums of shifted slices (exact in float32)."""
+  k = 2 * radius + 1
+  for axis in (-2, -1):
+    pad = [(0, 0)] * d.ndim
+    pad[axis] = (radius, radius)
+    p = xp.pad(d, pad, mode="edge")
+    n = d.shape[axis]
+    acc = 0.0
+    for i in range(k):
+      acc = acc + (p[..., i:i + n, :] if axis == -2 else p[..., i:i + n])
+    d = acc / k
+  return d
+
+
+def space_to_depth(x, patch: int, xp):
+  """(..., H, W, C) → (..., H/p, W/p, p·p·C), each cell's pixels row by row, channels last."""
+  *lead, h, w, c = x.shape
+  x = x.reshape(*lead, h // patch, patch, w // patch, patch, c)
+  x = xp.moveaxis(x, -4, -3)  # (..., H/p, W/p, p, p, C)
+  return x.reshape(*lead, h // patch, w // patch, patch * patch * c)
+
+
+def depth_to_space(x, patch: int, xp):
+  """(..., h, w, p·p) → (..., h·p, w·p): the inverse of ``space_to_depth`` for one channel."""
+  *lead, h, w, _ = x.shape
+  x = x.reshape(*lead, h, w, patch, patch)
+  x = xp.moveaxis(x, -2, -3)  # (..., h, p, w, p)
+  return x.reshape(*lead, h * patch, w * patch)
+
+
+def preprocess(rgb, depth, xp=np):
+  """Network input (..., H/PATCH, W/PATCH, PATCH²·6) float32 from RGB (..., H, W, 3) in
+  0..255 and depth (..., H, W) in m. Non-finite RGB reads 0, missing depth ``DEPTH_MAX``."""
+  rgb = xp.asarray(rgb).astype(xp.float32)
+  rgb = xp.where(xp.isfinite(rgb), rgb, 0.0) / 255.0 - 0.5
+  depth = xp.asarray(depth).astype(xp.float32)
+  valid = xp.isfinite(depth) & (depth > 0)
+  d = xp.where(valid, xp.clip(depth, 0.0, DEPTH_MAX), DEPTH_MAX)
+  relief = xp.clip(RELIEF_GAIN * (_box_mean(d, RELIEF_RADIUS, xp) - d), -1.0, 1.0)
+  x = xp.concatenate([rgb, (d / DEPTH_MAX - 0.5)[..., None], relief[..., None],
+                      valid.astype(xp.float32)[..., None] - 0.5], axis=-1)
+  return space_to_depth(x, PATCH, xp)
+
+
+def unusable(rgb, depth) -> str:
+  """Why an image must not be segmented ("" when it may): non-finite colour, too little
+  depth, black or saturated."""
+  rgb = np.asarray(rgb, np.float32)
+  if not np.all(np.isfinite(rgb)):
+    return "non-finite RGB values"
+  depth = np.asarray(depth, np.float32)
+  valid = np.isfinite(depth) & (depth > 0)
+  if valid.mean() < 0.5:
+    return f"only {100 * valid.mean():.0f}% of the pixels have depth"
+  luma = rgb.mean(-1)
+  if luma.mean() < 8:
+    return "image too dark (black)"
+  if (luma > 250).mean() > 0.5:
+    return "image saturated"
+  return ""
+
+
+# ------------------------------------------------------------------ the numpy network
+def _conv(x: np.ndarray, w: np.ndarray, b: np.ndarray, stride: int) -> np.ndarray:
+  """(H, W, C) ⊛ (k, k, C, O) with zero padding k//2 — flax ``Conv(padding=k//2)``."""
+  k, _, c, o = w.shape
+  if k == 1:
+    y = x[::stride, ::stride] @ w[0, 0]
+    return y + b
+  p = k // 2
+  xp = np.pad(x, ((p, p), (p, p), (0, 0)))
+  ho = (x.shape[0] + 2 * p - k) // stride + 1
+  wo = (x.shape[1] + 2 * p - k) // stride + 1
+  cols = np.concatenate([xp[i:i + stride * (ho - 1) + 1:stride, j:j + stride * (wo - 1) + 1:stride]
+                         for i in range(k) for j in range(k)], axis=-1)
+  return (cols.reshape(-1, k * k * c) @ w.reshape(k * k * c, o)).reshape(ho, wo, o) + b
+
+
+def _up2(x: np.ndarray) -> np.ndarray:
+  return x.repeat(2, axis=0).repeat(2, axis=1)
+
+
+def _input(out: dict, src: str, up2, xp):
+  """A layer's input from the outputs so far (``ARCHITECTURE``'s notation)."""
+  kind, _, names = src.partition(":")
+  if not names:
+    return out[src]
+  a, b = names.split("+")
+  return xp.concatenate([up2(out[a]) if kind == "cat" else out[a], out[b]], axis=-1)
+
+
+def forward(layers: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """Mask logits (H, W) and class logits (len(CLASSES),) for one preprocessed input."""
+  out = {"input": x}
+  for name, _, _, stride, src in ARCHITECTURE:
+    inp = _input(out, src, _up2, np)
+    w, bias = layers[name]
+    y = _conv(inp, w, bias, stride)
+    out[name] = y if name == "head" else np.maximum(y, 0.0)
+  pooled = np.concatenate([out["enc3"].max((0, 1)), out["dec2"].max((0, 1))])
+  w, b = layers["cls_hidden"]
+  h = np.maximum(pooled @ w + b, 0.0)
+  w, b = layers["cls_out"]
+  return depth_to_space(out["head"], PATCH, np), h @ w + b
+
+
+def largest_blob(mask: np.ndarray, patch: int = PATCH) -> np.ndarray:
+  """The mask's pixels in its largest 8-connected group of PATCH×PATCH cells (by pixels):
+  a stray false blob elsewhere in the image must not pull the handle's centroid."""
+  h, w = mask.shape
+  counts = mask.reshape(h // patch, patch, w // patch, patch).sum((1, 3))
+  todo = {(int(r), int(c)) for r, c in zip(*np.nonzero(counts))}
+  best, best_pixels = set(), 0
+  while todo:
+    seed = todo.pop()
+    group, stack = {seed}, [seed]
+    while stack:
+      r, c = stack.pop()
+      for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+          n = (r + dr, c + dc)
+          if n in todo:
+            todo.remove(n)
+            group.add(n)
+            stack.append(n)
+    pixels = sum(int(counts[g]) for g in group)
+    if pixels > best_pixels:
+      best, best_pixels = group, pixels
+  keep = np.zeros_like(counts, bool)
+  for g in best:
+    keep[g] = True
+  return mask & keep.repeat(patch, 0).repeat(patch, 1)
+
+
+@dataclass(frozen=True)
+class Segmentation:
+  mask: np.ndarray      # (H, W) bool, the handle's pixels (all False for no handle)
+  handle_class: str     # one of CLASSES
+  confidence: float     # the class head's probability of handle_class
+  reason: str = ""      # why there is no handle ("" when there is one)
+
+  @property
+  def found(self) -> bool:
+    return self.handle_class != "none"
+
+
+class HandleSegmenter:
+  """The exported segmentation network: ``predict(rgb, depth)`` → ``Segmentation``."""
+
+  def __init__(self, layers: dict, metadata: dict):
+    self.layers, self.metadata = layers, metadata
+
+  @classmethod
+  def load(cls, path) -> "HandleSegmenter":
+    try:
+      with np.load(path, allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+      raise SegmentationFileError(f"{path}: not a readable segmentation file ({e})") from None
+    if "metadata" not in arrays:
+      raise SegmentationFileError(f"{path}: no 'metadata' record")
+    try:
+      meta = json.loads(str(arrays.pop("metadata")))
+    except json.JSONDecodeError as e:
+      raise SegmentationFileError(f"{path}: metadata is not valid JSON ({e})") from None
+    if meta.get("format") != FORMAT:
+      raise SegmentationFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    if meta.get("schema_version") != SCHEMA_VERSION:
+      raise SegmentationFileError(f"{path}: schema version {meta.get('schema_version')!r}; "
+                                  f"this runtime reads version {SCHEMA_VERSION}")
+    if meta.get("checksum") != checksum(arrays):
+      raise SegmentationFileError(f"{path}: checksum mismatch: the arrays were changed or damaged")
+    inp = meta.get("input", {})
+    expected = {"height": IMAGE_SHAPE[0], "width": IMAGE_SHAPE[1], "patch": PATCH,
+                "channels": INPUT_CHANNELS, "depth_max": DEPTH_MAX,
+                "relief_radius": RELIEF_RADIUS, "relief_gain": RELIEF_GAIN}
+    wrong = {k: inp.get(k) for k, v in expected.items() if inp.get(k) != v}
+    if wrong:
+      raise SegmentationFileError(f"{path}: input {wrong} does not match this runtime's {expected}")
+    if tuple(meta.get("classes", ())) != CLASSES:
+      raise SegmentationFileError(f"{path}: classes {meta.get('classes')}, expected {list(CLASSES)}")
+    missing = [f"{n}_{p}" for n in LAYERS for p in ("kernel", "bias") if f"{n}_{p}" not in arrays]
+    if missing:
+      raise SegmentationFileError(f"{path}: missing arrays {missing}")
+    for name, a in arrays.items():
+      if a.dtype != np.float32 or not np.all(np.isfinite(a)):
+        raise SegmentationFileError(f"{path}: array {name!r} must be finite float32")
+    layers = {n: (arrays[f"{n}_kernel"], arrays[f"{n}_bias"]) for n in LAYERS}
+    _check_shapes(path, layers)
+    return cls(layers, meta)
+
+  def logits(self, rgb, depth) -> tuple[np.ndarray, np.ndarray]:
+    """Raw network outputs: mask logits (H, W) and class logits (4,)."""
+    return forward(self.layers, preprocess(rgb, depth, np))
+
+  def predict(self, rgb, depth) -> Segmentation:
+    """The handle's mask, class and confidence in one RGB (H, W, 3) + depth (H, W) frame."""
+    rgb, depth = np.asarray(rgb), np.asarray(depth)
+    if rgb.shape != (*IMAGE_SHAPE, 3) or depth.shape != IMAGE_SHAPE:
+      raise ValueError(f"images must be RGB {(*IMAGE_SHAPE, 3)} and depth {IMAGE_SHAPE}, got "
+                       f"{rgb.shape} and {depth.shape}")
+    empty = np.zeros(IMAGE_SHAPE, bool)
+    why = unusable(rgb, depth)
+    if why:
+      return Segmentation(empty, "none", 0.0, why)
+    mask_logits, class_logits = self.logits(rgb, depth)
+    p = np.exp(class_logits - class_logits.max())
+    p /= p.sum()
+    k = int(np.argmax(p))
+    conf = float(p[k])
+    if k == 0:
+      return Segmentation(empty, "none", conf, "the network sees no handle")
+    if conf < MIN_CONFIDENCE:
+      return Segmentation(empty, "none", conf, f"class confidence {conf:.2f} < {MIN_CONFIDENCE}")
+    mask = largest_blob(mask_logits > 0)
+    if mask.sum() < MIN_MASK_PIXELS:
+      return Segmentation(empty, "none", conf, f"handle mask of {int(mask.sum())} pixels")
+    return Segmentation(mask, CLASSES[k], conf)
+
+
+def _check_shapes(path, layers: dict):
+  """Channel counts chain through ``ARCHITECTURE`` and the class head."""
+  width = {"input": PATCH * PATCH * INPUT_CHANNELS}
+  for name, _, k, _, src in ARCHITECTURE:
+    names = src.partition(":")[2]
+    cin = sum(width[n] for n in names.split("+")) if names else width[src]
+    w, b = layers[name]
+    if w.ndim != 4 or w.shape[:3] != (k, k, cin) or b.shape != (w.shape[3],):
+      raise SegmentationFileError(f"{path}: layer {name!r} has shape {w.shape}/{b.shape}, "
+                                  f"expected ({k}, {k}, {cin}, n)/(n,)")
+    width[name] = w.shape[3]
+  if width["head"] != PATCH * PATCH:
+    raise SegmentationFileError(f"{path}: the mask head gives {width['head']} logits per cell, "
+                                f"not {PATCH * PATCH}")
+  cin = width["enc3"] + width["dec2"]
+  for name, cout in (("cls_hidden", None), ("cls_out", len(CLASSES))):
+    w, b = layers[name]
+    if w.ndim != 2 or w.shape[0] != cin or b.shape != (w.shape[1],) or (
+        cout is not None and w.shape[1] != cout):
+      raise SegmentationFileError(f"{path}: layer {name!r} has shape {w.shape}/{b.shape}, "
+                                  f"expected ({cin}, {cout or 'n'})")
+    cin = w.shape[1]
+
+
+# ------------------------------------------------------------------ masks for ST1
+MASK_SOURCES = ("learned", "renderer", "bbox")
+"""Where ST1's handle mask comes from: this network; the simulator's ground-truth
+segmentation (comparison only); or the filled bounding box of the network's mask (the
+paper's box-detector baseline)."""
+
+
+def bbox_mask(mask: np.ndarray) -> np.ndarray:
+  """The mask's bounding box, filled (what a box detector would hand to ST1)."""
+  out = np.zeros_like(mask, bool)
+  rows, cols = np.nonzero(mask)
+  if len(rows):
+    out[rows.min():rows.max() + 1, cols.min():cols.max() + 1] = True
+  return out
+
+
+class SegmentedRobot:
+  """A robot interface whose ``handle_view`` mask and ``handle_class`` come from the
+  segmentation network (``source="learned"``), its mask's bounding box (``"bbox"``), or are
+  passed through (``"renderer"``); everything else is the wrapped robot's. With no handle in
+  view the mask is empty, so ST1 reports no handle instead of a pose."""
+
+  def __init__(self, robot, segmenter: HandleSegmenter | None, source: str = "learned"):
+    if source not in MASK_SOURCES:
+      raise ValueError(f"unknown mask source {source!r}; choose one of {list(MASK_SOURCES)}")
+    if source != "renderer" and segmenter is None:
+      raise ValueError(f"mask source {source!r} needs a segmentation model")
+    self._robot, self._segmenter, self.source = robot, segmenter, source
+    self.last: Segmentation | None = None
+    self._class = ""
+
+  def __getattr__(self, name):
+    return getattr(self._robot, name)
+
+  def handle_view(self, *args, **kwargs):
+    rgb, depth, mask, k, pose = self._robot.handle_view(*args, **kwargs)
+    if self.source == "renderer":
+      return rgb, depth, mask, k, pose
+    s = self._segmenter.predict(rgb, depth)
+    self.last = s
+    if s.found:
+      self._class = s.handle_class
+    return rgb, depth, (s.mask if self.source == "learned" else bbox_mask(s.mask)), k, pose
+
+  def handle_class(self) -> str:
+    """The class the network reports in the current view (the last confident one if the
+    handle is not in view now); raises ``ValueError`` when it has never seen a handle."""
+    if self.source == "renderer":
+      return self._robot.handle_class()
+    self.handle_view()
+    if not self._class:
+      raise ValueError(f"no handle in view: {self.last.reason}")
+    return self._class

@@ -1,0 +1,143 @@
+"""The segmentation experiment file (``experiments/seg_handles.toml``): typed and validated.
+
+```toml
+[experiment]
+name = "seg_handles"
+[data]       # SegDataConfig: image counts and seeds of the training and held-out splits
+[model]      # mjxdoor.seg.model.SegNetConfig
+[train]      # SegTrainConfig
+```
+Unknown sections or keys and ill-typed values are errors; ``--set section.key=value``
+overrides take TOML values, as for ``mjxdoor train``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import tomllib
+from dataclasses import dataclass, field
+
+from mjxdoor import experiment as exp
+from mjxdoor.seg.model import SegNetConfig
+
+SECTIONS = ("experiment", "data", "model", "train")
+
+
+@dataclass(frozen=True)
+class SegDataConfig:
+  """What the generator renders (``mjxdoor.seg.dataset``; ranges: its TRAIN / HELDOUT)."""
+
+  train_images: int = 2400
+  """Views in the training split."""
+  heldout_images: int = 480
+  """Views in the held-out split (ranges the training split never draws)."""
+  seed: int = 0
+  """Seed of the training split; the held-out split uses ``seed + 1_000_003``."""
+  cache_dir: str = "runs/seg_cache"
+  """Rendered splits are kept here, keyed by their parameters and the generator's code."""
+
+  def __post_init__(self):
+    if self.train_images < 1 or self.heldout_images < 1:
+      raise ValueError("data.train_images and data.heldout_images must be positive")
+
+
+@dataclass(frozen=True)
+class SegTrainConfig:
+  """Optimisation (optax AdamW, warm-up then cosine decay) and bookkeeping."""
+
+  steps: int = 3000
+  """Gradient steps."""
+  batch_size: int = 24
+  learning_rate: float = 3e-3
+  warmup_steps: int = 50
+  weight_decay: float = 1e-4
+  dice_weight: float = 1.0
+  """Weight of the soft-Dice term (batch-wide) beside the per-pixel cross-entropy."""
+  positive_weight: float = 2.0
+  """Cross-entropy weight of handle pixels (they are a few hundred of 76,800)."""
+  class_weight: float = 0.5
+  """Weight of the class head's cross-entropy."""
+  crop: tuple[int, int] = (128, 160)
+  """Training crops (height, width; multiples of 4·PATCH); the evaluations use whole frames.
+  The network is convolutional and its class head max-pools, so it runs on either."""
+  crop_on_handle: float = 0.75
+  """Share of crops placed around the handle (the rest anywhere)."""
+  flip: bool = True
+  """Mirror half the training images left–right (a mirrored door is a door)."""
+  eval_every: int = 250
+  """Steps between held-out evaluations (0: only at the end)."""
+  eval_images: int = 160
+  """Held-out views used by the evaluations during training (the final one uses all)."""
+  checkpoint_every: int = 500
+  time_budget_s: float = 0.0
+  """Stop after this much training wall time (0: no limit); the step reached is recorded."""
+  seed: int = 0
+
+  def __post_init__(self):
+    if min(self.steps, self.batch_size, self.eval_images, self.checkpoint_every) < 1:
+      raise ValueError("train.steps, batch_size, eval_images and checkpoint_every must be positive")
+    if len(self.crop) != 2 or any(c < 16 or c % 16 for c in self.crop):
+      raise ValueError(f"train.crop {self.crop} must be two multiples of 16 (height, width)")
+    if self.learning_rate <= 0 or self.warmup_steps < 0 or self.eval_every < 0:
+      raise ValueError("train.learning_rate must be > 0, warmup_steps and eval_every >= 0")
+
+
+@dataclass(frozen=True)
+class SegExperimentConfig:
+  name: str
+  data: SegDataConfig = field(default_factory=SegDataConfig)
+  model: SegNetConfig = field(default_factory=SegNetConfig)
+  train: SegTrainConfig = field(default_factory=SegTrainConfig)
+
+  def to_dict(self) -> dict:
+    return {"experiment": {"name": self.name}, "data": dataclasses.asdict(self.data),
+            "model": dataclasses.asdict(self.model), "train": dataclasses.asdict(self.train)}
+
+
+def load(experiment: str | dict, sets: list[str] = ()) -> SegExperimentConfig:
+  """Read a segmentation experiment (a path, a name in experiments/, or a dict)."""
+  if isinstance(experiment, dict):
+    data = {k: dict(v) for k, v in experiment.items()}
+    default_name = "seg"
+  else:
+    path = exp.resolve_path(experiment)
+    try:
+      data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+      raise ValueError(f"{path}: not valid TOML: {e}") from None
+    default_name = pathlib.Path(path).stem
+  unknown = sorted(set(data) - set(SECTIONS))
+  if unknown:
+    raise ValueError(f"unknown section(s) {unknown}; valid: {list(SECTIONS)}")
+  for assignment in sets:
+    key, value = exp.parse_set(assignment)
+    section, _, leaf = key.partition(".")
+    if section not in SECTIONS or not leaf or "." in leaf:
+      raise ValueError(f"--set {key!r}: the key must be one of {list(SECTIONS)}.<key>")
+    data.setdefault(section, {})[leaf] = value
+  meta = data.get("experiment", {})
+  unknown = sorted(set(meta) - {"name"})
+  if unknown:
+    raise ValueError(f"unknown key(s) {unknown} in [experiment]; valid: ['name']")
+  return SegExperimentConfig(name=str(meta.get("name", default_name)),
+                             data=exp.build(SegDataConfig, data.get("data", {}), "data"),
+                             model=exp.build(SegNetConfig, data.get("model", {}), "model"),
+                             train=exp.build(SegTrainConfig, data.get("train", {}), "train"))
+
+
+def dumps(cfg: SegExperimentConfig) -> str:
+  """TOML text of a config (written into the run directory)."""
+  def value(v):
+    if isinstance(v, bool):
+      return "true" if v else "false"
+    if isinstance(v, str):
+      return '"' + v.replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+      return "[" + ", ".join(value(x) for x in v) + "]"
+    return repr(v)
+  out = []
+  for section, d in cfg.to_dict().items():
+    out.append(f"[{section}]")
+    out += [f"{k} = {value(v)}" for k, v in d.items()]
+    out.append("")
+  return "\n".join(out)

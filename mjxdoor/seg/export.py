@@ -1,0 +1,61 @@
+"""The trained segmentation network as one validated ``.npz`` (``docs/EXPORT.md``).
+
+Same style as the policy file: float32 kernels and biases by layer name, a JSON ``metadata``
+record naming format, schema version, the input definition, classes, architecture and
+provenance, and a SHA-256 checksum over the arrays (``mjxdoor.onboard.policy.checksum``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import pathlib
+
+import numpy as np
+
+from mjxdoor.onboard import segmentation as seg
+from mjxdoor.onboard.policy import checksum
+
+
+def layer_arrays(params) -> dict:
+  p = params["params"]
+  arrays = {}
+  for name in seg.LAYERS:
+    arrays[f"{name}_kernel"] = np.asarray(p[name]["kernel"], np.float32)
+    arrays[f"{name}_bias"] = np.asarray(p[name]["bias"], np.float32)
+  return arrays
+
+
+def metadata(arrays: dict, cfg, provenance: dict) -> dict:
+  from mjxdoor.export import _commit
+  return {
+      "format": seg.FORMAT, "schema_version": seg.SCHEMA_VERSION,
+      "input": {"height": seg.IMAGE_SHAPE[0], "width": seg.IMAGE_SHAPE[1], "patch": seg.PATCH,
+                "channels": seg.INPUT_CHANNELS, "depth_max": seg.DEPTH_MAX,
+                "relief_radius": seg.RELIEF_RADIUS, "relief_gain": seg.RELIEF_GAIN,
+                "rgb": "uint8 0..255, (H, W, 3)", "depth": "metres along the optical axis, (H, W)"},
+      "classes": list(seg.CLASSES),
+      "architecture": [{"name": n, "kind": k, "kernel": s, "stride": st, "input": i}
+                       for n, k, s, st, i in seg.ARCHITECTURE],
+      "class_head": {"layers": list(seg.CLASS_HEAD),
+                     "input": "concat(max(enc3), max(dec2)) over the cells"},
+      "activation": "relu",
+      "outputs": {"mask": "logit per pixel, > 0 is handle", "class": "logits over classes"},
+      "decision": {"min_mask_pixels": seg.MIN_MASK_PIXELS, "min_confidence": seg.MIN_CONFIDENCE},
+      "model": dataclasses.asdict(cfg.model) if cfg is not None else {},
+      "provenance": {**provenance, "commit": _commit(),
+                     "date": datetime.datetime.now(datetime.timezone.utc).isoformat()},
+      "checksum": checksum(arrays),
+  }
+
+
+def write(path, params, cfg, provenance: dict) -> pathlib.Path:
+  """Write atomically (a reader never sees half a file)."""
+  arrays = layer_arrays(params)
+  meta = metadata(arrays, cfg, provenance)
+  path = pathlib.Path(path)
+  path.parent.mkdir(parents=True, exist_ok=True)
+  tmp = path.with_name(path.name + ".tmp.npz")
+  np.savez(tmp, metadata=np.asarray(json.dumps(meta, indent=1)), **arrays)
+  tmp.replace(path)
+  return path

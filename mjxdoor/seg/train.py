@@ -1,0 +1,178 @@
+"""``mjxdoor train-seg EXPERIMENT``: render (or reuse) the splits, train, checkpoint, export.
+
+One jitted step: a batch of raw images → ``segmentation.preprocess`` (jax) → ``SegNet`` →
+weighted per-pixel cross-entropy + batch soft Dice on the mask, cross-entropy on the class;
+AdamW. The run directory gets ``config.toml``, ``metrics.csv`` (loss per 25 steps, held-out
+IoU and class accuracy per evaluation), orbax checkpoints of parameters, optimiser state
+and step, ``eval.json`` (the final held-out numbers) and ``handle_seg.npz`` (the export).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import pathlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from mjxdoor.onboard import segmentation as seg
+from mjxdoor.seg import config as seg_config
+from mjxdoor.seg import dataset
+from mjxdoor.seg.model import SegNet
+
+
+
+# ------------------------------------------------------------------ losses and metrics
+def make_loss(net: SegNet, cfg: seg_config.SegTrainConfig):
+  def loss_fn(params, rgb, depth, mask, label):
+    logits, cls = net.apply(params, seg.preprocess(rgb, depth, jnp))
+    target = mask.astype(jnp.float32)
+    weight = 1.0 + (cfg.positive_weight - 1.0) * target
+    bce = (weight * optax.sigmoid_binary_cross_entropy(logits, target)).sum() / weight.sum()
+    p = jax.nn.sigmoid(logits)
+    dice = 1.0 - (2 * (p * target).sum() + 1.0) / (p.sum() + target.sum() + 1.0)
+    ce = optax.softmax_cross_entropy_with_integer_labels(cls, label.astype(jnp.int32)).mean()
+    total = bce + cfg.dice_weight * dice + cfg.class_weight * ce
+    return total, {"loss": total, "bce": bce, "dice": dice, "class_ce": ce}
+  return loss_fn
+
+
+def crops(data: dict, idx, size, on_handle: float, rng):
+  """Crops (height, width) of the views ``idx``: around the handle's mask (jittered) with
+  probability ``on_handle``, else anywhere. A crop keeps its view's class only when at least
+  ``MIN_MASK_PIXELS`` of the handle are inside it (else ``none``, empty mask)."""
+  ch, cw = size
+  h, w = data["mask"].shape[1:]
+  out = {k: [] for k in ("rgb", "depth", "mask", "label")}
+  for i in idx:
+    mask = data["mask"][i]
+    rows, cols = np.nonzero(mask)
+    if len(rows) and rng.uniform() < on_handle:
+      r0 = int(rows.mean()) - ch // 2 + rng.integers(-ch // 2 + 8, ch // 2 - 8)
+      c0 = int(cols.mean()) - cw // 2 + rng.integers(-cw // 2 + 8, cw // 2 - 8)
+    else:
+      r0, c0 = rng.integers(0, h - ch + 1), rng.integers(0, w - cw + 1)
+    r0, c0 = int(np.clip(r0, 0, h - ch)), int(np.clip(c0, 0, w - cw))
+    m = mask[r0:r0 + ch, c0:c0 + cw]
+    keep = m.sum() >= seg.MIN_MASK_PIXELS
+    out["rgb"].append(data["rgb"][i, r0:r0 + ch, c0:c0 + cw])
+    out["depth"].append(data["depth"][i, r0:r0 + ch, c0:c0 + cw])
+    out["mask"].append(m if keep else np.zeros_like(m))
+    out["label"].append(data["label"][i] if keep else 0)
+  return (np.stack(out["rgb"]), np.stack(out["depth"]), np.stack(out["mask"]),
+          np.array(out["label"], np.int32))
+
+
+def mask_metrics(pred: np.ndarray, true: np.ndarray) -> dict:
+  """IoU over the views where the handle is labelled: per view, and pooled over pixels."""
+  sel = true.reshape(len(true), -1).any(1)
+  if not sel.any():
+    return {"iou_mean": float("nan"), "iou_pooled": float("nan"), "views": 0}
+  p, t = pred[sel].reshape(sel.sum(), -1), true[sel].reshape(sel.sum(), -1)
+  inter, union = (p & t).sum(1), (p | t).sum(1)
+  return {"iou_mean": float((inter / union).mean()), "iou_pooled": float(inter.sum() / union.sum()),
+          "views": int(sel.sum())}
+
+
+def evaluate_flax(net, params, data: dict, count: int | None = None, batch: int = 16) -> dict:
+  """Held-out IoU (raw threshold at 0) and class accuracy with the flax network."""
+  n = len(data["rgb"]) if count is None else min(count, len(data["rgb"]))
+  fn = jax.jit(lambda p, r, d: net.apply(p, seg.preprocess(r, d, jnp)))
+  preds, classes = [], []
+  for i in range(0, n, batch):
+    logits, cls = fn(params, data["rgb"][i:i + batch], data["depth"][i:i + batch])
+    preds.append(np.asarray(logits) > 0)
+    classes.append(np.asarray(cls).argmax(-1))
+  pred, cls = np.concatenate(preds), np.concatenate(classes)
+  return {**mask_metrics(pred, data["mask"][:n]),
+          "class_accuracy": float((cls == data["label"][:n]).mean())}
+
+
+# ------------------------------------------------------------------ the run
+def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dict:
+  """Train and export; ``data`` = (training split, held-out split) instead of rendering."""
+  from agents.checkpoint import Checkpointer
+  from mjxdoor.seg import export as seg_export
+  out = pathlib.Path(out)
+  out.mkdir(parents=True, exist_ok=True)
+  (out / "config.toml").write_text(seg_config.dumps(cfg))
+  d, t = cfg.data, cfg.train
+  if data is None:
+    data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log),
+            dataset.load_split(dataset.HELDOUT, d.heldout_images,
+                               d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log))
+  train_data, heldout = data
+  net = SegNet(cfg.model)
+  h, w = seg.IMAGE_SHAPE
+  params = net.init(jax.random.PRNGKey(t.seed), jnp.zeros((1, h // seg.PATCH, w // seg.PATCH,
+                                                           seg.PATCH ** 2 * seg.INPUT_CHANNELS)))
+  schedule = optax.warmup_cosine_decay_schedule(0.0, t.learning_rate, max(t.warmup_steps, 1),
+                                                max(t.steps, t.warmup_steps + 1), t.learning_rate * 0.02)
+  opt = optax.adamw(schedule, weight_decay=t.weight_decay)
+  opt_state = opt.init(params)
+  grad_fn = jax.value_and_grad(make_loss(net, t), has_aux=True)
+
+  @jax.jit
+  def step_fn(params, opt_state, rgb, depth, mask, label):
+    (_, aux), grads = grad_fn(params, rgb, depth, mask, label)
+    updates, opt_state = opt.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state, aux
+
+  ckpt = Checkpointer(out / "checkpoints", max_to_keep=2)
+  rng = np.random.default_rng(t.seed)
+  rows, start, step = [], time.perf_counter(), 0
+  n = len(train_data["rgb"])
+  for step in range(1, t.steps + 1):
+    idx = rng.choice(n, t.batch_size, replace=False)
+    rgb, depth, mask, label = crops(train_data, idx, t.crop, t.crop_on_handle, rng)
+    if t.flip:
+      flip = rng.uniform(size=t.batch_size) < 0.5
+      rgb = np.where(flip[:, None, None, None], rgb[:, :, ::-1], rgb)
+      depth = np.where(flip[:, None, None], depth[:, :, ::-1], depth)
+      mask = np.where(flip[:, None, None], mask[:, :, ::-1], mask)
+    params, opt_state, aux = step_fn(params, opt_state, rgb, depth, mask, label)
+    if step % 25 == 0 or step in (1, t.steps):
+      row = {"step": step, "wall_s": round(time.perf_counter() - start, 1),
+             **{k: float(v) for k, v in aux.items()}}
+      rows.append(row)
+      log(f"step {step:5d}  {row['wall_s']:6.0f} s  loss {row['loss']:.4f}  dice {row['dice']:.3f}"
+          f"  class {row['class_ce']:.3f}")
+    over = t.time_budget_s and time.perf_counter() - start >= t.time_budget_s
+    if (t.eval_every and step % t.eval_every == 0) and step < t.steps and not over:
+      ev = evaluate_flax(net, params, heldout, t.eval_images)
+      rows.append({"step": step, "wall_s": round(time.perf_counter() - start, 1),
+                   **{f"heldout_{k}": v for k, v in ev.items()}})
+      log(f"held-out ({ev['views']} with a handle): IoU {ev['iou_mean']:.3f} "
+          f"(pooled {ev['iou_pooled']:.3f}), class accuracy {ev['class_accuracy']:.3f}")
+    if step % t.checkpoint_every == 0 or over:
+      ckpt.save(step, {"params": params, "opt_state": opt_state, "step": step})
+    if over:
+      log(f"time budget of {t.time_budget_s:.0f} s reached at step {step}")
+      break
+  train_s = time.perf_counter() - start
+  if ckpt.latest_step() != step:
+    ckpt.save(step, {"params": params, "opt_state": opt_state, "step": step})
+  ckpt.close()
+  final = evaluate_flax(net, params, heldout)
+  _write_metrics(out / "metrics.csv", rows)
+  losses = [r["loss"] for r in rows if "loss" in r]
+  result = {"steps": step, "train_s": round(train_s, 1), "heldout": final,
+            "loss_first": losses[0], "loss_last": losses[-1],
+            "train_images": n, "heldout_images": len(heldout["rgb"])}
+  (out / "eval.json").write_text(json.dumps(result, indent=1))
+  path = seg_export.write(out / "handle_seg.npz", params, cfg,
+                          {"experiment": cfg.name, "run_dir": str(out), "step": step,
+                           "train_s": round(train_s, 1), "heldout": final})
+  result["export"] = str(path)
+  return result
+
+
+def _write_metrics(path, rows):
+  keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in ("step", "wall_s"), k))
+  with open(path, "w", newline="", encoding="utf-8") as f:
+    w = csv.DictWriter(f, keys)
+    w.writeheader()
+    w.writerows(rows)

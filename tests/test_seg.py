@@ -1,0 +1,311 @@
+"""Learned handle segmentation: generator labels, numpy/flax parity, training, export, safety."""
+import json
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjxdoor import scene
+from mjxdoor.onboard import handle_detection as hd
+from mjxdoor.onboard import segmentation as seg
+from mjxdoor.seg import config as seg_config
+from mjxdoor.seg import dataset, export as seg_export, train
+from mjxdoor.seg.model import SegNet, SegNetConfig
+
+SHIPPED = pathlib.Path(__file__).resolve().parent.parent / "artifacts" / "handle_seg.npz"
+PARITY_TOL = 1e-4
+TINY = SegNetConfig(width1=4, width2=6, width3=8, fuse_width=4, class_hidden=8)
+H, W = seg.IMAGE_SHAPE
+
+
+def _params(cfg=TINY, seed=0, scale=1.0):
+  net = SegNet(cfg)
+  x = jnp.zeros((1, H // seg.PATCH, W // seg.PATCH, seg.PATCH ** 2 * seg.INPUT_CHANNELS))
+  params = net.init(jax.random.PRNGKey(seed), x)
+  # Non-zero biases so the parity check covers them.
+  keys = iter(jax.random.split(jax.random.PRNGKey(seed + 1), 64))
+  params = jax.tree.map(lambda a: a * scale + 0.05 * jax.random.normal(next(keys), a.shape), params)
+  return net, params
+
+
+def _export(tmp_path, params, cfg=TINY, name="seg.npz"):
+  exp = seg_config.SegExperimentConfig(name="test", model=cfg)
+  return seg_export.write(tmp_path / name, params, exp, {"experiment": "test"})
+
+
+# ------------------------------------------------------------------ the generator
+def test_generator_masks_are_the_handles_geometry():
+  """Every masked pixel's camera ray hits a handle geom, unmasked pixels' rays do not, and
+  the depth image agrees with the ray's hit distance."""
+  cfg = scene.SceneConfig(width=1.1, handle="bar", opening="pull_cw")
+  door = dataset._Door(cfg, 320, 240)
+  rng = np.random.default_rng(3)
+  assert any(door.place_camera(rng, 0.9, 0.3, (0.2, -0.1), toward_handle=True) for _ in range(30))
+  door.appearance(rng, dataset.TRAIN.hue_bands, shadows=False)
+  _, depth, mask = door.render()
+  door.close()
+  assert mask.sum() > 300
+  m, d, k = door.m, door.d, door.k
+  rot, pos = d.cam_xmat[door.cam].reshape(3, 3), d.cam_xpos[door.cam]
+  groups = np.array([1, 1, 1, 0, 0, 0], np.uint8)  # what the renderer draws by default
+  geom = np.zeros(1, np.int32)
+  rows, cols = np.nonzero(mask)
+  picks = [(r, c, True) for r, c in zip(rows[::7], cols[::7])]
+  rows, cols = np.nonzero(~mask)
+  picks += [(r, c, False) for r, c in zip(rows[::331], cols[::331])]
+  for r, c, inside in picks:
+    ray = rot @ np.array([(c + 0.5 - k.cx) / k.fx, -(r + 0.5 - k.cy) / k.fy, -1.0])
+    dist = mujoco.mj_ray(m, d, pos, ray, groups, 1, -1, geom)  # ray not normalised: dist = depth
+    hit_handle = dist >= 0 and int(geom[0]) in door.handle_geoms
+    if abs(dist - depth[r, c]) < 0.01:  # skip the pixels whose centre ray grazes an edge
+      assert hit_handle == inside, (r, c, inside, int(geom[0]))
+
+
+def test_generator_is_reproducible_and_labels_follow_the_rules():
+  split = dataset.TRAIN.replace(views_per_group=3, none_fraction=0.3, broken_fraction=0.2)
+  a = dataset.generate(split, 7, seed=5, width=160, height=120)
+  b = dataset.generate(split, 7, seed=5, width=160, height=120)
+  for key in ("rgb", "depth", "mask", "label"):
+    np.testing.assert_array_equal(a[key], b[key])
+  assert a["rgb"].shape == (7, 120, 160, 3) and a["depth"].dtype == np.float32
+  pixels = a["mask"].sum((1, 2))
+  for i in range(7):
+    if pixels[i] >= seg.MIN_MASK_PIXELS:
+      assert seg.CLASSES[a["label"][i]] == a["handle"][i]
+    else:
+      assert a["label"][i] == 0 and pixels[i] == 0
+    if a["broken"][i]:
+      assert a["label"][i] == 0
+  assert set(a["handle"][:3]) == {"lever"} and set(a["handle"][3:6]) == {"knob"}
+  c = dataset.generate(split, 7, seed=6, width=160, height=120)
+  assert not np.array_equal(a["rgb"], c["rgb"])
+
+
+def test_the_heldout_split_shares_no_range_with_training():
+  def overlap(bands_a, bands_b):
+    return any(min(a1, b1) > max(a0, b0) for a0, a1 in bands_a for b0, b1 in bands_b)
+  assert not overlap(dataset.TRAIN.hue_bands, dataset.HELDOUT.hue_bands)
+  assert not overlap(dataset.TRAIN.distance_bands, ((1.6, 1.9),))
+  assert overlap(dataset.HELDOUT.distance_bands, ((1.6, 1.9),))
+
+
+# ------------------------------------------------------------------ the network
+def test_numpy_network_equals_flax_on_random_images():
+  net, params = _params(SegNetConfig(width1=8, width2=12, width3=16, fuse_width=8, class_hidden=8))
+  rng = np.random.default_rng(0)
+  h, w = 64, 96  # the network is convolutional: any multiple of 16 (the robot's is 240×320)
+  rgb = rng.integers(0, 256, (2, h, w, 3)).astype(np.uint8)
+  depth = rng.uniform(0.2, 5.0, (2, h, w)).astype(np.float32)
+  depth[0, 5:9, 7:30] = np.nan  # holes read as far, in both
+  x = seg.preprocess(rgb, depth, jnp)
+  np.testing.assert_allclose(np.asarray(x[1]), seg.preprocess(rgb[1], depth[1]), atol=1e-5)
+  mask_j, cls_j = jax.jit(net.apply)(params, x)
+  layers = {n: tuple(np.asarray(params["params"][n][p]) for p in ("kernel", "bias"))
+            for n in seg.LAYERS}
+  for i in range(2):
+    mask_n, cls_n = seg.forward(layers, seg.preprocess(rgb[i], depth[i]))
+    assert mask_n.shape == (h, w) and np.abs(mask_n).max() > 1e-2
+    np.testing.assert_allclose(mask_n, np.asarray(mask_j[i]), atol=PARITY_TOL)
+    np.testing.assert_allclose(cls_n, np.asarray(cls_j[i]), atol=PARITY_TOL)
+
+
+def test_space_to_depth_round_trip_keeps_pixel_positions():
+  x = np.arange(2 * 8 * 12).reshape(2, 8, 12, 1).astype(np.float32)
+  cells = seg.space_to_depth(x, 4, np)
+  assert cells.shape == (2, 2, 3, 16)
+  assert cells[0, 1, 2, 5] == x[0, 4 + 1, 8 + 1, 0]  # sub-pixel 5 = row 1, column 1 of the cell
+  np.testing.assert_array_equal(seg.depth_to_space(cells, 4, np), x[..., 0])
+
+
+def test_largest_blob_drops_a_stray_blob():
+  mask = np.zeros((H, W), bool)
+  mask[100:120, 100:140] = True   # the handle
+  mask[10:14, 300:304] = True     # a false blob far away
+  kept = seg.largest_blob(mask)
+  assert kept[100:120, 100:140].all() and not kept[10:14, 300:304].any()
+
+
+# ------------------------------------------------------------------ training and export
+def _synthetic_split(n, seed):
+  """Doors with a bright bar 6 cm proud of them: enough for a loss to fall."""
+  rng = np.random.default_rng(seed)
+  rgb = rng.integers(60, 120, (n, H, W, 3)).astype(np.uint8)
+  depth = np.full((n, H, W), 1.5, np.float32) + rng.normal(0, 0.003, (n, H, W)).astype(np.float32)
+  mask = np.zeros((n, H, W), bool)
+  label = np.zeros(n, np.int8)
+  for i in range(n):
+    if i % 4:
+      r, c = rng.integers(20, H - 40), rng.integers(20, W - 80)
+      mask[i, r:r + 8, c:c + 50] = True
+      rgb[i][mask[i]] = 220
+      depth[i][mask[i]] -= 0.06
+      label[i] = 1 + i % 3
+  return {"rgb": rgb, "depth": depth, "mask": mask, "label": label,
+          "distance": np.full(n, 1.5, np.float32)}
+
+
+def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
+  cfg = seg_config.load("seg_handles", [
+      "model.width1=4", "model.width2=6", "model.width3=8", "model.fuse_width=8", "model.class_hidden=8",
+      "train.steps=40", "train.batch_size=4", "train.eval_every=0", "train.eval_images=4",
+      "train.checkpoint_every=20", "train.learning_rate=0.01", "train.warmup_steps=2"])
+  result = train.train(cfg, tmp_path / "run", log=lambda *_: None,
+                       data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
+  # Untrained, the loss stays at ~2.37 (±0.02 from batch to batch); 40 steps take it below 2.1.
+  assert result["steps"] == 40 and result["loss_last"] < 0.9 * result["loss_first"]
+  assert sorted(p.name for p in (tmp_path / "run" / "checkpoints").iterdir() if p.name.isdigit()) == ["20", "40"]
+  assert json.loads((tmp_path / "run" / "eval.json").read_text())["steps"] == 40
+  model = seg.HandleSegmenter.load(result["export"])
+  assert model.metadata["provenance"]["step"] == 40 and model.metadata["model"]["width1"] == 4
+
+
+def test_experiment_files_are_typed_and_checked():
+  cfg = seg_config.load("seg_handles")
+  assert cfg.name == "seg_handles" and cfg.train.crop == (128, 160)
+  with pytest.raises(ValueError, match="unknown key"):
+    seg_config.load({"train": {"stepz": 3}})
+  with pytest.raises(ValueError, match="unknown section"):
+    seg_config.load({"sac": {}})
+  with pytest.raises(ValueError, match="must be an integer"):
+    seg_config.load({"train": {"steps": 2.5}})
+  with pytest.raises(ValueError, match="multiples of 16"):
+    seg_config.load("seg_handles", ["train.crop=[100, 160]"])
+  round_trip = tmp = seg_config.dumps(cfg)
+  import tomllib
+  assert seg_config.load(tomllib.loads(tmp)) == cfg and "[model]" in round_trip
+
+
+def _rewrite(path, out, change, fix_checksum=False):
+  with np.load(path, allow_pickle=False) as f:
+    arrays = {k: f[k] for k in f.files}
+  change(arrays)
+  if fix_checksum:
+    meta = json.loads(str(arrays.pop("metadata")))
+    from mjxdoor.onboard.policy import checksum
+    meta["checksum"] = checksum(arrays)
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  np.savez(out, **arrays)
+  return out
+
+
+def test_corrupted_or_mismatched_files_are_refused(tmp_path):
+  _, params = _params()
+  path = _export(tmp_path, params)
+  assert seg.HandleSegmenter.load(path).metadata["classes"] == list(seg.CLASSES)
+  data = path.read_bytes()
+  (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+  with pytest.raises(seg.SegmentationFileError, match="not a readable"):
+    seg.HandleSegmenter.load(tmp_path / "cut.npz")
+
+  def tamper(a):
+    a["dec1_bias"] = a["dec1_bias"] + 1
+  with pytest.raises(seg.SegmentationFileError, match="checksum"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "t.npz", tamper))
+
+  def meta_change(**kv):
+    def change(a):
+      meta = json.loads(str(a["metadata"]))
+      for k, v in kv.items():
+        meta[k] = v(meta[k]) if callable(v) else v
+      a["metadata"] = np.asarray(json.dumps(meta))
+    return change
+  with pytest.raises(seg.SegmentationFileError, match="schema version"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "v.npz", meta_change(schema_version=2)))
+  with pytest.raises(seg.SegmentationFileError, match="format"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "f.npz", meta_change(format="mjxdoor-policy")))
+  with pytest.raises(seg.SegmentationFileError, match="input"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "p.npz",
+                                      meta_change(input=lambda i: {**i, "patch": 2})))
+  with pytest.raises(seg.SegmentationFileError, match="classes"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "c.npz",
+                                      meta_change(classes=["none", "knob", "lever", "bar"])))
+
+  def wrong_shape(a):
+    a["enc2_kernel"] = a["enc2_kernel"][:, :, :-1]
+  with pytest.raises(seg.SegmentationFileError, match="'enc2' has shape"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "s.npz", wrong_shape, fix_checksum=True))
+
+  def missing(a):
+    del a["cls_out_bias"]
+  with pytest.raises(seg.SegmentationFileError, match="missing arrays"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "m.npz", missing, fix_checksum=True))
+
+  def nan(a):
+    a["stem_bias"] = a["stem_bias"] * np.nan
+  with pytest.raises(seg.SegmentationFileError, match="finite"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "n.npz", nan, fix_checksum=True))
+
+
+# ------------------------------------------------------------------ safety on the robot
+def _eager(tmp_path):
+  """A network that calls everything a lever: only the input checks stand between a bad
+  frame and a pose."""
+  _, params = _params()
+  p = jax.tree.map(np.array, params)
+  p["params"]["head"]["kernel"] *= 0
+  p["params"]["head"]["bias"][:] = 5.0
+  p["params"]["cls_out"]["kernel"] *= 0
+  p["params"]["cls_out"]["bias"][:] = [-5.0, 5.0, -5.0, -5.0]
+  return seg.HandleSegmenter.load(_export(tmp_path, p, name="eager.npz"))
+
+
+def test_black_saturated_or_nan_frames_give_no_handle_never_a_pose(tmp_path):
+  eager = _eager(tmp_path)
+  rng = np.random.default_rng(0)
+  rgb = rng.integers(40, 200, (H, W, 3)).astype(np.uint8)
+  depth = rng.uniform(1.0, 1.2, (H, W)).astype(np.float32)
+  assert eager.predict(rgb, depth).found  # the control: an ordinary frame passes the checks
+  k = hd.Intrinsics.from_fovy(58.0, W, H)
+  bad = {"black": (np.zeros_like(rgb), depth), "saturated": (np.full_like(rgb, 255), depth),
+         "nan rgb": (np.where(rng.uniform(size=rgb.shape) < 0.01, np.nan, rgb), depth),
+         "nan depth": (rgb, np.full_like(depth, np.nan)), "no depth": (rgb, np.zeros_like(depth))}
+  for name, (r, d) in bad.items():
+    s = eager.predict(r, d)
+    assert not s.found and not s.mask.any() and s.reason, name
+    with pytest.raises(hd.NoHandle):
+      hd.estimate(d, s.mask, k, np.eye(4))
+
+
+@pytest.mark.skipif(not SHIPPED.exists(), reason="no shipped model")
+def test_the_shipped_model_finds_a_rendered_handle_and_rejects_broken_frames():
+  from mjxdoor.sim.robot import SimRobot
+  from mjxdoor.sim.st1_benchmark import CAMERA_AHEAD
+  model = seg.HandleSegmenter.load(SHIPPED)
+  robot = SimRobot(scene.SceneConfig(width=1.0, handle="knob", base_pose=(-1.5 - CAMERA_AHEAD, -0.2, 0.0)))
+  rgb, depth, mask, k, pose = robot.handle_view()
+  s = model.predict(rgb, depth)
+  assert s.handle_class == "knob" and (s.mask & mask).sum() / (s.mask | mask).sum() > 0.7
+  ref = hd.estimate(depth, mask, k, pose, rng=np.random.default_rng(1)).position
+  est = hd.estimate(depth, s.mask, k, pose, rng=np.random.default_rng(1)).position
+  assert np.linalg.norm(est - ref) < 0.02
+  wrapped = seg.SegmentedRobot(robot, model, "bbox")
+  assert wrapped.handle_class() == "knob"
+  box = wrapped.handle_view()[2]
+  assert box.sum() > s.mask.sum() and (box & s.mask).sum() == s.mask.sum()
+  assert not model.predict(np.zeros_like(rgb), depth).found
+  assert not model.predict(np.full_like(rgb, 255), depth).found
+  assert not model.predict(rgb, np.full_like(depth, np.nan)).found
+  robot.close()
+
+
+def test_segmentation_runs_with_numpy_alone(tmp_path):
+  _, params = _params()
+  path = _export(tmp_path, params)
+  code = (
+      "import sys, numpy as np\n"
+      "BLOCKED = ('jax', 'jaxlib', 'flax', 'mujoco', 'optax', 'orbax', 'brax')\n"
+      "class Block:\n"
+      "  def find_spec(self, name, path=None, target=None):\n"
+      "    if name.split('.')[0] in BLOCKED: raise ImportError('blocked: ' + name)\n"
+      "sys.meta_path.insert(0, Block())\n"
+      "from mjxdoor.onboard import segmentation as seg\n"
+      f"m = seg.HandleSegmenter.load({str(path)!r})\n"
+      "s = m.predict(np.full((240, 320, 3), 90, np.uint8), np.ones((240, 320), np.float32))\n"
+      "print(s.mask.shape, sorted(x for x in sys.modules if x.split('.')[0] in BLOCKED))\n")
+  out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+  assert out.stdout.strip() == "(240, 320) []"
