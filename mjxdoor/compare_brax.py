@@ -77,17 +77,27 @@ def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 2
 
 
 def plot_comparison(ours_eval_csv, brax_curve: list[dict], png_path) -> None:
+  """Success against wall-clock time: our grid evaluations (and, from the ``metrics.csv``
+  beside them, our training episodes' success rate) and brax's evaluations."""
   import matplotlib
   matplotlib.use("Agg")
   import matplotlib.pyplot as plt
   with open(ours_eval_csv, newline="", encoding="utf-8") as f:
     ours = [(float(r["wall_s"]), float(r["grid_success"])) for r in csv.DictReader(f)]
+  metrics_csv = pathlib.Path(ours_eval_csv).with_name("metrics.csv")
+  training = []
+  if metrics_csv.exists():
+    with open(metrics_csv, newline="", encoding="utf-8") as f:
+      training = [(float(r["wall_s"]), float(r["success_rate"])) for r in csv.DictReader(f)]
   fig, ax = plt.subplots(figsize=(7, 4))
+  if training:
+    ax.plot(*zip(*training), "-", color="C0", alpha=0.5, lw=1,
+            label="mjxdoor SAC (training episodes, stochastic)")
   if ours:
-    ax.plot(*zip(*ours), "o-", label="mjxdoor SAC (grid success)")
+    ax.plot(*zip(*ours), "o-", color="C0", label="mjxdoor SAC (grid success)")
   if brax_curve:
     ax.plot([c["wall_s"] for c in brax_curve], [c["success"] for c in brax_curve], "s-",
-            label="brax SAC (eval success)")
+            color="C1", label="brax SAC (eval success)")
   ax.axhline(0.9, color="grey", lw=0.8, ls="--")
   ax.set_xlabel("wall-clock time (s, compile included)")
   ax.set_ylabel("success rate")

@@ -9,9 +9,11 @@ x < 0 facing +x (see ``door_types`` for ψx, ψy). Only primitive shapes; every 
 explicit ``<pair>`` so that MJX's collision cost stays fixed; geoms the LiDAR sees are in
 ``OBSTACLE_GROUP``.
 
-Physics (``PhysicsConfig``): timestep 0.01 s, implicit-fast integration (the stiff velocity
-servos of arm and base are integrated implicitly), Newton solver with few iterations. The
-stability check behind these numbers is ``mjxdoor.stability`` (docs/BENCHMARKS.md).
+Physics (``PhysicsConfig``): 15 steps of 13.3 ms per 0.2 s control period, implicit-fast
+integration (the stiff velocity servos of arm and base are integrated implicitly), Newton
+solver with 4 iterations of 4 line-search steps. The stability check behind these numbers is
+``mjxdoor.stability``; with the 0.01 s step and 8 line-search steps of before, MJX made
+39.6 k instead of 64.7 k control steps/s at 4,096 worlds on an H100 (docs/BENCHMARKS.md).
 """
 from __future__ import annotations
 
@@ -42,12 +44,13 @@ EE_FROM_TOOL_QUAT = (0.5, -0.5, -0.5, -0.5)
 class PhysicsConfig:
   """Simulation options, chosen for MJX speed and stability (see module docstring)."""
 
-  timestep: float = 0.01
-  """Physics step (s)."""
+  timestep: float = 0.2 / 15
+  """Physics step (s): 15 per control period of 0.2 s. Coarser steps (1/12 and 1/10 of it)
+  let contacts sink and the grasp weld stretch past the stability bounds."""
   iterations: int = 4
-  """Newton solver iterations per step."""
-  ls_iterations: int = 8
-  """Line-search iterations per solver iteration."""
+  """Newton solver iterations per step (2 lets the weld stretch past its bound)."""
+  ls_iterations: int = 4
+  """Line-search iterations per solver iteration (8 gives the same trajectories, slower)."""
   integrator: str = "implicitfast"
 
   def __post_init__(self):
@@ -292,7 +295,7 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
   integrator = {"euler": "Euler", "rk4": "RK4", "implicitfast": "implicitfast"}[p.integrator]
   return f"""<mujoco model="mjxdoor_{cfg.opening.value}_{cfg.handle.value}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{p.timestep:.6g}" integrator="{integrator}" solver="Newton" cone="pyramidal"
+  <option timestep="{p.timestep!r}" integrator="{integrator}" solver="Newton" cone="pyramidal"
           iterations="{p.iterations}" ls_iterations="{p.ls_iterations}">
     <flag eulerdamp="disable"/>
   </option>

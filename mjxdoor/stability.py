@@ -139,6 +139,9 @@ ALTERNATIVES = (
     scene.PhysicsConfig(),
     scene.PhysicsConfig(integrator="euler"),
     scene.PhysicsConfig(integrator="rk4"),
+    scene.PhysicsConfig(timestep=0.01, ls_iterations=8),
+    scene.PhysicsConfig(iterations=2, ls_iterations=2),
+    scene.PhysicsConfig(timestep=0.2 / 12),
     scene.PhysicsConfig(timestep=0.02),
     scene.PhysicsConfig(timestep=0.05),
     scene.PhysicsConfig(timestep=0.05, integrator="euler"),
@@ -147,12 +150,12 @@ ALTERNATIVES = (
 
 
 def main():
-  print(f"{'dt s':>5} {'integrator':>12} {'sim s':>6} {'finite':>6} {'pen mm':>8} {'contact':>7} "
+  print(f"{'dt s':>6} it/ls {'integrator':>12} {'sim s':>6} {'finite':>6} {'pen mm':>8} {'contact':>7} "
         f"{'weld mm':>8} {'KE J':>9} {'|qvel|':>9} {'wall/sim':>8} pass", flush=True)
   for p in ALTERNATIVES:
     runs = [check(p, seed=s) for s in range(SEEDS)]
     worst = lambda f: max(getattr(r, f) for r in runs)
-    print(f"{p.timestep:>5.2f} {p.integrator:>12} {min(r.seconds for r in runs):>6.1f} "
+    print(f"{p.timestep:>6.4f} {p.iterations}/{p.ls_iterations} {p.integrator:>12} {min(r.seconds for r in runs):>6.1f} "
           f"{str(all(r.finite for r in runs)):>6} {1e3 * worst('max_penetration'):>8.2f} "
           f"{sum(r.contact_steps for r in runs):>7} {1e3 * worst('max_weld_error'):>8.2f} "
           f"{worst('max_kinetic_energy'):>9.3g} {worst('max_abs_qvel'):>9.3g} "

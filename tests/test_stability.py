@@ -13,9 +13,10 @@ from mjxdoor import scene, stability
 SECONDS = 20.0
 # Seeds whose runs touch the wall or leaf, so the penetration bound is really exercised.
 SEEDS = (1, 3)
-# A step five times the default: finite for this seed, but it sinks into contacts, the weld
-# tears and energy is pumped in (75 J), which the check must see.
-COARSE = scene.PhysicsConfig(timestep=0.05)
+# A step almost four times the default (with the longer line search that keeps it finite
+# for this seed): it sinks into contacts, the weld tears and energy is pumped in, which the
+# check must see.
+COARSE = scene.PhysicsConfig(timestep=0.05, ls_iterations=8)
 COARSE_SEED = 1
 # Explicit Euler at that step diverges within seconds (the velocity servos' explicit damping).
 UNSTABLE = scene.PhysicsConfig(timestep=0.05, integrator="euler")
