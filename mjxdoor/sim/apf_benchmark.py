@@ -14,9 +14,10 @@ import collections
 import json
 import os
 import platform
+import re
 import subprocess
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
@@ -45,12 +46,14 @@ def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers
   rows = []
   bar = _progress(len(cells), progress)
   with ProcessPoolExecutor(max_workers=workers) as pool:
-    for row in pool.map(_one, cells):
-      rows.append(row)
+    # As they finish, not in order: a slow run must not hold the progress bar.
+    for future in as_completed([pool.submit(_one, c) for c in cells]):
+      rows.append(future.result())
       bar.update(1)
       bar.set_postfix(success=f"{np.mean([r['success'] for r in rows]):.2f}")
   bar.close()
-  return rows
+  order = {c: i for i, c in enumerate(cells)}
+  return sorted(rows, key=lambda r: order[(r["opening"], r["handle"], r["width"], r["seed"])])
 
 
 def _progress(total: int, enabled: bool):
@@ -106,9 +109,7 @@ def summary(rows: list[dict]) -> str:
     for h in dict.fromkeys(r["handle"] for r in rows):
       vals = [f"{sum(cells[(o, h, w)])}/{len(cells[(o, h, w)])}" for w in sorted({r['width'] for r in rows})]
       out.append(f"| {o} | {h} | " + " | ".join(vals) + " |")
-  reasons = collections.Counter(
-      (r["reason"].split(":")[0] + ": " + r["reason"].split(":", 1)[1].strip()[:60]) if r["reason"]
-      else ("collision" if r["collided"] else "ok") for r in rows if not r["success"])
+  reasons = collections.Counter(_failure(r) for r in rows if not r["success"])
   if reasons:
     out.append("")
     out.append("failures: " + "; ".join(f"{n}× {k}" for k, n in reasons.most_common()))
@@ -120,6 +121,14 @@ def summary(rows: list[dict]) -> str:
         ("peak_force", "mean_force", "peak_torque", "mean_torque", "mean_joint_effort",
          "mean_joint_acc", "mean_joint7_acc")))
   return "\n".join(out)
+
+
+def _failure(row: dict) -> str:
+  """A failure's kind: its reason with the numbers taken out, so alike failures group."""
+  if not row["reason"]:
+    return "collision" if row["collided"] else "unknown"
+  kind = re.sub(r"(?<![A-Za-z])-?\d+(\.\d+)?", "#", row["reason"])
+  return kind + (" (with a collision)" if row["collided"] else "")
 
 
 def _cpu() -> str:

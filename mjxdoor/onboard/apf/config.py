@@ -69,7 +69,7 @@ class APFConfig:
   """Motion along x without reaching Ω_x that confirms the direction (m)."""
   explore_timeout: float = 4.0
   """Longest exploratory push or pull (s)."""
-  delta_x: float = 0.08
+  delta_x: float = 0.10
   """δ_x: compliant opening until the hand has moved this far along x, then read ψy (m)."""
 
   # ------------------------------------------------------------------ ST4 position controller
@@ -79,7 +79,7 @@ class APFConfig:
   """ST4 fails if the door is not open after this long (s); the RL episode has 20 s."""
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
-  pull_release_angle: float = 1.0
+  pull_release_angle: float = 0.9
   """A pull door is let go at this angle (rad) and pushed on from its inner face."""
   open_enough_angle: float = 1.4
   """A door stalled beyond this estimated angle counts as open (rad)."""
@@ -142,6 +142,8 @@ class APFConfig:
   """Joints stay this far inside their position limits (rad)."""
   joint_velocity_scale: float = 0.7
   """Fraction of each joint's velocity limit the IK may use."""
+  joint_move_scale: float = 0.3
+  """Fraction of the velocity limits for joint-space moves (the arm back to q_init)."""
   posture_gain: float = 0.3
   """Null-space pull toward the reference posture (1/s)."""
 
@@ -176,8 +178,8 @@ class APFConfig:
         raise ValueError(f"APFConfig.{f.name} must be finite and > 0, got {value!r}")
     if self.reach_min >= self.reach_max:
       raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
-    if self.joint_velocity_scale > 1:
-      raise ValueError("joint_velocity_scale is a fraction of the limits: (0, 1]")
+    if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:
+      raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
     if self.hard_force_limit >= self.sensor_force_range:
       raise ValueError("hard_force_limit must lie inside the sensor's range")
     if self.hard_torque_limit >= self.sensor_torque_range:

@@ -6,18 +6,24 @@ from __future__ import annotations
 import numpy as np
 
 from mjxdoor import robot_spec as rs
-from mjxdoor.onboard.apf import base_planner
+from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, joint_move
 
 Q_INIT = np.array(rs.HOME_QPOS)
+HOME = arm_model.forward(Q_INIT)
 GRIPPER_OPEN = 0.09
 RETREAT = 0.12
 """The hand backs off the released handle this far along its approach axis (m)."""
 ADVANCE_TIME = 6.0
 """Longest the base moves in while holding the door (s)."""
+CLEAR_TIME = 4.0
+"""Longest the hand may take back to its q_init position (s), in a straight line first: a
+joint-space move from beside the leaf could sweep the arm through it."""
+HOME_TIME = 20.0
+"""Longest the arm may take back to q_init (s)."""
 
 
 class PassThrough:
@@ -63,13 +69,18 @@ class PassThrough:
                 else -to_base(self.retreat_door, pose[2]))
         target = target - RETREAT * min(self.t / 1.5, 1.0) * away
         if self.t > 1.6:
-          self._next("home")
+          self._next("clear")
       return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))
+    if self.phase == "clear":
+      cmd = hand_to(h, r, HOME.ee_pos, HOME.ee_rot, cfg, self.pi)
+      if np.linalg.norm(HOME.ee_pos - h.frames.ee_pos) < 0.03 or self.t > CLEAR_TIME:
+        self._next("home")
+      return Step(cmd)
     if self.phase == "home":
       cmd, err = joint_move(r, Q_INIT, cfg)
       if err < cfg.home_tolerance:
         return Step(cmd, DONE, "arm at q_init")
-      if self.t > 10.0:
+      if self.t > HOME_TIME:
         return Step(cmd, FAILED, f"arm did not reach q_init (error {err:.2f} rad)")
       return Step(cmd)
     raise AssertionError(self.phase)

@@ -28,7 +28,13 @@ GRIPPER_OPEN = 0.09
 SIDE = rs.GRIPPER_HALF_WIDTH
 """Grasp point → the gripper's side face (m): the face that pushes."""
 BACK_OFF = 0.12
-WAYPOINT_TOLERANCE = 0.045
+WAYPOINT_TOLERANCE = (0.06, 0.06, 0.045)
+"""Per waypoint (m): the two round the edge only have to clear it, the last one places the side."""
+LEAD = 0.25
+"""The push target runs at most this far (rad) ahead of the last angle felt: far enough to
+find a leaf that the pull's estimate left behind."""
+STALL_ANGLE = 0.02
+"""A door that turned less than this (rad) in the last 10 periods has stopped."""
 WAYPOINT_TIME = 6.0
 PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
@@ -104,7 +110,7 @@ class PullThenPush:
       s = self.pull.step(r)
       self.angle = self.pull.angle
       hist = self.pull.history[-10:]
-      stalled = len(hist) == 10 and max(hist) - min(hist) < 0.01 and self.angle > 0.6
+      stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE and self.angle > 0.6
       if self.angle >= cfg.pull_release_angle or stalled:
         h = hand_state(r)
         self.hinge = self.arc.hinge(h.pos_door, self.angle)
@@ -137,7 +143,7 @@ class PullThenPush:
     if self.phase == "around":
       target, rot = self.waypoints[0]
       cmd, err = self._go(r, h, target, rot)
-      if err < WAYPOINT_TOLERANCE:
+      if err < WAYPOINT_TOLERANCE[3 - len(self.waypoints)]:
         self.waypoints.pop(0)
         self.t = 0.0
         if not self.waypoints:
@@ -153,14 +159,16 @@ class PullThenPush:
     v = h.pos_door[:2] - self.hinge
     leaf = self.along * self.u0 + off * self.a0
     rel = np.arctan2(v[1], v[0]) - np.arctan2(leaf[1], leaf[0])
-    self.angle = float(self.rotation * np.angle(np.exp(1j * rel)))
+    # Only a hand that feels the leaf knows where it is: out of contact the angle is held.
+    if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
+      self.angle = float(self.rotation * np.angle(np.exp(1j * rel)))
     self.history.append(self.angle)
     step = cfg.open_speed * cfg.control_dt / self.along
-    self.push_angle = min(max(self.push_angle, self.angle) + step, cfg.open_target_angle + 0.05)
+    self.push_angle = min(self.push_angle + step, self.angle + LEAD, cfg.open_target_angle + 0.05)
     target = self._point(self.push_angle, self.along, off - PUSH_DEPTH)
     cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle), max_linear=cfg.open_speed)
     hist = self.history[-10:]
-    stalled = len(hist) == 10 and max(hist) - min(hist) < 0.01
+    stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE
     wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.pass_clearance
     if self.angle >= cfg.open_target_angle or (stalled and wide):
       self.phase = "done"

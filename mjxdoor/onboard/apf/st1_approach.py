@@ -27,6 +27,8 @@ MAX_HAND_LATERAL = 0.25
 MIN_VIEW_DISTANCE = 0.45
 """Estimates from closer than this (camera to handle, m) are not kept: the mounting-surface
 ring leaves the image."""
+LATERAL_TOLERANCE = 0.06
+"""Sideways error of the approach that is left for the arm to take up (m)."""
 SEARCH_RATE = 0.3
 """Turn rate while looking for a handle (rad/s)."""
 
@@ -104,7 +106,12 @@ class Approach:
       return Step(_still(r, cfg, self.pi, self.home_pos, base=(0.0, turn)))
     goal, yaw = self.goal(), self.door_yaw()
     pose = r.base_pose
-    err = float(np.linalg.norm(goal - pose[:2]))
+    ahead = np.array([np.cos(yaw), np.sin(yaw)])
+    off = goal - pose[:2]
+    # A differential drive corrects sideways only while driving, so a small lateral error is
+    # accepted (ST2 reaches from wherever the base stands); the depth must be right.
+    err = abs(float(off @ ahead))
+    lateral = abs(float(off @ np.array([-ahead[1], ahead[0]])))
     yaw_err = abs(float(np.angle(np.exp(1j * (yaw - pose[2])))))
     base = base_planner.drive_to(pose, goal, cfg, final_yaw=yaw, max_v=cfg.approach_speed,
                                 deadband=cfg.approach_tolerance / 2)
@@ -116,7 +123,8 @@ class Approach:
     target = np.array([self.home_pos[0], self.home_pos[1], g.position[2]])
     cmd = hand_to(hand_state(r), r, target, facing(yaw - pose[2]), cfg, self.pi, base=base,
                   carried=True)
-    done = err < cfg.approach_tolerance and yaw_err < cfg.approach_heading_tolerance
+    done = (err < cfg.approach_tolerance and lateral < LATERAL_TOLERANCE
+            and yaw_err < cfg.approach_heading_tolerance)
     return Step(cmd, DONE if done else "running",
                 f"handle at {np.round(g.position, 3)} m (base frame)" if done else "")
 

@@ -23,7 +23,7 @@ from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, rot_z
 
-MIN_TURN = 0.02
+MIN_TURN = 0.006
 """The heading change (rad) after δ_x below which ψy cannot be read."""
 
 

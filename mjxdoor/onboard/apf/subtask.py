@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjxdoor.onboard import spatial
-from mjxdoor.onboard.apf import controller, workspace
+from mjxdoor.onboard.apf import arm_model, controller, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import HandState, Readings
@@ -34,10 +34,12 @@ def facing(yaw: float) -> np.ndarray:
 
 
 def joint_move(r: Readings, target: np.ndarray, cfg: APFConfig, base=(0.0, 0.0)):
-  """Joint-space P move toward ``target`` (rad), capped at the IK's velocity share."""
-  from mjxdoor.onboard.apf import arm_model
+  """Joint-space P move toward ``target`` (rad), scaled into ``cfg.joint_move_scale`` of the
+  velocity limits. Slow on purpose: near q_init joints 1 and 3 are nearly coaxial, and the
+  two velocity servos driving fast, opposite turns of the links between them were seen to
+  whip the arm around in simulation."""
   qd = cfg.pose_gain * spatial.wrap_angle(np.asarray(target) - r.q)
-  peak = np.max(np.abs(qd) / (arm_model.MAX_VELOCITY * cfg.joint_velocity_scale))
+  peak = np.max(np.abs(qd) / (arm_model.MAX_VELOCITY * cfg.joint_move_scale))
   qd = qd / peak if peak > 1 else qd
   err = float(np.max(np.abs(spatial.wrap_angle(np.asarray(target) - r.q))))
   return controller.Command(qd, float(base[0]), float(base[1]), np.zeros(6), np.zeros(6)), err
