@@ -133,3 +133,11 @@ def test_apf_imports_with_numpy_alone():
           "print('ok')\n")
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
   assert out.stdout.strip() == "ok"
+
+
+def test_joint_error_never_takes_a_limited_joint_through_its_stop():
+  q = np.array([3.0, 0.0, 3.0, 2.5, 0.0, 0.0, 0.0])
+  target = np.array([-3.0, 0.0, -3.0, -2.27, 0.0, 0.0, 0.0])
+  err = arm_model.joint_error(target, q)
+  assert err[0] == pytest.approx(2 * np.pi - 6.0)  # continuous joint 1: the short way, via ±π
+  assert err[3] == pytest.approx(-4.77)  # joint 4 (±2.57): back the long way, not via ±π

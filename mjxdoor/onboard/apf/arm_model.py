@@ -43,6 +43,14 @@ _EE = _transform(_quat_to_mat(EE_FROM_TOOL_QUAT), (0.0, 0.0, rs.GRASP_DEPTH))
 LOWER = np.array([-j.limit if j.limit is not None else -np.inf for j in rs.GEN3_JOINTS])
 UPPER = -LOWER
 MAX_VELOCITY = np.array([j.max_velocity for j in rs.GEN3_JOINTS])
+CONTINUOUS = ~np.isfinite(LOWER)
+
+
+def joint_error(target, q) -> np.ndarray:
+  """``target − q`` (7,) rad, the short way round for continuous joints only: a limited joint
+  must go back the way it came, never through its stop."""
+  err = np.asarray(target, float) - np.asarray(q, float)
+  return np.where(CONTINUOUS, (err + np.pi) % (2 * np.pi) - np.pi, err)
 
 
 @dataclass(frozen=True)

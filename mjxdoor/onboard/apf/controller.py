@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjxdoor.onboard import spatial
 from mjxdoor.onboard.apf import arm_model, ik, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
@@ -61,7 +60,7 @@ def step(frames: arm_model.ArmFrames, q: np.ndarray, wrench_ext: np.ndarray,
   twist = ws + ff
   pull = None
   if posture is not None:
-    pull = cfg.posture_gain * spatial.wrap_angle(posture - q)  # continuous joints wrap
+    pull = cfg.posture_gain * arm_model.joint_error(posture, q)
   qd = ik.solve(frames.jacobian, twist, q, cfg.control_dt, damping=cfg.ik_damping,
                 limit_margin=cfg.joint_limit_margin, velocity_scale=cfg.joint_velocity_scale,
                 posture_velocity=pull)

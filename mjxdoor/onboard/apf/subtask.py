@@ -5,7 +5,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjxdoor.onboard import spatial
 from mjxdoor.onboard.apf import arm_model, controller, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
@@ -38,10 +37,10 @@ def joint_move(r: Readings, target: np.ndarray, cfg: APFConfig, base=(0.0, 0.0))
   velocity limits. Slow on purpose: near q_init joints 1 and 3 are nearly coaxial, and the
   two velocity servos driving fast, opposite turns of the links between them were seen to
   whip the arm around in simulation."""
-  qd = cfg.pose_gain * spatial.wrap_angle(np.asarray(target) - r.q)
+  qd = cfg.pose_gain * arm_model.joint_error(target, r.q)
   peak = np.max(np.abs(qd) / (arm_model.MAX_VELOCITY * cfg.joint_move_scale))
   qd = qd / peak if peak > 1 else qd
-  err = float(np.max(np.abs(spatial.wrap_angle(np.asarray(target) - r.q))))
+  err = float(np.max(np.abs(arm_model.joint_error(target, r.q))))
   return controller.Command(qd, float(base[0]), float(base[1]), np.zeros(6), np.zeros(6)), err
 
 
