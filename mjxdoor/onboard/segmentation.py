@@ -63,8 +63,9 @@ ARCHITECTURE = (
     ("head", "conv", 1, 1, "fuse"),          # no ReLU: PATCH² mask logits per cell
 )
 CLASS_HEAD = ("cls_hidden", "cls_out")
-"""Dense layers on [max(enc3), max(dec2)] over the image (ReLU between, logits out): max
-pooling, so that a handle reads the same in a training crop and in the whole frame."""
+"""Dense layers (ReLU between, logits out) on [max(enc3), max(dec2), the mask-weighted mean of
+``fuse``] over the image: max and mask-weighted pooling, so that a handle reads the same in a
+training crop and in the whole frame, and a small one is not averaged away."""
 LAYERS = tuple(a[0] for a in ARCHITECTURE) + CLASS_HEAD
 
 
@@ -173,11 +174,19 @@ def forward(layers: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     w, bias = layers[name]
     y = _conv(inp, w, bias, stride)
     out[name] = y if name == "head" else np.maximum(y, 0.0)
-  pooled = np.concatenate([out["enc3"].max((0, 1)), out["dec2"].max((0, 1))])
+  pooled = np.concatenate([out["enc3"].max((0, 1)), out["dec2"].max((0, 1)),
+                           mask_pool(out["fuse"], out["head"], np)])
   w, b = layers["cls_hidden"]
   h = np.maximum(pooled @ w + b, 0.0)
   w, b = layers["cls_out"]
   return depth_to_space(out["head"], PATCH, np), h @ w + b
+
+
+def mask_pool(features, head, xp):
+  """Mean of the cell features (..., h, w, C) weighted by each cell's mask probability (the
+  sigmoid of its largest sub-pixel logit): (..., C)."""
+  weight = 1.0 / (1.0 + xp.exp(-head.max(-1, keepdims=True)))
+  return (weight * features).sum((-3, -2)) / (weight.sum((-3, -2)) + 1e-3)
 
 
 def largest_blob(mask: np.ndarray, patch: int = PATCH) -> np.ndarray:
@@ -308,7 +317,7 @@ def _check_shapes(path, layers: dict):
   if width["head"] != PATCH * PATCH:
     raise SegmentationFileError(f"{path}: the mask head gives {width['head']} logits per cell, "
                                 f"not {PATCH * PATCH}")
-  cin = width["enc3"] + width["dec2"]
+  cin = width["enc3"] + width["dec2"] + width["fuse"]
   for name, cout in (("cls_hidden", None), ("cls_out", len(CLASSES))):
     w, b = layers[name]
     if w.ndim != 2 or w.shape[0] != cin or b.shape != (w.shape[1],) or (

@@ -147,6 +147,44 @@ def timing(segmenter, data: dict, frames: int = 40, repeats: int = 3) -> dict:
           "python": platform.python_version()}
 
 
+APF_DOORS = (("push_ccw", "lever", 0.9, 0), ("push_cw", "knob", 1.0, 1), ("pull_ccw", "bar", 0.9, 2),
+             ("pull_cw", "lever", 1.25, 3), ("push_ccw", "knob", 0.75, 4), ("push_cw", "bar", 1.25, 5))
+"""(opening, handle, width, seed) of the full-sequence comparison: every opening and handle type."""
+
+
+def apf_compare(model_path, doors=APF_DOORS, sources=("renderer", "learned"), workers: int = 1) -> list[dict]:
+  """The full APF task (``mjxdoor.sim.apf_full.run_full``) on the same doors with each mask
+  source."""
+  cells = [(d, s, str(model_path)) for d in doors for s in sources]
+  if workers > 1:
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(workers) as ex:
+      return list(ex.map(_apf_one, cells))
+  return [_apf_one(c) for c in cells]
+
+
+def _apf_one(cell) -> dict:
+  import os
+  os.environ.setdefault("MUJOCO_GL", "egl")
+  import inspect
+  from mjxdoor.sim import apf_full, full_scene
+  (opening, handle, width, seed), source, model = cell
+  if "masks" in inspect.signature(apf_full.run_full).parameters:
+    r = apf_full.run_full(opening, handle, width, seed, masks=source, segmentation_model=model)
+  else:  # before the APF runner took a mask source: wrap its robot the same way
+    segmenter = seg.HandleSegmenter.load(model) if source != "renderer" else None
+    make = full_scene.make_robot
+    full_scene.make_robot = lambda *a, **k: seg.SegmentedRobot(make(*a, **k), segmenter, source)
+    try:
+      r = apf_full.run_full(opening, handle, width, seed)
+    finally:
+      full_scene.make_robot = make
+  return {"opening": opening, "handle": handle, "width": width, "seed": seed, "masks": source,
+          "success": bool(r.success), "state": r.task.state, "reason": r.task.reason,
+          "handle_class": r.task.handle_class, "grasp_error_m": r.grasp_error(),
+          "wall_s": round(r.wall_s, 1)}
+
+
 def _cpu() -> str:
   try:
     with open("/proc/cpuinfo", encoding="utf-8") as f:
@@ -165,9 +203,22 @@ def main(argv=None) -> int:
   ap.add_argument("--seed", type=int, default=0, help="the data seed of the training run")
   ap.add_argument("--cache-dir", default="runs/seg_cache")
   ap.add_argument("--no-scenes", action="store_true", help="skip the rendered ST1 scenes")
+  ap.add_argument("--apf", action="store_true",
+                  help="also run the full APF task on APF_DOORS with renderer and learned masks")
+  ap.add_argument("--apf-doors", type=int, default=len(APF_DOORS), help="the first N of APF_DOORS")
+  ap.add_argument("--apf-only", action="store_true", help="only the APF comparison")
+  ap.add_argument("--workers", type=int, default=1, help="processes for --apf")
   ap.add_argument("--json", help="write every number here")
   args = ap.parse_args(argv)
   segmenter = seg.HandleSegmenter.load(args.model)
+  if args.apf_only:
+    out = {"model": args.model, "apf": apf_compare(args.model, APF_DOORS[:args.apf_doors],
+                                                   workers=args.workers)}
+    print(report_apf(out["apf"]))
+    if args.json:
+      with open(args.json, "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=1)
+    return 0
   data = dataset.load_split(dataset.HELDOUT, args.heldout_images,
                             args.seed + dataset.HELDOUT_SEED_OFFSET, args.cache_dir)
   preds = predict_all(segmenter, data)
@@ -175,6 +226,8 @@ def main(argv=None) -> int:
          "st1_heldout": st1_on_heldout(preds, data), "timing": timing(segmenter, data)}
   if not args.no_scenes:
     out["st1_scenes"] = st1_on_scenes(segmenter)
+  if args.apf:
+    out["apf"] = apf_compare(args.model, APF_DOORS[:args.apf_doors], workers=args.workers)
   print(report(out))
   if args.json:
     with open(args.json, "w", encoding="utf-8") as f:
@@ -213,11 +266,26 @@ def report(out: dict) -> str:
           return "no pose" if any(x is None for x in v) else f"{max(v):.4f}"
         lines.append(f"| {handle} | {dist} | {worst('renderer_error_m')} | {worst('learned_error_m')} | "
                      f"{worst('bbox_error_m')} | {','.join(r['class'] for r in sel)} |")
+  if "apf" in out:
+    lines += ["", report_apf(out["apf"])]
   t = out["timing"]
   lines += ["", f"inference: median {t['median_ms']:.1f} ms per 320×240 frame (p90 {t['p90_ms']:.1f} ms), "
             f"{t['cpu']}, numpy {t['numpy']}"]
   return "\n".join(lines)
 
+
+def report_apf(rows) -> str:
+  lines = ["Full APF task, same doors, renderer vs learned masks:",
+           "| opening | handle | width (m) | seed | masks | success | state | class | grasp error (m) | reason |",
+           "|---|---|---:|---:|---|---|---|---|---:|---|"]
+  for r in rows:
+    g = "—" if r["grasp_error_m"] is None else f"{r['grasp_error_m']:.3f}"
+    lines.append(f"| {r['opening']} | {r['handle']} | {r['width']} | {r['seed']} | {r['masks']} | "
+                 f"{'yes' if r['success'] else 'no'} | {r['state']} | {r['handle_class']} | {g} | {r['reason']} |")
+  for s in dict.fromkeys(r["masks"] for r in rows):
+    sel = [r for r in rows if r["masks"] == s]
+    lines.append(f"\n{s} masks: {sum(r['success'] for r in sel)}/{len(sel)} succeeded")
+  return "\n".join(lines)
 
 if __name__ == "__main__":
   raise SystemExit(main())

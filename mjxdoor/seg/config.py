@@ -45,17 +45,17 @@ class SegDataConfig:
 class SegTrainConfig:
   """Optimisation (optax AdamW, warm-up then cosine decay) and bookkeeping."""
 
-  steps: int = 3000
+  steps: int = 5000
   """Gradient steps."""
-  batch_size: int = 24
+  batch_size: int = 16
   learning_rate: float = 3e-3
   warmup_steps: int = 50
   weight_decay: float = 1e-4
   dice_weight: float = 1.0
-  """Weight of the soft-Dice term (batch-wide) beside the per-pixel cross-entropy."""
+  """Weight of the soft-Dice term (per image) beside the per-pixel cross-entropy."""
   positive_weight: float = 2.0
   """Cross-entropy weight of handle pixels (they are a few hundred of 76,800)."""
-  class_weight: float = 0.5
+  class_weight: float = 1.0
   """Weight of the class head's cross-entropy."""
   crop: tuple[int, int] = (128, 160)
   """Training crops (height, width; multiples of 4·PATCH); the evaluations use whole frames.

@@ -38,7 +38,7 @@ def metadata(arrays: dict, cfg, provenance: dict) -> dict:
       "architecture": [{"name": n, "kind": k, "kernel": s, "stride": st, "input": i}
                        for n, k, s, st, i in seg.ARCHITECTURE],
       "class_head": {"layers": list(seg.CLASS_HEAD),
-                     "input": "concat(max(enc3), max(dec2)) over the cells"},
+                     "input": "concat(max(enc3), max(dec2), mask_pool(fuse, head)) over the cells"},
       "activation": "relu",
       "outputs": {"mask": "logit per pixel, > 0 is handle", "class": "logits over classes"},
       "decision": {"min_mask_pixels": seg.MIN_MASK_PIXELS, "min_confidence": seg.MIN_CONFIDENCE},

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 
 from mjxdoor.onboard import segmentation as seg
@@ -57,7 +58,10 @@ class SegNet(nn.Module):
       y = nn.Conv(widths[name], (k, k), strides=(stride, stride),
                   padding=((k // 2, k // 2), (k // 2, k // 2)), name=name)(inp)
       out[name] = y if name == "head" else nn.relu(y)
-    pooled = jnp.concatenate([out["enc3"].max((1, 2)), out["dec2"].max((1, 2))], axis=-1)
+    # The class loss does not shape the mask: its pooling weights are held fixed.
+    pooled = jnp.concatenate([out["enc3"].max((1, 2)), out["dec2"].max((1, 2)),
+                              seg.mask_pool(out["fuse"], jax.lax.stop_gradient(out["head"]), jnp)],
+                             axis=-1)
     h = nn.relu(nn.Dense(self.config.class_hidden, name="cls_hidden")(pooled))
     cls = nn.Dense(len(seg.CLASSES), name="cls_out")(h)
     return seg.depth_to_space(out["head"], seg.PATCH, jnp), cls

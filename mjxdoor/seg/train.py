@@ -1,7 +1,7 @@
 """``mjxdoor train-seg EXPERIMENT``: render (or reuse) the splits, train, checkpoint, export.
 
 One jitted step: a batch of raw images → ``segmentation.preprocess`` (jax) → ``SegNet`` →
-weighted per-pixel cross-entropy + batch soft Dice on the mask, cross-entropy on the class;
+weighted per-pixel cross-entropy + per-image soft Dice on the mask, cross-entropy on the class;
 AdamW. The run directory gets ``config.toml``, ``metrics.csv`` (loss per 25 steps, held-out
 IoU and class accuracy per evaluation), orbax checkpoints of parameters, optimiser state
 and step, ``eval.json`` (the final held-out numbers) and ``handle_seg.npz`` (the export).
@@ -33,7 +33,10 @@ def make_loss(net: SegNet, cfg: seg_config.SegTrainConfig):
     weight = 1.0 + (cfg.positive_weight - 1.0) * target
     bce = (weight * optax.sigmoid_binary_cross_entropy(logits, target)).sum() / weight.sum()
     p = jax.nn.sigmoid(logits)
-    dice = 1.0 - (2 * (p * target).sum() + 1.0) / (p.sum() + target.sum() + 1.0)
+    # Soft Dice per image, so that a far handle of 40 pixels weighs as much as a near one of
+    # 4,000 (the per-view IoU does); a view without a handle is pushed towards an empty mask.
+    axes = tuple(range(1, logits.ndim))
+    dice = (1.0 - (2 * (p * target).sum(axes) + 1.0) / (p.sum(axes) + target.sum(axes) + 1.0)).mean()
     ce = optax.softmax_cross_entropy_with_integer_labels(cls, label.astype(jnp.int32)).mean()
     total = bce + cfg.dice_weight * dice + cfg.class_weight * ce
     return total, {"loss": total, "bce": bce, "dice": dice, "class_ce": ce}
