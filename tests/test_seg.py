@@ -309,3 +309,56 @@ def test_segmentation_runs_with_numpy_alone(tmp_path):
       "print(s.mask.shape, sorted(x for x in sys.modules if x.split('.')[0] in BLOCKED))\n")
   out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
   assert out.stdout.strip() == "(240, 320) []"
+
+
+class _FakeRobot:
+  """A robot interface with one fixed wrist view."""
+
+  def __init__(self, rgb, depth, mask):
+    self.view = (rgb, depth, mask, hd.Intrinsics.from_fovy(58.0, W, H), np.eye(4))
+    self.control_dt = 0.2
+
+  def handle_view(self):
+    return self.view
+
+  def handle_class(self):
+    return "bar"
+
+
+def test_segmented_robot_replaces_only_the_mask_and_class(tmp_path):
+  eager = _eager(tmp_path)
+  rng = np.random.default_rng(1)
+  rgb = rng.integers(40, 200, (H, W, 3)).astype(np.uint8)
+  depth = np.full((H, W), 1.2, np.float32)
+  truth = np.zeros((H, W), bool)
+  truth[50:60, 70:90] = True
+  robot = _FakeRobot(rgb, depth, truth)
+  passthrough = seg.SegmentedRobot(robot, None, "renderer")
+  assert passthrough.handle_view()[2] is truth and passthrough.handle_class() == "bar"
+  assert passthrough.control_dt == 0.2
+  learned = seg.SegmentedRobot(robot, eager, "learned")
+  view = learned.handle_view()
+  assert view[0] is rgb and view[1] is depth and view[2].all()  # the eager network's mask
+  assert learned.handle_class() == "lever"
+  dark = seg.SegmentedRobot(_FakeRobot(np.zeros_like(rgb), depth, truth), eager, "learned")
+  assert not dark.handle_view()[2].any()
+  with pytest.raises(ValueError, match="no handle in view"):
+    dark.handle_class()
+  with pytest.raises(ValueError, match="needs a segmentation model"):
+    seg.SegmentedRobot(robot, None, "bbox")
+  box = np.zeros((H, W), bool)
+  box[3, 5] = box[9, 2] = True
+  assert seg.bbox_mask(box).sum() == 7 * 4 and seg.bbox_mask(box)[3:10, 2:6].all()
+
+
+def test_with_masks_defaults_to_the_learned_model_when_one_is_shipped(tmp_path, monkeypatch):
+  _, params = _params()
+  path = _export(tmp_path, params)
+  robot = _FakeRobot(np.zeros((H, W, 3), np.uint8), np.ones((H, W), np.float32), np.zeros((H, W), bool))
+  assert seg.with_masks(robot, "renderer", path) is robot
+  assert seg.with_masks(robot, "bbox", path).source == "bbox"
+  monkeypatch.setattr(seg, "SHIPPED_MODEL", path)
+  assert seg.with_masks(robot).source == "learned"
+  monkeypatch.setattr(seg, "SHIPPED_MODEL", tmp_path / "absent.npz")
+  assert seg.with_masks(robot) is robot
+  assert seg.with_masks(robot, None, path).source == "learned"

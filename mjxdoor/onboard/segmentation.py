@@ -16,6 +16,7 @@ put back to one logit per pixel, and a class head on the pooled encoder features
 from __future__ import annotations
 
 import json
+import pathlib
 import zipfile
 from dataclasses import dataclass
 
@@ -328,6 +329,8 @@ def _check_shapes(path, layers: dict):
 
 
 # ------------------------------------------------------------------ masks for ST1
+SHIPPED_MODEL = pathlib.Path(__file__).resolve().parents[2] / "artifacts" / "handle_seg.npz"
+"""The trained network shipped with the code (``artifacts/README.md``)."""
 MASK_SOURCES = ("learned", "renderer", "bbox")
 """Where ST1's handle mask comes from: this network; the simulator's ground-truth
 segmentation (comparison only); or the filled bounding box of the network's mask (the
@@ -380,3 +383,18 @@ class SegmentedRobot:
     if not self._class:
       raise ValueError(f"no handle in view: {self.last.reason}")
     return self._class
+
+
+def with_masks(robot, source: str | None = None, model=None):
+  """``robot`` with ST1's mask and class from ``source``: ``"learned"`` (``model``, a path or a
+  ``HandleSegmenter``; default ``SHIPPED_MODEL``), ``"bbox"``, or ``"renderer"`` (``robot``
+  itself). ``source=None``: learned when a model is given or shipped, else the renderer's."""
+  if source is None:
+    source = "learned" if model is not None or SHIPPED_MODEL.exists() else "renderer"
+  if source == "renderer":
+    return robot
+  if model is None:
+    model = SHIPPED_MODEL
+  if not isinstance(model, HandleSegmenter):
+    model = HandleSegmenter.load(model)
+  return SegmentedRobot(robot, model, source)

@@ -149,7 +149,14 @@ def timing(segmenter, data: dict, frames: int = 40, repeats: int = 3) -> dict:
 
 APF_DOORS = (("push_ccw", "lever", 0.9, 0), ("push_cw", "knob", 1.0, 1), ("pull_ccw", "bar", 0.9, 2),
              ("pull_cw", "lever", 1.25, 3), ("push_ccw", "knob", 0.75, 4), ("push_cw", "bar", 1.25, 5))
-"""(opening, handle, width, seed) of the full-sequence comparison: every opening and handle type."""
+"""(opening, handle, width, seed) of the small full-sequence comparison: every opening and
+handle type."""
+
+
+def apf_grid(seeds: int = 1) -> tuple:
+  """Every opening × handle type × width of ``mjxdoor.sim.apf_benchmark``, ``seeds`` seeds each."""
+  from mjxdoor.sim.apf_benchmark import HANDLES, OPENINGS, WIDTHS
+  return tuple((o, h, w, s) for o in OPENINGS for h in HANDLES for w in WIDTHS for s in range(seeds))
 
 
 def apf_compare(model_path, doors=APF_DOORS, sources=("renderer", "learned"), workers: int = 1) -> list[dict]:
@@ -206,14 +213,16 @@ def main(argv=None) -> int:
   ap.add_argument("--apf", action="store_true",
                   help="also run the full APF task on APF_DOORS with renderer and learned masks")
   ap.add_argument("--apf-doors", type=int, default=len(APF_DOORS), help="the first N of APF_DOORS")
+  ap.add_argument("--apf-grid", type=int, metavar="SEEDS",
+                  help="instead of APF_DOORS, the APF benchmark's grid with SEEDS seeds per door")
   ap.add_argument("--apf-only", action="store_true", help="only the APF comparison")
   ap.add_argument("--workers", type=int, default=1, help="processes for --apf")
   ap.add_argument("--json", help="write every number here")
   args = ap.parse_args(argv)
   segmenter = seg.HandleSegmenter.load(args.model)
   if args.apf_only:
-    out = {"model": args.model, "apf": apf_compare(args.model, APF_DOORS[:args.apf_doors],
-                                                   workers=args.workers)}
+    doors = apf_grid(args.apf_grid) if args.apf_grid else APF_DOORS[:args.apf_doors]
+    out = {"model": args.model, "apf": apf_compare(args.model, doors, workers=args.workers)}
     print(report_apf(out["apf"]))
     if args.json:
       with open(args.json, "w", encoding="utf-8") as f:
