@@ -31,6 +31,11 @@ class RewardConfig:
   """w_pos, on the joint-position-near-limit penalty in [−1, 0]."""
   action: float = 0.05
   """w_act, on the action-magnitude penalty in [−1, 0]."""
+  interaction: float = 0.0
+  """w_int, on the grasp-force penalty in [−1, 0] (not in the paper: 0 reproduces it)."""
+  interaction_force: float = 20.0
+  """Force (N) through the grasp at which the interaction penalty reaches −1; the paper's
+  RL policy averaged 5.75 N at the wrist on its real robot."""
   heading_weight: float = 0.5
   """Metres of passing potential per radian of heading error to the wall normal."""
   obstacle_safe_distance: float = 0.3
@@ -42,11 +47,14 @@ class RewardConfig:
   """Power of the joint-limit penalty: flat in mid-range, steep at the limit."""
 
   def __post_init__(self):
-    for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action"):
+    for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
+              "interaction"):
       if getattr(self, f) < 0:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
       raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
+    if self.interaction_force <= 0:
+      raise ValueError(f"interaction_force={self.interaction_force} N must be > 0")
     if self.limit_power < 2 or self.limit_power % 2:
       raise ValueError(f"limit_power must be an even integer >= 2, got {self.limit_power}")
 

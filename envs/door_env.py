@@ -138,6 +138,7 @@ class DoorEnv(Env):
     metrics = {f"reward/{k}": zero for k in rewards.TERMS}
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
     metrics["opened"] = zero
+    metrics["grasp_force"] = zero
     return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
@@ -146,7 +147,8 @@ class DoorEnv(Env):
     action = jnp.clip(action, -1.0, 1.0)
     cmd = action * self._action_scale
     with jax.named_scope("physics"):
-      d, base_cmd, collided = self._simulate(m, state.pipeline_state, cmd, info["base_cmd"])
+      d, base_cmd, collided, grasp_force = self._simulate(m, state.pipeline_state, cmd,
+                                                          info["base_cmd"])
     finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
     # A world whose physics blew up keeps its last finite state and ends; it is reset by the
     # auto-reset wrapper and counted, so it never poisons the batch.
@@ -162,7 +164,7 @@ class DoorEnv(Env):
           prev_potential=info["prev_potential"], lidar=lidar_clean, footprint=self._footprint,
           collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
-          joint_limit=self._limits, action=action, cfg=cfg.reward)
+          joint_limit=self._limits, action=action, grasp_force=grasp_force, cfg=cfg.reward)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1
     clear = rs.clear_width(info["width"], angle, xp=jnp)
@@ -186,6 +188,7 @@ class DoorEnv(Env):
     # Keep keys that wrappers put in (brax's own training adds some); ours overwrite.
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
+    metrics["grasp_force"] = jnp.where(finite, grasp_force, 0.0)
     # 1 on the step the door first counts as open: summed over an episode, its success.
     metrics["opened"] = opened_now.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)
@@ -235,14 +238,18 @@ class DoorEnv(Env):
     return m.tree_replace(changes)
 
   def _simulate(self, m, d, cmd, base_cmd):
-    """Physics substeps of one control period, with the base's no-slip velocity servo."""
+    """Physics substeps of one control period, with the base's no-slip velocity servo.
+
+    Also returns whether any contact penetrated and the peak force (N) the grasp weld
+    transmitted between hand and handle: what the wrist force/torque sensor would feel,
+    less the gripper's own weight and inertia."""
     ids, cfg = self._ids, self._cfg
     dt = cfg.physics.timestep
     max_step = jnp.asarray([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * dt
     target = cmd[rs.ARM_DOF:]
 
     def substep(carry, _):
-      d, base_cmd, collided = carry
+      d, base_cmd, collided, peak = carry
       # Acceleration-limited (v, ω), then world-frame velocities with zero lateral slip.
       base_cmd = base_cmd + jnp.clip(target - base_cmd, -max_step, max_step)
       yaw = d.qpos[ids.base_qpos[2]]
@@ -251,11 +258,12 @@ class DoorEnv(Env):
       ctrl = d.ctrl.at[ids.arm_act].set(cmd[:rs.ARM_DOF]).at[ids.base_act].set(base_ctrl)
       d = mjx.step(m, d.replace(ctrl=ctrl))
       collided = collided | jnp.any(d._impl.contact.dist < 0.0)  # pylint: disable=protected-access
-      return (d, base_cmd, collided), None
+      force = jnp.linalg.norm(d._impl.efc_force[ids.grasp_force_rows])  # pylint: disable=protected-access
+      return (d, base_cmd, collided, jnp.maximum(peak, force)), None
 
-    (d, base_cmd, collided), _ = jax.lax.scan(
-        substep, (d, base_cmd, jnp.zeros((), bool)), None, length=cfg.substeps)
-    return d, base_cmd, collided
+    (d, base_cmd, collided, peak), _ = jax.lax.scan(
+        substep, (d, base_cmd, jnp.zeros((), bool), jnp.zeros(())), None, length=cfg.substeps)
+    return d, base_cmd, collided, peak
 
   def _observation(self, m, d, key):
     """The 53 numbers of SPEC §4 (layout in ``mjxdoor.onboard.layout``), and clean LiDAR."""
@@ -322,3 +330,17 @@ class _Ids:
     self.ee_site = m.site("ee").id
     self.lidar_site = m.site("lidar").id
     self.grasp_eq = m.eq("grasp").id
+    self.grasp_force_rows = grasp_force_rows(m, self.grasp_eq)
+
+
+def grasp_force_rows(m: mujoco.MjModel, grasp_eq: int) -> np.ndarray:
+  """The constraint rows of the grasp weld's translational force in MJX's ``efc_force``.
+
+  MJX lays out equality rows first, connects (3 rows each) then welds (6 each: 3 of force,
+  3 of torque), for every equality of the model, active or not."""
+  types = list(m.eq_type)
+  if types[grasp_eq] != mujoco.mjtEq.mjEQ_WELD:
+    raise ValueError("the grasp equality must be a weld")
+  offset = 3 * types.count(mujoco.mjtEq.mjEQ_CONNECT)
+  offset += 6 * sum(1 for t in types[:grasp_eq] if t == mujoco.mjtEq.mjEQ_WELD)
+  return np.arange(offset, offset + 3)

@@ -2,8 +2,10 @@
 
 r = r_mss + r_ctl
   r_mss = w_opn·opening + w_pss·passing + w_obs·obstacle + w_col·collision
-  r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action
-The control terms and the obstacle term lie in [−1, 0].
+  r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_int·interaction
+The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
+transmits) is this project's addition to the paper's reward; its weight is 0 in the paper's
+setup.
 """
 from __future__ import annotations
 
@@ -11,7 +13,8 @@ import jax.numpy as jnp
 
 from envs.config import RewardConfig
 
-TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action")
+TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
+         "interaction")
 
 
 def pass_potential(base_pose, cfg: RewardConfig):
@@ -23,7 +26,7 @@ def pass_potential(base_pose, cfg: RewardConfig):
 
 
 def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
-          effort_limit, joint_pos, joint_limit, action, cfg: RewardConfig):
+          effort_limit, joint_pos, joint_limit, action, grasp_force, cfg: RewardConfig):
   """Raw reward terms (unweighted), each named as in ``TERMS``."""
   # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
   # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
@@ -41,6 +44,9 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       "effort": -jnp.mean(effort_ratio ** 2),
       "joint_limit": -jnp.mean(limit_ratio ** cfg.limit_power),
       "action": -jnp.mean(jnp.square(action)),
+      # A hand that yanks the door loads the wrist and the door; quadratic, so the cheapest
+      # way to open is a steady one.
+      "interaction": -jnp.clip(grasp_force / cfg.interaction_force, 0.0, 1.0) ** 2,
   }
 
 

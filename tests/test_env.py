@@ -170,17 +170,18 @@ def test_reward_terms_have_the_right_sign():
   kw = dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
             lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
             effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
-            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), cfg=cfg)
+            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), grasp_force=0.0, cfg=cfg)
   t = rewards.terms(**kw)
   assert t["opening"] > 0 and t["passing"] > 0
   assert t["obstacle"] == 0 and t["collision"] == 0 and t["effort"] == 0
-  assert t["joint_limit"] == 0 and t["action"] == 0
+  assert t["joint_limit"] == 0 and t["action"] == 0 and t["interaction"] == 0
   t = rewards.terms(**{**kw, "angle": 0.0, "potential": -1.5, "lidar": jnp.full(20, 0.35),
                        "collided": True, "effort": jnp.full(7, 30.0),
-                       "joint_pos": jnp.full(3, 1.98), "action": jnp.ones(9)})
+                       "joint_pos": jnp.full(3, 1.98), "action": jnp.ones(9),
+                       "grasp_force": 3.0 * cfg.interaction_force})
   assert t["opening"] < 0 and t["passing"] < 0 and -1 <= t["obstacle"] < -0.5
   assert t["collision"] == -1 and -1 <= t["effort"] < -0.5
-  assert -1 <= t["joint_limit"] < -0.9 and t["action"] == -1
+  assert -1 <= t["joint_limit"] < -0.9 and t["action"] == -1 and t["interaction"] == -1
   # Penalties rise steeply near the limit: half-way costs far less than the last tenth.
   half = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.0)})["joint_limit"]
   near = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.8)})["joint_limit"]
@@ -244,3 +245,60 @@ def test_door_any_draws_every_opening_type():
       jax.random.split(jax.random.PRNGKey(2), 64))
   kinds = {tuple(p) for p in np.asarray(psi).tolist()}
   assert kinds == {(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)}
+
+
+# ---------------------------------------------------------------- the grasp force
+_WORLD_FIELDS = ("body_pos", "body_ipos", "body_mass", "body_inertia", "geom_pos", "geom_size",
+                 "site_pos", "jnt_axis", "eq_data")
+
+
+@pytest.fixture(scope="module")
+def pushed(fns):
+  """Standing still for a step, and driving the base into the door for three."""
+  reset, step = fns
+  s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))
+  rest = step(s0, jnp.zeros((N, 9)))
+  s = s0
+  for _ in range(3):
+    s = step(s, jnp.zeros((N, 9)).at[:, 7].set(0.8))
+  return rest, s
+
+
+def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
+  from mujoco import mjx
+  import mujoco
+  from envs.door_env import grasp_force_rows
+  _, s = pushed
+  one = jax.tree.map(lambda x: x[0], s)
+  world = env._world_model(one.info["width"], one.info["psi"], one.info["relpose"])  # pylint: disable=protected-access
+  m = env.mj_model
+  for f in _WORLD_FIELDS:
+    getattr(m, f)[:] = np.asarray(getattr(world, f))
+  d = mujoco.MjData(m)
+  ps = one.pipeline_state
+  d.qpos[:], d.qvel[:], d.ctrl[:] = np.asarray(ps.qpos), np.asarray(ps.qvel), np.asarray(ps.ctrl)
+  mujoco.mj_forward(m, d)
+  rows = grasp_force_rows(m, m.eq("grasp").id)
+  assert (d.efc_type[rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY).all()
+  c_force = np.linalg.norm(d.efc_force[rows])
+  mjx_force = np.linalg.norm(np.asarray(
+      jax.jit(mjx.forward)(world, ps)._impl.efc_force[rows]))  # pylint: disable=protected-access
+  assert c_force > 5.0  # pushing the door loads the grasp
+  assert mjx_force == pytest.approx(c_force, rel=0.05)
+
+
+def test_interaction_term_follows_the_peak_grasp_force(env, pushed):
+  ref = env.config.reward.interaction_force
+  for state in pushed:
+    f = np.asarray(state.metrics["grasp_force"])
+    expected = -np.minimum(f / ref, 1.0) ** 2
+    np.testing.assert_allclose(np.asarray(state.metrics["reward/interaction"]), expected,
+                               rtol=1e-5)
+  rest, s = pushed
+  # Standing still the grasp carries little; driving the base into the door, far more.
+  assert float(rest.metrics["grasp_force"].max()) < 0.5 * float(s.metrics["grasp_force"].min())
+
+
+def test_interaction_force_must_be_positive():
+  with pytest.raises(ValueError, match="interaction_force"):
+    envs.make("door_push_ccw", **{"reward.interaction_force": 0.0})
