@@ -62,3 +62,12 @@ def test_ransac_finds_the_plane_among_outliers():
   outliers = rng.uniform(-1, 1, (100, 3))
   normal, _, inliers = hd.fit_plane_ransac(np.vstack([plane, outliers]), rng=rng)
   assert abs(abs(normal[2]) - 1) < 1e-3 and inliers[:300].mean() > 0.95 and inliers[300:].mean() < 0.1
+
+
+def test_dilation_grows_a_border_mask_inward_only():
+  from mjxdoor.onboard.handle_detection import dilate
+  mask = np.zeros((10, 12), bool)
+  mask[0, 5] = True  # on the top border
+  grown = dilate(mask, 2)
+  assert grown[:3, 3:8].all() and grown.sum() == 3 * 5  # a 5×5 square cut by the border
+  assert not grown[-3:].any()  # nothing wrapped round to the bottom rows

@@ -22,13 +22,18 @@ RING_PIXELS = 12
 
 def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
   """Square binary dilation by ``radius`` pixels (separable running maximum)."""
-  out = mask.copy()
+  out = mask.astype(bool)
   for axis in (0, 1):
+    # Pad with False rather than np.roll: a mask touching one border must not grow in at
+    # the opposite one.
+    n = out.shape[axis]
+    pad = [(0, 0), (0, 0)]
+    pad[axis] = (radius, radius)
+    padded = np.pad(out, pad)
     grown = out.copy()
-    for shift in range(1, radius + 1):
-      grown |= np.roll(out, shift, axis) | np.roll(out, -shift, axis)
+    for shift in range(-radius, radius + 1):
+      grown |= np.take(padded, np.arange(radius + shift, radius + shift + n), axis=axis)
     out = grown
-  # np.roll wraps around the image border; clear what wrapped.
   return out
 
 
