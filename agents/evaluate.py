@@ -15,7 +15,7 @@ PAPER_YAWS = (-0.3, 0.0, 0.3)
 
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
                         yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None,
-                        per_episode: bool = False):
+                        per_episode: bool = False, psis=None):
   """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
 
   ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
@@ -24,17 +24,27 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   the result also holds (cells, episodes) arrays ``episode_*``: success, time to open,
   collision, and, as ``mjxdoor.sim.run_policy`` measures them on the robot, the mean |joint
   effort| and mean |joint acceleration| (all joints and joint 7) over the steps taken.
+
+  The door's opening type is ``psi`` = (ψx, ψy) (default: the environment's first). With
+  ``psis``, a list of such pairs, the grid is repeated for each type in the same program
+  (cells ordered type-major, then width, then yaw) and the result holds ``psi_x``/``psi_y``
+  per cell too; ``split_by_opening`` cuts it back into one grid per type.
   """
-  if psi is None:
-    first = env.config.openings[0]
-    psi = (first.psi_x, first.psi_y)
-  cell_w, cell_y = np.meshgrid(np.asarray(widths, np.float32), np.asarray(yaws, np.float32),
+  if psis is None:
+    if psi is None:
+      first = env.config.openings[0]
+      psi = (first.psi_x, first.psi_y)
+    psis = [psi]
+  grid_w, grid_y = np.meshgrid(np.asarray(widths, np.float32), np.asarray(yaws, np.float32),
                                indexing="ij")
-  cell_w, cell_y = cell_w.reshape(-1), cell_y.reshape(-1)
+  psis = np.asarray(psis, np.float32).reshape(-1, 2)
+  cell_w = np.tile(grid_w.reshape(-1), len(psis))
+  cell_y = np.tile(grid_y.reshape(-1), len(psis))
+  cell_psi = np.repeat(psis, grid_w.size, axis=0)
   n_cells = cell_w.size
   w = jnp.repeat(jnp.asarray(cell_w), episodes)
   y = jnp.repeat(jnp.asarray(cell_y), episodes)
-  psi_all = jnp.tile(jnp.asarray(psi, jnp.float32), (w.shape[0], 1))
+  psi_all = jnp.repeat(jnp.asarray(cell_psi), episodes, axis=0)
   steps = env.config.episode_steps
 
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
@@ -64,6 +74,8 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
            "success_rate": success.mean(1), "mean_time_s": jnp.where(success.sum(1) > 0,
                                                                       mean_time, jnp.nan),
            "collision_rate": collided.mean(1)}
+    if len(psis) > 1:
+      out |= {"psi_x": jnp.asarray(cell_psi[:, 0]), "psi_y": jnp.asarray(cell_psi[:, 1])}
     if per_episode:
       per_step = (sums[:, 1:] / jnp.maximum(sums[:, :1], 1.0)).reshape(n_cells, episodes, 3)
       out |= {"episode_success": success, "episode_time_s": time,
@@ -74,6 +86,12 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
     return out
 
   return jax.jit(evaluate)
+
+
+def split_by_opening(result: dict, n_openings: int) -> list[dict]:
+  """The per-type grids of a ``psis`` evaluation (cells type-major), in the order given."""
+  return [{k: np.asarray(v).reshape(n_openings, -1, *np.shape(v)[1:])[i] for k, v in result.items()}
+          for i in range(n_openings)]
 
 
 def format_grid(result: dict, widths=PAPER_WIDTHS, yaws=PAPER_YAWS) -> str:

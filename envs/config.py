@@ -84,6 +84,9 @@ class DoorEnvConfig:
   """Clear width (m) that counts as open: the robot's width."""
   open_angle: float = math.pi / 2
   """Door angle (rad) that ends the episode."""
+  observe_door_signs: bool = False
+  """Append the door's (ψx, ψy) to the observation (``layout.DOOR_SIGNS_FIELD``): the policy
+  is told the opening type ST3 found instead of inferring it from what it feels and sees."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 

@@ -66,7 +66,7 @@ class DoorEnv(Env):
 
   @property
   def observation_size(self) -> int:
-    return layout.OBS_SIZE
+    return layout.observation_size(self._cfg.observe_door_signs)
 
   @property
   def action_size(self) -> int:
@@ -134,6 +134,7 @@ class DoorEnv(Env):
     }
     obs_key = jax.random.fold_in(rng, 1) if obs_key is None else obs_key
     obs, _ = self._observation(m, d, obs_key)
+    obs = self._with_door_signs(obs, psi)
     zero = jnp.zeros(())
     metrics = {f"reward/{k}": zero for k in rewards.TERMS}
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
@@ -156,6 +157,7 @@ class DoorEnv(Env):
     rng, k_obs = jax.random.split(info["rng"])
     with jax.named_scope("observation"):
       obs, lidar_clean = self._observation(m, d, k_obs)
+      obs = self._with_door_signs(obs, info["psi"])
     angle = d.qpos[ids.hinge_qpos]
     potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
     with jax.named_scope("reward"):
@@ -282,6 +284,10 @@ class DoorEnv(Env):
     base_vel = d.qvel[ids.base_dof]
     obs = jnp.concatenate([q, qd, effort, ee_pos, ee_rpy, noisy, base_pose, base_vel])
     return obs, clean
+
+  def _with_door_signs(self, obs, psi):
+    """The observation, with (ψx, ψy) appended when the policy is told the opening type."""
+    return jnp.concatenate([obs, psi]) if self._cfg.observe_door_signs else obs
 
   def _lidar(self, m, d):
     """Closest return per sector from ``mjx.ray`` against walls and door (noise-free)."""

@@ -165,27 +165,33 @@ def load(experiment: str | dict, sets: list[str] = ()) -> ExperimentConfig:
   return cfg
 
 
-def dumps(cfg: ExperimentConfig) -> str:
-  """TOML text of a config (for the run directory)."""
-  def value(v):
-    if isinstance(v, bool):
-      return "true" if v else "false"
-    if isinstance(v, str):
-      return '"' + v.replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-      return "[" + ", ".join(value(x) for x in v) + "]"
-    return repr(v)
+def toml_value(v) -> str:
+  """One TOML value: bool, string, number or (nested) list."""
+  if isinstance(v, bool):
+    return "true" if v else "false"
+  if isinstance(v, str):
+    return '"' + v.replace('"', '\\"') + '"'
+  if isinstance(v, (list, tuple)):
+    return "[" + ", ".join(toml_value(x) for x in v) + "]"
+  return repr(v)
 
+
+def toml_dumps(sections: dict) -> str:
+  """TOML text of {section: {key: value or sub-table}} (sub-tables as [section.key])."""
   def table(name, d, out):
-    scalars = {k: v for k, v in d.items() if not isinstance(v, dict)}
     out.append(f"[{name}]")
-    out.extend(f"{k} = {value(v)}" for k, v in scalars.items())
+    out.extend(f"{k} = {toml_value(v)}" for k, v in d.items() if not isinstance(v, dict))
     out.append("")
     for k, v in d.items():
       if isinstance(v, dict):
         table(f"{name}.{k}", v, out)
 
   out: list[str] = []
-  for section, d in cfg.to_dict().items():
+  for section, d in sections.items():
     table(section, d, out)
   return "\n".join(out)
+
+
+def dumps(cfg: ExperimentConfig) -> str:
+  """TOML text of a config (for the run directory)."""
+  return toml_dumps(cfg.to_dict())

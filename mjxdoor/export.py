@@ -20,7 +20,8 @@ from agents.normalizer import STD_EPS
 from agents.sac.train import Trainer
 from mjxdoor import experiment
 from mjxdoor.onboard import layout
-from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION, checksum
+from mjxdoor.onboard.npzfile import checksum
+from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION
 
 
 def _commit() -> str:
@@ -35,10 +36,13 @@ def _commit() -> str:
     return "unknown"
 
 
-def _layout_record() -> dict:
+def _layout_record(door_signs: bool = False) -> dict:
   obs = [{"name": n, "start": sl.start, "stop": sl.stop} for n, sl in layout.OBS_SLICES.items()]
+  if door_signs:
+    obs.append({"name": layout.DOOR_SIGNS_FIELD, "start": layout.OBS_SIZE,
+                "stop": layout.OBS_SIZE_WITH_SIGNS})
   act = [{"name": n, "size": k} for n, k in layout.ACTION_FIELDS]
-  return {"observation": {"size": layout.OBS_SIZE, "fields": obs},
+  return {"observation": {"size": layout.observation_size(door_signs), "fields": obs},
           "action": {"size": layout.ACTION_SIZE, "fields": act, "range": [-1.0, 1.0],
                      "scale_to_physical": list(layout.ACTION_SCALE),
                      "units": "rad/s for the 7 joints, m/s for v, rad/s for ω"}}
@@ -65,7 +69,8 @@ def policy_arrays(policy_params, normalizer, normalize: bool) -> tuple[dict, lis
 
 def write_policy(path, arrays: dict, names: list[str], cfg: experiment.ExperimentConfig,
                  env_config, provenance: dict) -> pathlib.Path:
-  meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **_layout_record(),
+  door_signs = bool(getattr(env_config, "observe_door_signs", False))
+  meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **_layout_record(door_signs),
           "layers": names, "activation": "relu", "output": "tanh",
           "normalizer": {"formula": "clip((obs - obs_mean) / obs_std, -c, c)",
                          "clip": NORMALIZER_CLIP, "std_eps": STD_EPS},

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import envs
-from agents.evaluate import format_grid, make_grid_evaluator
+from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.replay import ReplayBuffer, Transition, check_fits
 
 
@@ -45,3 +45,20 @@ def test_replay_that_cannot_fit_is_refused_before_training():
   with pytest.raises(ValueError, match="replay buffer of"):
     check_fits(10**12, 53, 9, jax.devices())
   check_fits(1000, 53, 9, jax.devices())
+
+
+def test_grid_evaluator_repeats_the_grid_for_each_opening_type():
+  env = envs.make("door_any", episode_steps=2)
+  openings = env.config.openings
+  assert len(openings) == 4
+  widths, yaws = (0.8, 1.2), (0.1,)
+  act = lambda params, obs: jnp.zeros(obs.shape[:-1] + (env.action_size,))
+  psis = [(o.psi_x, o.psi_y) for o in openings]
+  evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=1, psis=psis)
+  res = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(0)))
+  assert res["success_rate"].shape == (8,)
+  np.testing.assert_allclose(res["width"], [0.8, 1.2] * 4)
+  np.testing.assert_allclose(np.stack([res["psi_x"], res["psi_y"]], 1), np.repeat(psis, 2, 0))
+  grids = split_by_opening(res, 4)
+  assert [tuple(g["psi_x"]) for g in grids] == [(o.psi_x,) * 2 for o in openings]
+  np.testing.assert_allclose(grids[2]["width"], [0.8, 1.2])

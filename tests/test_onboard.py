@@ -100,7 +100,7 @@ def test_malformed_policy_files_are_refused(exported, tmp_path):
   def nan_weights(a):
     a["mean_bias"] = a["mean_bias"] * np.nan
     meta = json.loads(str(a.pop("metadata")))
-    from mjxdoor.onboard.policy import checksum
+    from mjxdoor.onboard.npzfile import checksum
     meta["checksum"] = checksum(a)
     a["metadata"] = np.asarray(json.dumps(meta))
   with pytest.raises(PolicyFileError, match="non-finite"):
@@ -156,3 +156,31 @@ def test_jax_twin_of_the_exported_policy_matches_numpy(exported):
   obs = np.asarray(jax.random.normal(jax.random.PRNGKey(8), (16, 53)) * 3)
   np.testing.assert_allclose(np.asarray(sim2sim.jax_act(policy)(None, jnp.asarray(obs))),
                              policy.act_batch(obs), atol=1e-5)
+
+
+def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
+  run = tmp_path / "run"
+  run.mkdir()
+  cfg = experiment.load("smoke_cpu", ["train.num_envs=4", "train.replay_capacity=64",
+                                      "train.min_replay=0", "env.observe_door_signs=true"])
+  (run / "config.toml").write_text(experiment.dumps(cfg))
+  env = cfg.make_env()
+  assert env.observation_size == layout.OBS_SIZE_WITH_SIGNS
+  trainer = Trainer(env, cfg.sac, cfg.train)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  env_obs = np.asarray(ts.env_state.obs)
+  psi = np.asarray(ts.env_state.info["psi"])
+  np.testing.assert_array_equal(env_obs[:, layout.OBS_SIZE:], psi)  # the signs come last
+  ckpt = Checkpointer(run / "checkpoints")
+  ckpt.save(1, ts)
+  ckpt.close()
+  policy = Policy.load(export.export(run))
+  assert policy.door_signs and policy.metadata["observation"]["size"] == 55
+  assert policy.metadata["observation"]["fields"][-1]["name"] == layout.DOOR_SIGNS_FIELD
+  flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(env_obs)))
+  np.testing.assert_allclose(policy.act_batch(env_obs[:, :53], psi), flax_actions, atol=1e-5)
+  np.testing.assert_allclose(policy.act(env_obs[0, :53], psi[0]), flax_actions[0], atol=1e-5)
+  with pytest.raises(ValueError, match="door_signs"):
+    policy.act(env_obs[0, :53])
+  with pytest.raises(ValueError, match="±1"):
+    policy.act(env_obs[0, :53], (0.5, 1.0))

@@ -84,6 +84,10 @@ def test_generator_is_reproducible_and_labels_follow_the_rules():
   assert set(a["handle"][:3]) == {"lever"} and set(a["handle"][3:6]) == {"knob"}
   c = dataset.generate(split, 7, seed=6, width=160, height=120)
   assert not np.array_equal(a["rgb"], c["rgb"])
+  # Groups rendered by parallel processes give the same split, in the same order.
+  p = dataset.generate(split, 7, seed=5, width=160, height=120, workers=2)
+  for key in ("rgb", "depth", "mask", "label", "handle"):
+    np.testing.assert_array_equal(a[key], p[key])
 
 
 def test_the_heldout_split_shares_no_range_with_training():
@@ -186,7 +190,7 @@ def _rewrite(path, out, change, fix_checksum=False):
   change(arrays)
   if fix_checksum:
     meta = json.loads(str(arrays.pop("metadata")))
-    from mjxdoor.onboard.policy import checksum
+    from mjxdoor.onboard.npzfile import checksum
     meta["checksum"] = checksum(arrays)
     arrays["metadata"] = np.asarray(json.dumps(meta))
   np.savez(out, **arrays)

@@ -204,7 +204,9 @@ def test_run_stops_at_the_first_evaluation_that_reaches_the_target(tmp_path, mon
   import json
   saved = json.loads((tmp_path / "run" / "target_reached.json").read_text())
   assert saved["grid_success"] == pytest.approx(0.97)
-  assert len(calls) == 3  # two periodic evaluations and the final one
+  # Two periodic evaluations; the final result reuses the one made at the stopping step.
+  assert len(calls) == 2
+  assert result["grid_success"] == pytest.approx(0.97)
 
 
 def test_stop_at_success_out_of_range_is_rejected():

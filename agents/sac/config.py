@@ -83,8 +83,8 @@ class TrainConfig:
   max_wall_s: float = 0.0
   """Stop after this much wall-clock time (s, compile included) even if steps remain; 0: none."""
   stop_at_success: float = 0.0
-  """End the run at the first evaluation whose mean grid success reaches this (0: never);
-  the time it took is the run's time to target."""
+  """End the run at the first evaluation whose mean grid success reaches this for every
+  opening type the environment draws (0: never); the time it took is the run's time to target."""
   seed: int = 0
 
   def __post_init__(self):

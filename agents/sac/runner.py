@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from agents import plots
 from agents.checkpoint import Checkpointer
-from agents.evaluate import format_grid, make_grid_evaluator
+from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac.train import Trainer
 from mjxdoor import distributed
 from mjxdoor import experiment as exp
@@ -86,11 +86,26 @@ def _chunk_row(stats: dict) -> dict:
   return row
 
 
+def _eval_openings(env) -> tuple:
+  """The opening types the grid is evaluated on: every type the environment trains on."""
+  return tuple(env.config.openings) if hasattr(env, "reset_to") else ()
+
+
 def _grid_evaluator(env, act, tc):
-  """The width × yaw grid evaluator; door environments only (they can be reset to a cell)."""
-  if not hasattr(env, "reset_to"):
+  """The width × yaw grid evaluator, repeated for each opening type the environment draws
+  (``door_any``: all four); door environments only (they can be reset to a cell)."""
+  openings = _eval_openings(env)
+  if not openings:
     return None
-  return make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes)
+  return make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes,
+                             psis=[(o.psi_x, o.psi_y) for o in openings])
+
+
+def _format_grids(res, openings, tc) -> str:
+  if len(openings) == 1:
+    return format_grid(res, tc.eval_widths, tc.eval_yaws)
+  return "\n\n".join(f"{o.value}:\n" + format_grid(r, tc.eval_widths, tc.eval_yaws)
+                      for o, r in zip(openings, split_by_opening(res, len(openings))))
 
 
 def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
@@ -127,7 +142,10 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
-  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS, resume_step, primary)
+  openings = _eval_openings(env)
+  per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
+  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS + ("grid_success_min", *per_type),
+                     resume_step, primary)
   writer = _tensorboard(run_dir) if primary else None
 
   def act(params, obs):
@@ -139,11 +157,14 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
 
   def evaluate(ts, wall):
     if evaluator is None:
-      return None, {"grid_success": float("nan")}
+      return None, {"grid_success": float("nan"), "grid_success_min": float("nan")}
     res = jax.tree.map(np.asarray, evaluator((ts.policy_params, ts.normalizer),
                                              jax.random.PRNGKey(int(ts.env_steps))))
     succ = float(res["success_rate"].mean())
+    by_type = res["success_rate"].reshape(max(len(openings), 1), -1).mean(1)
     row = {"env_steps": int(ts.env_steps), "wall_s": wall, "grid_success": succ,
+           "grid_success_min": float(by_type.min()),
+           **{k: float(v) for k, v in zip(per_type, by_type)},
            "grid_time_s": float(np.nanmean(res["mean_time_s"])) if np.isfinite(res["mean_time_s"]).any() else float("nan"),
            "grid_collision": float(res["collision_rate"].mean())}
     eval_log.append(row)
@@ -152,6 +173,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
           {k: v.tolist() for k, v in res.items()} | {"env_steps": int(ts.env_steps)}, indent=1))
     if writer:
       writer.add_scalar("eval/grid_success", succ, int(ts.env_steps))
+      for k in per_type:
+        writer.add_scalar(f"eval/{k}", row[k], int(ts.env_steps))
     return res, row
 
   start_steps = int(ts.env_steps)
@@ -162,7 +185,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   t0 = t_start  # logged wall-clock includes building, compiling and prefilling
   bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
              disable=not (progress and primary), dynamic_ncols=True, desc=cfg.name)
-  chunks, last, reached = 0, {}, None
+  chunks, last, reached, latest_eval = 0, {}, None, (None, None)
   steps0, grads0, t_prev = int(ts.env_steps), int(ts.grad_steps), time.perf_counter()
   try:
     out_of_time = lambda: tc.max_wall_s and time.perf_counter() - t_start > tc.max_wall_s
@@ -185,12 +208,15 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       bar.update(per_chunk)
       bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
       if next_eval is not None and steps >= next_eval and evaluator is not None:
-        _, erow = evaluate(ts, now - t0)
+        latest_eval = evaluate(ts, now - t0)
+        erow = latest_eval[1]
         if primary:
+          types = "".join(f", {k[8:]} {erow[k]:.2f}" for k in per_type)
           bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success "
-                    f"{erow['grid_success']:.2f}")
+                    f"{erow['grid_success']:.2f}{types}")
         next_eval += tc.eval_every
-        if tc.stop_at_success and erow["grid_success"] >= tc.stop_at_success:
+        # Every opening type must reach the target, not just their mean.
+        if tc.stop_at_success and erow["grid_success_min"] >= tc.stop_at_success:
           reached = erow
       if next_ckpt is not None and steps >= next_ckpt:
         ckpt.save(steps, ts)
@@ -208,10 +234,13 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       (run_dir / "target_reached.json").write_text(json.dumps(result["target_reached"],
                                                               indent=1))
   if finished:
-    res, erow = evaluate(ts, time.perf_counter() - t0)
+    res, erow = latest_eval
+    if erow is None or erow["env_steps"] != int(ts.env_steps):  # not evaluated at this step yet
+      res, erow = evaluate(ts, time.perf_counter() - t0)
     if res is not None:
-      result["grid"] = format_grid(res, tc.eval_widths, tc.eval_yaws)
+      result["grid"] = _format_grids(res, openings, tc)
     result["grid_success"] = erow["grid_success"]
+    result["grid_success_by_type"] = {k[8:]: erow[k] for k in per_type}
     if ckpt.latest_step() != int(ts.env_steps):
       ckpt.save(int(ts.env_steps), ts)
     if primary:

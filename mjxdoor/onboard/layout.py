@@ -29,6 +29,17 @@ def _slices():
 OBS_SLICES, OBS_SIZE = _slices()
 assert OBS_SIZE == 53
 
+DOOR_SIGNS_FIELD = "door_signs"
+"""Optional last two inputs: the door's ψx, ψy ∈ {−1, +1} (SPEC §1), known once ST3 has
+found the opening type. A policy trained with ``env.observe_door_signs`` takes them
+(``OBS_SIZE + 2`` inputs, recorded in its file); the default policy infers the type."""
+OBS_SIZE_WITH_SIGNS = OBS_SIZE + 2
+
+
+def observation_size(door_signs: bool) -> int:
+  """Inputs of a policy that is (or is not) told the door signs."""
+  return OBS_SIZE_WITH_SIGNS if door_signs else OBS_SIZE
+
 ACTION_FIELDS: tuple[tuple[str, int], ...] = (("joint_vel", rs.ARM_DOF), ("base_v", 1),
                                               ("base_omega", 1))
 ACTION_SIZE = 9

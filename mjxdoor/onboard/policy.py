@@ -6,13 +6,9 @@ ill-shaped observations with ``ValueError`` naming the bad input.
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import zipfile
-
 import numpy as np
 
-from mjxdoor.onboard import layout
+from mjxdoor.onboard import layout, npzfile
 
 FORMAT = "mjxdoor-policy"
 SCHEMA_VERSION = 1
@@ -21,18 +17,6 @@ NORMALIZER_CLIP = 10.0
 
 class PolicyFileError(ValueError):
   """The policy file cannot be used as it is."""
-
-
-def checksum(arrays: dict) -> str:
-  """sha256 over the arrays in name order: name, dtype, shape, then the C-order bytes."""
-  h = hashlib.sha256()
-  for name in sorted(arrays):
-    a = np.ascontiguousarray(arrays[name])
-    h.update(name.encode())
-    h.update(str(a.dtype).encode())
-    h.update(str(a.shape).encode())
-    h.update(a.tobytes())
-  return h.hexdigest()
 
 
 def _bad_inputs(obs: np.ndarray) -> str:
@@ -56,28 +40,15 @@ class Policy:
 
   @classmethod
   def load(cls, path) -> "Policy":
-    try:
-      with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-      raise PolicyFileError(f"{path}: not a readable policy file ({e})") from None
-    if "metadata" not in arrays:
-      raise PolicyFileError(f"{path}: no 'metadata' record")
-    try:
-      meta = json.loads(str(arrays.pop("metadata")))
-    except json.JSONDecodeError as e:
-      raise PolicyFileError(f"{path}: metadata is not valid JSON ({e})") from None
-    if meta.get("format") != FORMAT:
-      raise PolicyFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-      raise PolicyFileError(f"{path}: schema version {meta.get('schema_version')!r}; this "
-                            f"runtime reads version {SCHEMA_VERSION}")
-    if meta.get("checksum") != checksum(arrays):
-      raise PolicyFileError(f"{path}: checksum mismatch: the arrays were changed or damaged")
+    arrays, meta = npzfile.read(path, FORMAT, SCHEMA_VERSION, PolicyFileError, "policy")
     obs_size, act_size = meta["observation"]["size"], meta["action"]["size"]
-    if obs_size != layout.OBS_SIZE or act_size != layout.ACTION_SIZE:
-      raise PolicyFileError(f"{path}: policy for {obs_size} inputs / {act_size} actions; the "
-                            f"robot provides {layout.OBS_SIZE} / {layout.ACTION_SIZE}")
+    fields = [f.get("name") for f in meta["observation"].get("fields", [])]
+    door_signs = layout.DOOR_SIGNS_FIELD in fields
+    if obs_size != layout.observation_size(door_signs) or act_size != layout.ACTION_SIZE:
+      raise PolicyFileError(
+          f"{path}: policy for {obs_size} inputs / {act_size} actions; the robot provides "
+          f"{layout.observation_size(door_signs)} / {layout.ACTION_SIZE}"
+          + (" (53 readings + the door signs ψx, ψy)" if door_signs else ""))
     names = meta["layers"]
     missing = [n for n in [*(f"{l}_kernel" for l in names), *(f"{l}_bias" for l in names),
                            "obs_mean", "obs_std"] if n not in arrays]
@@ -102,25 +73,38 @@ class Policy:
                             "arrays with positive std")
     return cls(layers[:-1], layers[-1], mean, std, meta)
 
-  def act_batch(self, obs) -> np.ndarray:
-    """Actions (N, 9) in [−1, 1] for observations (N, 53)."""
+  @property
+  def door_signs(self) -> bool:
+    """Whether the policy is told the opening type: ``act`` then needs ``door_signs``."""
+    return self.obs_mean.shape[0] == layout.OBS_SIZE_WITH_SIGNS
+
+  def act_batch(self, obs, door_signs=None) -> np.ndarray:
+    """Actions (N, 9) in [−1, 1] for observations (N, 53). ``door_signs`` = (ψx, ψy), or
+    (N, 2) of them: required by a policy trained with them, ignored by one without."""
     obs = np.asarray(obs, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[1] != layout.OBS_SIZE:
       raise ValueError(f"observations must have shape (N, {layout.OBS_SIZE}), got {obs.shape}")
     if not np.all(np.isfinite(obs)):
       raise ValueError(f"refusing to act on non-finite readings: {_bad_inputs(obs)}")
+    if self.door_signs:
+      if door_signs is None:
+        raise ValueError("this policy is told the opening type: pass door_signs=(ψx, ψy)")
+      signs = np.broadcast_to(np.asarray(door_signs, np.float64), (len(obs), 2))
+      if not np.all(np.abs(signs) == 1.0):
+        raise ValueError(f"door_signs must be ±1 (ψx, ψy), got {np.unique(signs).tolist()}")
+      obs = np.concatenate([obs, signs], 1)
     x = np.clip((obs - self.obs_mean) / self.obs_std, -NORMALIZER_CLIP, NORMALIZER_CLIP)
     for w, b in self.hidden:
       x = np.maximum(x @ w + b, 0.0)
     w, b = self.head
     return np.tanh(x @ w + b)
 
-  def act(self, obs) -> np.ndarray:
-    """Action (9,) in [−1, 1] for one observation (53,)."""
+  def act(self, obs, door_signs=None) -> np.ndarray:
+    """Action (9,) in [−1, 1] for one observation (53,) (and the door signs, see act_batch)."""
     obs = np.asarray(obs, dtype=np.float64)
     if obs.shape != (layout.OBS_SIZE,):
       raise ValueError(f"observation must have shape ({layout.OBS_SIZE},), got {obs.shape}")
-    return self.act_batch(obs[None])[0]
+    return self.act_batch(obs[None], door_signs)[0]
 
   def to_physical(self, action) -> np.ndarray:
     """Joint velocities (rad/s), base v (m/s) and ω (rad/s) for an action in [−1, 1]."""

@@ -15,14 +15,12 @@ put back to one logit per pixel, and a class head on the pooled encoder features
 """
 from __future__ import annotations
 
-import json
 import pathlib
-import zipfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from mjxdoor.onboard.policy import checksum
+from mjxdoor.onboard import npzfile
 
 FORMAT = "mjxdoor-handle-seg"
 SCHEMA_VERSION = 1
@@ -238,24 +236,7 @@ class HandleSegmenter:
 
   @classmethod
   def load(cls, path) -> "HandleSegmenter":
-    try:
-      with np.load(path, allow_pickle=False) as f:
-        arrays = {k: f[k] for k in f.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-      raise SegmentationFileError(f"{path}: not a readable segmentation file ({e})") from None
-    if "metadata" not in arrays:
-      raise SegmentationFileError(f"{path}: no 'metadata' record")
-    try:
-      meta = json.loads(str(arrays.pop("metadata")))
-    except json.JSONDecodeError as e:
-      raise SegmentationFileError(f"{path}: metadata is not valid JSON ({e})") from None
-    if meta.get("format") != FORMAT:
-      raise SegmentationFileError(f"{path}: format {meta.get('format')!r}, expected {FORMAT!r}")
-    if meta.get("schema_version") != SCHEMA_VERSION:
-      raise SegmentationFileError(f"{path}: schema version {meta.get('schema_version')!r}; "
-                                  f"this runtime reads version {SCHEMA_VERSION}")
-    if meta.get("checksum") != checksum(arrays):
-      raise SegmentationFileError(f"{path}: checksum mismatch: the arrays were changed or damaged")
+    arrays, meta = npzfile.read(path, FORMAT, SCHEMA_VERSION, SegmentationFileError, "segmentation")
     inp = meta.get("input", {})
     expected = {"height": IMAGE_SHAPE[0], "width": IMAGE_SHAPE[1], "patch": PATCH,
                 "channels": INPUT_CHANNELS, "depth_max": DEPTH_MAX,

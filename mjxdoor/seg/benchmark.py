@@ -229,7 +229,8 @@ def main(argv=None) -> int:
         json.dump(out, f, indent=1)
     return 0
   data = dataset.load_split(dataset.HELDOUT, args.heldout_images,
-                            args.seed + dataset.HELDOUT_SEED_OFFSET, args.cache_dir)
+                            args.seed + dataset.HELDOUT_SEED_OFFSET, args.cache_dir,
+                            workers=args.workers)
   preds = predict_all(segmenter, data)
   out = {"model": args.model, "heldout": heldout_metrics(preds, data),
          "st1_heldout": st1_on_heldout(preds, data), "timing": timing(segmenter, data)}

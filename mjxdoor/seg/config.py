@@ -35,10 +35,20 @@ class SegDataConfig:
   """Seed of the training split; the held-out split uses ``seed + 1_000_003``."""
   cache_dir: str = "runs/seg_cache"
   """Rendered splits are kept here, keyed by their parameters and the generator's code."""
+  render_workers: int = 0
+  """Processes that render a split not yet cached (0: one per CPU core). The data do not
+  depend on it."""
 
   def __post_init__(self):
     if self.train_images < 1 or self.heldout_images < 1:
       raise ValueError("data.train_images and data.heldout_images must be positive")
+    if self.render_workers < 0:
+      raise ValueError(f"data.render_workers must be >= 0 (0: one per core), got {self.render_workers}")
+
+  @property
+  def workers(self) -> int:
+    import os
+    return self.render_workers or os.cpu_count() or 1
 
 
 @dataclass(frozen=True)
@@ -127,17 +137,4 @@ def load(experiment: str | dict, sets: list[str] = ()) -> SegExperimentConfig:
 
 def dumps(cfg: SegExperimentConfig) -> str:
   """TOML text of a config (written into the run directory)."""
-  def value(v):
-    if isinstance(v, bool):
-      return "true" if v else "false"
-    if isinstance(v, str):
-      return '"' + v.replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-      return "[" + ", ".join(value(x) for x in v) + "]"
-    return repr(v)
-  out = []
-  for section, d in cfg.to_dict().items():
-    out.append(f"[{section}]")
-    out += [f"{k} = {value(v)}" for k, v in d.items()]
-    out.append("")
-  return "\n".join(out)
+  return exp.toml_dumps(cfg.to_dict())

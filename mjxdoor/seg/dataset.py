@@ -263,31 +263,36 @@ def _broken(rng, shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def generate(split: SplitConfig, count: int, seed: int, width: int = seg.IMAGE_SHAPE[1],
-             height: int = seg.IMAGE_SHAPE[0], noise: bool = True, progress=None) -> dict:
+             height: int = seg.IMAGE_SHAPE[0], noise: bool = True, progress=None,
+             workers: int = 1) -> dict:
   """``count`` labelled views. Arrays: ``rgb`` (N, H, W, 3) uint8, ``depth`` (N, H, W)
   float32 m (noisy unless ``noise`` is off), ``mask`` (N, H, W) bool, ``label`` (N,) int8
   (index into ``segmentation.CLASSES``); per view ``handle``, ``opening``, ``width_m``,
   ``distance`` (camera → handle centre, m), ``angle`` (rad), ``broken``. The same
-  (split, count, seed, size) always gives the same data."""
-  out = {k: [] for k in ("rgb", "depth", "mask", "label", "handle", "opening", "width_m",
-                         "distance", "angle", "broken")}
-  group = 0
-  while len(out["rgb"]) < count:
-    rng = np.random.default_rng([seed, group])
-    handle = HandleType(("lever", "knob", "bar")[group % 3])
-    opening = list(OpeningType)[rng.integers(4)]
-    cfg = scene.SceneConfig(width=float(rng.uniform(*split.widths)), opening=opening,
-                            handle=handle, handle_height=float(rng.uniform(*split.handle_heights)),
-                            finger_joints=True, hand_contacts=True)
-    door = _Door(cfg, width, height)
-    try:
-      for _ in range(min(split.views_per_group, count - len(out["rgb"]))):
-        _view(door, rng, split, out, noise)
+  (split, count, seed, size) always gives the same data, whatever ``workers``: each group
+  draws from its own generator ``[seed, group]``, so groups render in any order or process."""
+  vpg = split.views_per_group
+  jobs = [(split, seed, g, min(vpg, count - g * vpg), width, height, noise)
+          for g in range(math.ceil(count / vpg))]
+  parts, done = [None] * len(jobs), 0
+  if workers > 1 and len(jobs) > 1:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    # spawn, not fork: each worker opens its own GL context.
+    with cf.ProcessPoolExecutor(min(workers, len(jobs)), mp_context=mp.get_context("spawn")) as ex:
+      futures = {ex.submit(_render_group, *job): i for i, job in enumerate(jobs)}
+      for fut in cf.as_completed(futures):
+        parts[futures[fut]] = fut.result()
+        done += jobs[futures[fut]][3]
         if progress:
-          progress(len(out["rgb"]), count)
-    finally:
-      door.close()
-    group += 1
+          progress(done, count)
+  else:
+    for i, job in enumerate(jobs):
+      parts[i] = _render_group(*job)
+      done += job[3]
+      if progress:
+        progress(done, count)
+  out = {k: [x for part in parts for x in part[k]] for k in parts[0]}
   arrays = {k: np.stack(out[k]) for k in ("rgb", "depth", "mask")}
   arrays["label"] = np.array(out["label"], np.int8)
   for k in ("handle", "opening"):
@@ -296,6 +301,26 @@ def generate(split: SplitConfig, count: int, seed: int, width: int = seg.IMAGE_S
     arrays[k] = np.array(out[k], np.float32)
   arrays["broken"] = np.array(out["broken"], bool)
   return arrays
+
+
+def _render_group(split: SplitConfig, seed: int, group: int, views: int, width: int,
+                  height: int, noise: bool) -> dict:
+  """The ``views`` views of one door: group ``group`` of the split seeded ``seed``."""
+  out = {k: [] for k in ("rgb", "depth", "mask", "label", "handle", "opening", "width_m",
+                         "distance", "angle", "broken")}
+  rng = np.random.default_rng([seed, group])
+  handle = HandleType(("lever", "knob", "bar")[group % 3])
+  opening = list(OpeningType)[rng.integers(4)]
+  cfg = scene.SceneConfig(width=float(rng.uniform(*split.widths)), opening=opening,
+                          handle=handle, handle_height=float(rng.uniform(*split.handle_heights)),
+                          finger_joints=True, hand_contacts=True)
+  door = _Door(cfg, width, height)
+  try:
+    for _ in range(views):
+      _view(door, rng, split, out, noise)
+  finally:
+    door.close()
+  return out
 
 
 def _view(door: _Door, rng, split: SplitConfig, out: dict, noise: bool):
@@ -332,16 +357,19 @@ def _view(door: _Door, rng, split: SplitConfig, out: dict, noise: bool):
 
 
 def _cache_key(split: SplitConfig, count: int, seed: int) -> str:
-  parts = (SplitConfig, _uniform_bands, _texture_assets, scene_xml, _Door, _broken, generate, _view)
+  parts = (SplitConfig, _uniform_bands, _texture_assets, scene_xml, _Door, _broken, _render_group,
+           _view)
   src = "".join(inspect.getsource(f) for f in parts) + repr((TEXTURES, _ARM_JITTER, CAMERA))
   h = hashlib.sha256(f"{split!r}|{count}|{seed}|{seg.IMAGE_SHAPE}|{seg.MIN_MASK_PIXELS}".encode()
                      + src.encode())
   return h.hexdigest()[:16]
 
 
-def load_split(split: SplitConfig, count: int, seed: int, cache_dir, log=print) -> dict:
+def load_split(split: SplitConfig, count: int, seed: int, cache_dir, log=print,
+               workers: int = 1) -> dict:
   """A rendered split, from ``cache_dir`` when the same parameters and generator code made
-  one (depth is cached as float16: ≤ 2 mm rounding at 2.5 m, below the depth noise)."""
+  one (depth is cached as float16: ≤ 2 mm rounding at 2.5 m, below the depth noise);
+  ``workers`` processes render it when it is not cached."""
   cache = pathlib.Path(cache_dir) / f"split_{_cache_key(split, count, seed)}.npz"
   if cache.exists():
     with np.load(cache, allow_pickle=False) as f:
@@ -349,8 +377,8 @@ def load_split(split: SplitConfig, count: int, seed: int, cache_dir, log=print) 
     data["depth"] = data["depth"].astype(np.float32)
     return data
   start = time.perf_counter()
-  data = generate(split, count, seed)
-  log(f"rendered {count} views in {time.perf_counter() - start:.0f} s")
+  data = generate(split, count, seed, workers=workers)
+  log(f"rendered {count} views in {time.perf_counter() - start:.0f} s ({workers} processes)")
   cache.parent.mkdir(parents=True, exist_ok=True)
   tmp = cache.with_name(cache.name + ".tmp.npz")
   np.savez(tmp, **{**data, "depth": data["depth"].astype(np.float16)})

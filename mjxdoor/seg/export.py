@@ -2,7 +2,7 @@
 
 Same style as the policy file: float32 kernels and biases by layer name, a JSON ``metadata``
 record naming format, schema version, the input definition, classes, architecture and
-provenance, and a SHA-256 checksum over the arrays (``mjxdoor.onboard.policy.checksum``).
+provenance, and a SHA-256 checksum over the arrays (``mjxdoor.onboard.npzfile.checksum``).
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pathlib
 import numpy as np
 
 from mjxdoor.onboard import segmentation as seg
-from mjxdoor.onboard.policy import checksum
+from mjxdoor.onboard.npzfile import checksum
 
 
 def layer_arrays(params) -> dict:

@@ -104,9 +104,9 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   (out / "config.toml").write_text(seg_config.dumps(cfg))
   d, t = cfg.data, cfg.train
   if data is None:
-    data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log),
+    data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log, d.workers),
             dataset.load_split(dataset.HELDOUT, d.heldout_images,
-                               d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log))
+                               d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log, d.workers))
   train_data, heldout = data
   net = SegNet(cfg.model)
   h, w = seg.IMAGE_SHAPE

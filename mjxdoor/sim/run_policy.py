@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 
 from mjxdoor import robot_spec as rs
+from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard import Policy, build_observation
 from mjxdoor.sim.robot import SimRobot
 
@@ -64,8 +65,9 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   opened_at = None
   qd_prev = robot.joint_states()[1]
   n = 0
+  door = OpeningType.parse(opening)
   for n in range(1, steps + 1):
-    action = policy.to_physical(policy.act(observe(robot)))
+    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y)))
     robot.command(action[:7], action[7], action[8])
     robot.step()
     f, tau = robot.wrist_wrench()

@@ -31,7 +31,7 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
-  overrides = {"episode_steps": episode_steps}
+  overrides = {"episode_steps": episode_steps, "observe_door_signs": policy.door_signs}
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)

@@ -83,15 +83,16 @@ class TaskMachine:
     log.info("task %s", state)
 
 
-def _rl_st4(policy, robot, r: rd.Readings):
-  """One period of an exported RL policy on the same readings (and the LiDAR)."""
+def _rl_st4(policy, robot, r: rd.Readings, door_signs):
+  """One period of an exported RL policy on the same readings (and the LiDAR); a policy
+  trained with the door signs gets the (ψx, ψy) ST3 found."""
   from mjxdoor.onboard import build_observation
   f = arm_model.forward(r.q)
   ranges, angles = robot.lidar_scan()
   obs = build_observation(joint_pos=r.q, joint_vel=r.qd, joint_effort=r.effort,
                           ee_pos_base=f.ee_pos, ee_rot_base=f.ee_rot, lidar_ranges=ranges,
                           lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
-  a = policy.to_physical(policy.act(obs))
+  a = policy.to_physical(policy.act(obs, door_signs))
   return a[:7], float(a[7]), float(a[8])
 
 
@@ -122,7 +123,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     if name == "ST1":
       step = current(r, robot.handle_view())
     elif name == "ST4" and policy is not None:
-      qd, v, w = _rl_st4(policy, robot, r)
+      qd, v, w = _rl_st4(policy, robot, r, (result.psi_x, result.psi_y))
       h = rd.hand_state(r)
       opener.angle = opener.arc.angle(h.rot_door)
       step = Step(_raw(qd, v, w), DONE if opener.opened else "running",
