@@ -313,14 +313,11 @@ class _Ids:
 
   def __init__(self, m: mujoco.MjModel):
     jnt = lambda n: m.joint(n).id
-    self.base_qpos = np.array([m.jnt_qposadr[jnt(n)] for n in scene.BASE_JOINTS])
-    self.base_dof = np.array([m.jnt_dofadr[jnt(n)] for n in scene.BASE_JOINTS])
-    self.arm_qpos = np.array([m.jnt_qposadr[jnt(n)] for n in scene.ARM_JOINTS])
-    self.arm_dof = np.array([m.jnt_dofadr[jnt(n)] for n in scene.ARM_JOINTS])
-    self.arm_act = np.array([m.actuator(f"act_{n}").id for n in scene.ARM_JOINTS])
-    self.base_act = np.array([m.actuator(f"act_{n}").id for n in scene.BASE_JOINTS])
-    self.hinge_joint = jnt("door_hinge")
-    self.hinge_qpos = int(m.jnt_qposadr[self.hinge_joint])
+    idx = scene.JointIndex.of(m)
+    self.base_qpos, self.base_dof = idx.base_qpos, idx.base_dof
+    self.arm_qpos, self.arm_dof = idx.arm_qpos, idx.arm_dof
+    self.arm_act, self.base_act = idx.arm_act, idx.base_act
+    self.hinge_joint, self.hinge_qpos = idx.hinge_joint, idx.hinge_qpos
     try:
       self.handle_joint = jnt("handle_joint")
     except KeyError:

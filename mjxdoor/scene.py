@@ -18,8 +18,9 @@ solver with 4 iterations of 4 line-search steps. The stability check behind thes
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
@@ -394,3 +395,31 @@ def load_model(cfg: SceneConfig = SceneConfig()):
   """Compile the scene in MuJoCo C (``mujoco.MjModel``)."""
   import mujoco
   return mujoco.MjModel.from_xml_string(build_mjcf(cfg))
+
+
+@dataclass(frozen=True)
+class JointIndex:
+  """Where the robot's and the door's joints sit in a compiled model: qpos and dof
+  addresses of the base and arm joints, their servo actuator ids, the hinge's qpos address.
+  One resolution for the MJX environment and the MuJoCo C robot."""
+
+  base_qpos: np.ndarray
+  base_dof: np.ndarray
+  arm_qpos: np.ndarray
+  arm_dof: np.ndarray
+  base_act: np.ndarray
+  arm_act: np.ndarray
+  hinge_joint: int
+  hinge_qpos: int
+
+  @classmethod
+  def of(cls, m) -> "JointIndex":
+    jnt = lambda n: m.joint(n).id
+    qpos = lambda names: np.array([m.jnt_qposadr[jnt(n)] for n in names])
+    dof = lambda names: np.array([m.jnt_dofadr[jnt(n)] for n in names])
+    act = lambda names: np.array([m.actuator(f"act_{n}").id for n in names])
+    hinge = jnt("door_hinge")
+    return cls(base_qpos=qpos(BASE_JOINTS), base_dof=dof(BASE_JOINTS), arm_qpos=qpos(ARM_JOINTS),
+               arm_dof=dof(ARM_JOINTS), base_act=act(BASE_JOINTS), arm_act=act(ARM_JOINTS),
+               hinge_joint=int(hinge), hinge_qpos=int(m.jnt_qposadr[hinge]))
+

@@ -15,17 +15,23 @@ from mjxdoor.sim.apf_full import run_full
 from mjxdoor.sim.robot import SimRobot
 
 
-@pytest.mark.parametrize("kind", list(OpeningType))
-def test_st3_names_every_opening_type(kind):
-  # From the RL start: hand on the handle, latch released, door closed.
-  robot = SimRobot.st4(0.9, 0.0, kind)
+def _explore(robot, periods: int = 150):
+  """ST3 on the robot until it ends (or ``periods`` run out): (the subtask, its last step)."""
   st3 = ExploreDoor(APFConfig(), rd.Readings.from_robot(robot))
-  for _ in range(150):
+  for _ in range(periods):
     step = st3(rd.Readings.from_robot(robot))
     robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
     robot.step()
     if step.status != "running":
       break
+  return st3, step
+
+
+@pytest.mark.parametrize("kind", list(OpeningType))
+def test_st3_names_every_opening_type(kind):
+  # From the RL start: hand on the handle, latch released, door closed.
+  robot = SimRobot.st4(0.9, 0.0, kind)
+  st3, step = _explore(robot)
   assert step.status == DONE, step.note
   assert opening_type(st3.psi_x, st3.psi_y) is kind
   assert robot.door_angle() > 0.02 and not robot.collided  # it found out by opening the door
@@ -35,13 +41,7 @@ def test_st3_reports_a_latched_door_as_failed_unlatch():
   robot = SimRobot(SimRobot.st4(0.9, 0.0).cfg.replace(latched=True))
   from mjxdoor import kinematics
   kinematics.place_for_grasp(robot.m, robot.d, 0.0, 1)
-  st3 = ExploreDoor(APFConfig(), rd.Readings.from_robot(robot))
-  for _ in range(150):
-    step = st3(rd.Readings.from_robot(robot))
-    robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
-    robot.step()
-    if step.status != "running":
-      break
+  st3, step = _explore(robot)
   assert step.status == FAILED and "latched" in step.note
   assert abs(robot.door_angle()) < 0.01
 
@@ -109,10 +109,11 @@ class _StillPolicy:
   """The exported-policy interface (act, to_physical), commanding no motion."""
 
   def __init__(self):
-    self.observations = []
+    self.observations, self.door_signs = [], []
 
-  def act(self, obs):
+  def act(self, obs, door_signs=None):
     self.observations.append(np.asarray(obs))
+    self.door_signs.append(door_signs)
     return np.zeros(9)
 
   def to_physical(self, action):
@@ -127,4 +128,6 @@ def test_st4_can_be_run_by_an_exported_policy():
   # ST1–ST3 by APF, then one 53-number observation per 0.2 s period for the policy.
   assert 10 <= len(policy.observations) <= 11
   assert all(o.shape == (53,) and np.all(np.isfinite(o)) for o in policy.observations)
+  push_ccw = OpeningType.PUSH_CCW
+  assert set(policy.door_signs) == {(push_ccw.psi_x, push_ccw.psi_y)}  # the type ST3 found
   assert r.task.state == "FAILED" and "not open" in r.task.reason  # a still policy opens nothing

@@ -35,13 +35,9 @@ class SimRobot:
     self.rng = np.random.default_rng(seed)
     m = self.m
     jid = lambda n: m.joint(n).id
-    self.arm_q = np.array([m.jnt_qposadr[jid(n)] for n in scene.ARM_JOINTS])
-    self.arm_v = np.array([m.jnt_dofadr[jid(n)] for n in scene.ARM_JOINTS])
-    self.base_q = np.array([m.jnt_qposadr[jid(n)] for n in scene.BASE_JOINTS])
-    self.base_v = np.array([m.jnt_dofadr[jid(n)] for n in scene.BASE_JOINTS])
-    self.arm_act = np.array([m.actuator(f"act_{n}").id for n in scene.ARM_JOINTS])
-    self.base_act = np.array([m.actuator(f"act_{n}").id for n in scene.BASE_JOINTS])
-    self.hinge_q = m.jnt_qposadr[jid("door_hinge")]
+    idx = scene.JointIndex.of(m)
+    self.arm_q, self.arm_v, self.base_q, self.base_v = idx.arm_qpos, idx.arm_dof, idx.base_qpos, idx.base_dof
+    self.arm_act, self.base_act, self.hinge_q = idx.arm_act, idx.base_act, idx.hinge_qpos
     self.gripper_act = m.actuator("act_gripper").id if cfg.finger_joints else -1
     self._lidar_site = m.site("lidar").id
     self._ft_site = m.site("ft").id
