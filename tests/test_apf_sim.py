@@ -47,7 +47,8 @@ def test_st3_reports_a_latched_door_as_failed_unlatch():
 
 
 def test_a_short_full_sequence_succeeds():
-  r = run_full("push_ccw", "lever", 0.9, seed=0)
+  r = run_full("push_ccw", "lever", 0.9, seed=0)  # ST1 on the shipped network's masks
+  assert r.masks == "learned" and r.task.handle_class == "lever"
   assert r.success, r.task.reason
   names = [rec.name for rec in r.task.records]
   assert names == ["ST1", "ST2", "ST3", "ST4", "PASS", "DRIVE"]

@@ -173,19 +173,9 @@ def apf_compare(model_path, doors=APF_DOORS, sources=("renderer", "learned"), wo
 def _apf_one(cell) -> dict:
   import os
   os.environ.setdefault("MUJOCO_GL", "egl")
-  import inspect
-  from mjxdoor.sim import apf_full, full_scene
+  from mjxdoor.sim import apf_full
   (opening, handle, width, seed), source, model = cell
-  if "masks" in inspect.signature(apf_full.run_full).parameters:
-    r = apf_full.run_full(opening, handle, width, seed, masks=source, segmentation_model=model)
-  else:  # before the APF runner took a mask source: wrap its robot the same way
-    segmenter = seg.HandleSegmenter.load(model) if source != "renderer" else None
-    make = full_scene.make_robot
-    full_scene.make_robot = lambda *a, **k: seg.SegmentedRobot(make(*a, **k), segmenter, source)
-    try:
-      r = apf_full.run_full(opening, handle, width, seed)
-    finally:
-      full_scene.make_robot = make
+  r = apf_full.run_full(opening, handle, width, seed, masks=source, segmentation_model=model)
   return {"opening": opening, "handle": handle, "width": width, "seed": seed, "masks": source,
           "success": bool(r.success), "state": r.task.state, "reason": r.task.reason,
           "handle_class": r.task.handle_class, "grasp_error_m": r.grasp_error(),

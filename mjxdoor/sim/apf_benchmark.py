@@ -29,10 +29,11 @@ WIDTHS = (0.75, 0.9, 1.25)
 def _one(cell) -> dict:
   os.environ.setdefault("MUJOCO_GL", "egl")
   from mjxdoor.sim.apf_full import run_full
-  opening, handle, width, seed = cell
-  r = run_full(opening, handle, width, seed)
+  opening, handle, width, seed, masks = cell
+  r = run_full(opening, handle, width, seed, masks=masks)
   t = r.task
-  return dict(opening=opening, handle=handle, width=width, seed=seed, success=bool(r.success),
+  return dict(opening=opening, handle=handle, width=width, seed=seed, masks=r.masks,
+              success=bool(r.success),
               state=t.state, reason=t.reason, collided=bool(r.collided),
               st3_opening=t.opening, st3_correct=(t.opening == opening) if t.opening else None,
               subtasks={rec.name: [rec.outcome, round(rec.duration_s, 2)] for rec in t.records},
@@ -41,8 +42,11 @@ def _one(cell) -> dict:
 
 
 def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers: int = 2,
-             progress: bool = True) -> list[dict]:
-  cells = [(o, h, w, s) for o in openings for h in handles for w in widths for s in range(seeds)]
+             progress: bool = True, masks: str | None = None) -> list[dict]:
+  """Every door of the grid; ST1's masks from ``masks`` (``run_full``; default the shipped
+  segmentation network)."""
+  cells = [(o, h, w, s, masks) for o in openings for h in handles for w in widths
+           for s in range(seeds)]
   rows = []
   bar = _progress(len(cells), progress)
   with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -52,7 +56,7 @@ def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers
       bar.update(1)
       bar.set_postfix(success=f"{np.mean([r['success'] for r in rows]):.2f}")
   bar.close()
-  order = {c: i for i, c in enumerate(cells)}
+  order = {c[:4]: i for i, c in enumerate(cells)}
   return sorted(rows, key=lambda r: order[(r["opening"], r["handle"], r["width"], r["seed"])])
 
 
@@ -152,6 +156,8 @@ def main(argv=None) -> int:
   p.add_argument("--json", help="write every run's record here")
   p.add_argument("--timing-only", action="store_true")
   p.add_argument("--quiet", action="store_true")
+  p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
+                 help="ST1's handle mask (default: the shipped segmentation network)")
   a = p.parse_args(argv)
   t = timing()
   print(f"controller period (FK + APF + IK), {t['calls']} calls: wall p50 {t['p50_ms']:.3f} ms, "
@@ -162,7 +168,7 @@ def main(argv=None) -> int:
                                       text=True).stdout.strip())
   if not a.timing_only:
     start = time.perf_counter()
-    rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet)
+    rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet, a.masks)
     record.update(rows=rows, wall_s=time.perf_counter() - start)
     print(summary(rows))
   if a.json:

@@ -24,6 +24,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
   p.add_argument("--policy", help="exported policy (.npz) for --st4 rl")
   p.add_argument("--video", help="write the run to this .gif (or .mp4 with imageio-ffmpeg)")
   p.add_argument("--seed", type=int, default=0, help="start pose (lateral offset, yaw)")
+  p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
+                 help="ST1's handle mask: the shipped segmentation network (default), the "
+                      "renderer's ground truth, or the network mask's bounding box")
+  p.add_argument("--seg-model", help="a segmentation .npz other than the shipped one")
   p.add_argument("--verbose", action="store_true", help="log every subtask entry and exit")
   p.set_defaults(func=run)
   return p
@@ -34,7 +38,8 @@ def report(r) -> str:
   t = r.task
   lines = [f"{r.opening} door, {r.handle} handle, {r.width:.2f} m, seed {r.seed}: "
            f"{'SUCCESS' if r.success else 'FAILURE'} (task {t.state}"
-           f"{', collision' if r.collided else ''}{': ' + t.reason if t.reason else ''})"]
+           f"{', collision' if r.collided else ''}{': ' + t.reason if t.reason else ''}); "
+           f"ST1 masks: {r.masks}"]
   for rec in t.records:
     lines.append(f"  {rec.name:<5} {rec.outcome:<8} {rec.duration_s:6.1f} s  {rec.note}")
   if t.grasp_door is not None:
@@ -64,6 +69,7 @@ def run(args) -> int:
       raise ValueError("--st4 rl needs --policy FILE")
     from mjxdoor.onboard import Policy
     policy = Policy.load(args.policy)
-  r = run_full(args.door, args.handle, args.width, args.seed, policy=policy, video=args.video)
+  r = run_full(args.door, args.handle, args.width, args.seed, policy=policy, video=args.video,
+               masks=args.masks, segmentation_model=args.seg_model)
   print(report(r))
   return 0 if r.success else 1

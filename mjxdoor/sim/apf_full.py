@@ -31,6 +31,8 @@ class FullResult:
   true_normal_door: np.ndarray
   metrics: dict
   wall_s: float
+  masks: str = "renderer"
+  """Where ST1's handle mask came from (``segmentation.MASK_SOURCES``)."""
 
   @property
   def opening_correct(self) -> bool:
@@ -50,11 +52,17 @@ class FullResult:
 
 def run_full(opening: str = "push_ccw", handle: str = "lever", width: float = 1.0,
              seed: int = 0, cfg: APFConfig = APFConfig(), policy=None, video=None,
-             max_time: float = 180.0) -> FullResult:
+             max_time: float = 180.0, masks: str | None = None,
+             segmentation_model=None) -> FullResult:
   """Success = the task ends DONE (robot through the doorway, arm at q_init) with no collision
-  and the clear width reached ≥ the robot's width."""
+  and the clear width reached ≥ the robot's width. ST1's handle mask and class come from
+  ``masks`` (``segmentation.with_masks``: by default the shipped network's, ``"renderer"``
+  for the simulator's ground truth, ``"bbox"`` for the box baseline)."""
+  from mjxdoor.onboard import segmentation as seg
   start = time.perf_counter()
-  robot = full_scene.make_robot(opening, handle, width, seed, control_dt=cfg.control_dt)
+  robot = seg.with_masks(full_scene.make_robot(opening, handle, width, seed,
+                                               control_dt=cfg.control_dt),
+                         masks, segmentation_model)
   m, d = robot.m, robot.d
   true_grasp = d.site_xpos[m.site("grasp_target").id].copy()
   log = InteractionLog(robot, video)
@@ -72,4 +80,5 @@ def run_full(opening: str = "push_ccw", handle: str = "lever", width: float = 1.
                     seed=seed, success=success, task=task, collided=robot.collided,
                     max_clear_width=widest[0], final_base_x=float(robot.odometry()[0][0]),
                     true_grasp_door=true_grasp, true_normal_door=np.array([-1.0, 0.0, 0.0]),
-                    metrics=log.metrics(), wall_s=time.perf_counter() - start)
+                    metrics=log.metrics(), wall_s=time.perf_counter() - start,
+                    masks=getattr(robot, "source", "renderer"))
