@@ -1,5 +1,6 @@
 """The training pipeline end to end on a fast probe task: learning, checkpoints, resume,
 SIGKILL, two devices, and config errors before anything compiles."""
+import csv
 import os
 import pathlib
 import signal
@@ -207,6 +208,31 @@ def test_run_stops_at_the_first_evaluation_that_reaches_the_target(tmp_path, mon
   # Two periodic evaluations; the final result reuses the one made at the stopping step.
   assert len(calls) == 2
   assert result["grid_success"] == pytest.approx(0.97)
+
+
+def test_every_opening_type_must_reach_the_target(tmp_path, monkeypatch):
+  from mjxdoor.door_types import OpeningType
+  rates = iter([[1.0, 1.0, 0.5, 0.5],      # mean 0.75 reaches 0.7, but two types do not
+                [0.97, 0.96, 0.95, 0.98]])  # every type does
+
+  def fake_grid_evaluator(env, act, tc):
+    def evaluate(params, rng):
+      r = np.asarray(next(rates))
+      return {"success_rate": r, "mean_time_s": np.full(4, 2.0), "collision_rate": np.zeros(4)}
+    return evaluate
+
+  monkeypatch.setattr(runner, "_eval_openings", lambda env: tuple(OpeningType))
+  monkeypatch.setattr(runner, "_grid_evaluator", fake_grid_evaluator)
+  monkeypatch.setattr(runner, "_format_grids", lambda res, openings, tc: "grids")
+  cfg = _cfg(eval_every=640, checkpoint_every=0, stop_at_success=0.7)
+  result = runner.train(cfg, tmp_path / "run", progress=False)
+  assert result["target_reached"]["env_steps"] == 1280  # not at 640
+  assert result["grid_success_by_type"] == {o.value: pytest.approx(r) for o, r in
+                                            zip(OpeningType, [0.97, 0.96, 0.95, 0.98])}
+  with open(tmp_path / "run" / "eval.csv", newline="", encoding="utf-8") as f:
+    rows = list(csv.DictReader(f))
+  assert [float(r["grid_success_min"]) for r in rows] == pytest.approx([0.5, 0.95])
+  assert float(rows[0]["success_pull_cw"]) == pytest.approx(0.5)
 
 
 def test_stop_at_success_out_of_range_is_rejected():
