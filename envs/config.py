@@ -32,10 +32,14 @@ class RewardConfig:
   action: float = 0.05
   """w_act, on the action-magnitude penalty in [−1, 0]."""
   interaction: float = 0.0
-  """w_int, on the grasp-force penalty in [−1, 0] (not in the paper: 0 reproduces it)."""
+  """w_int, on the grasp-force penalty in [−interaction_cap, 0] (not in the paper: 0
+  reproduces it)."""
   interaction_force: float = 20.0
-  """Force (N) through the grasp at which the interaction penalty reaches −1; the paper's
-  RL policy averaged 5.75 N at the wrist on its real robot."""
+  """Force budget (N) through the grasp: the penalty is 0 up to it and −(F/budget − 1)²
+  beyond (−1 at twice it). The paper's RL policy averaged 5.75 N at the wrist on its real
+  robot; APF's hard limit is 90 N."""
+  interaction_cap: float = 4.0
+  """Largest interaction penalty per step (reached at 3× the budget with the default)."""
   heading_weight: float = 0.5
   """Metres of passing potential per radian of heading error to the wall normal."""
   obstacle_safe_distance: float = 0.3
@@ -53,8 +57,9 @@ class RewardConfig:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
       raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
-    if self.interaction_force <= 0:
-      raise ValueError(f"interaction_force={self.interaction_force} N must be > 0")
+    if self.interaction_force <= 0 or self.interaction_cap <= 0:
+      raise ValueError(f"interaction_force={self.interaction_force} N and interaction_cap="
+                       f"{self.interaction_cap} must be > 0")
     if self.limit_power < 2 or self.limit_power % 2:
       raise ValueError(f"limit_power must be an even integer >= 2, got {self.limit_power}")
 

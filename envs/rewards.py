@@ -4,8 +4,8 @@ r = r_mss + r_ctl
   r_mss = w_opn·opening + w_pss·passing + w_obs·obstacle + w_col·collision
   r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_int·interaction
 The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
-transmits) is this project's addition to the paper's reward; its weight is 0 in the paper's
-setup.
+transmits beyond a budget, in [−interaction_cap, 0]) is this project's addition to the paper's
+reward; its weight is 0 in the paper's setup.
 """
 from __future__ import annotations
 
@@ -44,9 +44,11 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       "effort": -jnp.mean(effort_ratio ** 2),
       "joint_limit": -jnp.mean(limit_ratio ** cfg.limit_power),
       "action": -jnp.mean(jnp.square(action)),
-      # A hand that yanks the door loads the wrist and the door; quadratic, so the cheapest
-      # way to open is a steady one.
-      "interaction": -jnp.clip(grasp_force / cfg.interaction_force, 0.0, 1.0) ** 2,
+      # A hand that yanks the door loads the wrist and the door. Free within the force budget,
+      # quadratic beyond it and capped high: a penalty that saturated at the budget would make
+      # slamming the door open in a few steps the cheapest way, as it did.
+      "interaction": -jnp.minimum(
+          jnp.maximum(grasp_force / cfg.interaction_force - 1.0, 0.0) ** 2, cfg.interaction_cap),
   }
 
 

@@ -181,7 +181,12 @@ def test_reward_terms_have_the_right_sign():
                        "grasp_force": 3.0 * cfg.interaction_force})
   assert t["opening"] < 0 and t["passing"] < 0 and -1 <= t["obstacle"] < -0.5
   assert t["collision"] == -1 and -1 <= t["effort"] < -0.5
-  assert -1 <= t["joint_limit"] < -0.9 and t["action"] == -1 and t["interaction"] == -1
+  assert -1 <= t["joint_limit"] < -0.9 and t["action"] == -1
+  assert t["interaction"] == -min(4.0, cfg.interaction_cap)  # 3× the budget: (3 − 1)²
+  within = rewards.terms(**{**kw, "grasp_force": 0.9 * cfg.interaction_force})["interaction"]
+  twice = rewards.terms(**{**kw, "grasp_force": 2.0 * cfg.interaction_force})["interaction"]
+  huge = rewards.terms(**{**kw, "grasp_force": 50.0 * cfg.interaction_force})["interaction"]
+  assert within == 0 and twice == pytest.approx(-1.0) and huge == -cfg.interaction_cap
   # Penalties rise steeply near the limit: half-way costs far less than the last tenth.
   half = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.0)})["joint_limit"]
   near = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.8)})["joint_limit"]
@@ -291,7 +296,8 @@ def test_interaction_term_follows_the_peak_grasp_force(env, pushed):
   ref = env.config.reward.interaction_force
   for state in pushed:
     f = np.asarray(state.metrics["grasp_force"])
-    expected = -np.minimum(f / ref, 1.0) ** 2
+    cap = env.config.reward.interaction_cap
+    expected = -np.minimum(np.maximum(f / ref - 1.0, 0.0) ** 2, cap)
     np.testing.assert_allclose(np.asarray(state.metrics["reward/interaction"]), expected,
                                rtol=1e-5)
   rest, s = pushed
