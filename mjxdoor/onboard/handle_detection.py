@@ -16,8 +16,10 @@ import numpy as np
 
 MIN_POINTS = 30
 """Fewer masked pixels with valid depth than this: no handle (never a guessed pose)."""
-RING_PIXELS = 12
-"""Width of the ring around the mask whose depth gives the mounting plane."""
+RING_PIXELS = 30
+"""Width of the ring around the mask whose depth gives the mounting plane: wide enough that
+at 2.5 m (9 mm of depth noise) the plane still tilts less than 5° (12 pixels let a knob's
+normal err by 6.6°, ``python -m mjxdoor.sim.st1_benchmark``)."""
 
 
 def dilate(mask: np.ndarray, radius: int) -> np.ndarray:
