@@ -47,14 +47,24 @@ def test_st3_reports_a_latched_door_as_failed_unlatch():
 
 
 def test_a_short_full_sequence_succeeds():
-  r = run_full("push_ccw", "lever", 0.9, seed=0)  # ST1 on the shipped network's masks
-  assert r.masks == "learned" and r.task.handle_class == "lever"
+  # The renderer's masks: this tests the pipeline, not the segmentation network.
+  r = run_full("push_ccw", "lever", 0.9, seed=0, masks="renderer")
+  assert r.masks == "renderer" and r.task.handle_class == "lever"
   assert r.success, r.task.reason
   names = [rec.name for rec in r.task.records]
   assert names == ["ST1", "ST2", "ST3", "ST4", "PASS", "DRIVE"]
   assert all(rec.outcome == "done" and rec.exited_s >= rec.entered_s for rec in r.task.records)
   assert r.task.opening == "push_ccw" and r.grasp_error() < 0.03
   assert r.final_base_x > 0.5 and r.max_clear_width >= 0.66 and not r.collided
+
+
+def test_the_full_sequence_runs_on_the_shipped_segmentation_by_default():
+  # ST1 sees only the RGB-D image and the network's mask and class (a knob: the learned
+  # masks open every knob and bar door of the APF grid, docs/BENCHMARKS.md).
+  r = run_full("pull_cw", "knob", 0.9, seed=1)
+  assert r.masks == "learned" and r.task.handle_class == "knob"
+  assert r.success, r.task.reason
+  assert r.task.opening == "pull_cw" and r.grasp_error() < 0.04
 
 
 def test_hard_force_limit_stops_the_robot():
@@ -123,7 +133,8 @@ class _StillPolicy:
 
 def test_st4_can_be_run_by_an_exported_policy():
   policy = _StillPolicy()
-  r = run_full("push_ccw", "lever", 0.9, seed=0, cfg=APFConfig(st4_timeout=2.0), policy=policy)
+  r = run_full("push_ccw", "lever", 0.9, seed=0, cfg=APFConfig(st4_timeout=2.0), policy=policy,
+               masks="renderer")
   names = [rec.name for rec in r.task.records]
   assert names == ["ST1", "ST2", "ST3", "ST4"] and r.task.opening == "push_ccw"
   # ST1–ST3 by APF, then one 53-number observation per 0.2 s period for the policy.
