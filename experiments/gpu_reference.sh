@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # The GPU measurements of issues 2 and 3, in one go (one H100/H200). Usage:
-#   bash experiments/gpu_reference.sh OUT_DIR [throughput|ours|brax|all] [BUDGET_S]
+#   bash experiments/gpu_reference.sh OUT_DIR [throughput|ours|brax|all|any|specialists] [BUDGET_S]
 # throughput: env steps/s at 1,024-32,768 worlds; ours: train paper_push_ccw for BUDGET_S of
-# wall clock; brax: brax's own SAC on the same env for the same budget, plotted against ours.
+# wall clock; brax: brax's own SAC on the same env for the same budget, plotted against ours;
+# any: the told-ψ generalist (door_any_signs) for BUDGET_S (resumes OUT_DIR/any if there, so
+# a budget longer than one call is reached over several); specialists: one single-type run
+# per opening type, BUDGET_S/4 each (the generalist's comparison, issue 7).
 set -uo pipefail
 out=${1:?output directory}; what=${2:-all}; budget=${3:-300}
 mkdir -p "$out"
@@ -23,4 +26,20 @@ if [[ $what == brax || $what == all ]]; then
   python3 -m mjxdoor.cli compare-brax --env door_push_ccw --budget-s "$budget" \
     --out "$out/brax" --ours "$out/ours"
   cp "$out/brax/brax_sac_curve.json" "$out/brax/comparison.png" "$out/" 2>/dev/null
+fi
+if [[ $what == any ]]; then
+  if [[ -f "$out/any/config.toml" ]]; then  # a later call: go on from the last checkpoint
+    python3 -m mjxdoor.cli train --resume "$out/any" --quiet
+  else
+    python3 -m mjxdoor.cli train door_any_signs --out "$out/any" --quiet \
+      --set train.max_wall_s="$budget" --set train.stop_at_success=0.95 \
+      --set train.checkpoint_every=300000 --set train.checkpoint_replay_buffer=false
+  fi
+fi
+if [[ $what == specialists ]]; then
+  for opening in push_ccw push_cw pull_ccw pull_cw; do
+    python3 -m mjxdoor.cli train paper_push_ccw --out "$out/spec_$opening" --quiet \
+      --set experiment.env="\"door_$opening\"" --set experiment.name="\"spec_$opening\"" \
+      --set train.max_wall_s=$((budget / 4)) --set train.checkpoint_every=0
+  done
 fi
