@@ -308,3 +308,5 @@ def test_interaction_term_follows_the_peak_grasp_force(env, pushed):
 def test_interaction_force_must_be_positive():
   with pytest.raises(ValueError, match="interaction_force"):
     envs.make("door_push_ccw", **{"reward.interaction_force": 0.0})
+  with pytest.raises(ValueError, match="interaction_cap"):
+    envs.make("door_push_ccw", **{"reward.interaction_cap": -1.0})

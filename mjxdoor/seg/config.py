@@ -13,6 +13,7 @@ overrides take TOML values, as for ``mjxdoor train``.
 from __future__ import annotations
 
 import dataclasses
+import os
 import pathlib
 import tomllib
 from dataclasses import dataclass, field
@@ -47,7 +48,6 @@ class SegDataConfig:
 
   @property
   def workers(self) -> int:
-    import os
     return self.render_workers or os.cpu_count() or 1
 
 
