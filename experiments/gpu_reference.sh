@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The GPU measurements of issues 2 and 3, in one go (one H100/H200). Usage:
 #   bash experiments/gpu_reference.sh OUT_DIR [throughput|ours|brax|all|any|specialists] [BUDGET_S]
-# throughput: env steps/s at 1,024-32,768 worlds; ours: train paper_push_ccw for BUDGET_S of
-# wall clock; brax: brax's own SAC on the same env for the same budget, plotted against ours;
-# any: the told-ψ generalist (door_any_signs) for BUDGET_S (resumes OUT_DIR/any if there, so
-# a budget longer than one call is reached over several); specialists: one single-type run
-# per opening type, BUDGET_S/4 each (the generalist's comparison, issue 7).
+# throughput: env steps/s at 1,024-32,768 worlds; ours: train paper_push_ccw until the grid's
+# mean success reaches 0.95 (at most BUDGET_S of wall clock); brax: brax's own SAC on the same
+# env for BUDGET_S, plotted against ours (OURS=DIR names our run if not OUT_DIR/ours);
+# any: the told-ψ generalist (door_any_signs) until every type reaches 0.95 (at most BUDGET_S;
+# resumes OUT_DIR/any if there, so a budget longer than one call is reached over several);
+# specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison).
 set -uo pipefail
 out=${1:?output directory}; what=${2:-all}; budget=${3:-300}
 mkdir -p "$out"
@@ -19,12 +20,12 @@ fi
 if [[ $what == ours || $what == all ]]; then
   python3 -m mjxdoor.cli train paper_push_ccw --out "$out/ours" --quiet \
     --set train.max_wall_s="$budget" --set train.total_env_steps=50000000 \
-    --set train.eval_every=250000 --set train.checkpoint_every=0
+    --set train.eval_every=51200 --set train.stop_at_success=0.95 --set train.checkpoint_every=0
   cp "$out/ours/metrics.csv" "$out/ours/eval.csv" "$out/ours/curves.png" "$out/" 2>/dev/null
 fi
 if [[ $what == brax || $what == all ]]; then
   python3 -m mjxdoor.cli compare-brax --env door_push_ccw --budget-s "$budget" \
-    --out "$out/brax" --ours "$out/ours"
+    --out "$out/brax" --ours "${OURS:-$out/ours}"
   cp "$out/brax/brax_sac_curve.json" "$out/brax/comparison.png" "$out/" 2>/dev/null
 fi
 if [[ $what == any ]]; then
@@ -33,7 +34,7 @@ if [[ $what == any ]]; then
   else
     python3 -m mjxdoor.cli train door_any_signs --out "$out/any" --quiet \
       --set train.max_wall_s="$budget" --set train.stop_at_success=0.95 \
-      --set train.checkpoint_every=300000 --set train.checkpoint_replay_buffer=false
+      --set train.eval_every=153600 --set train.checkpoint_every=307200 --set train.checkpoint_replay_buffer=false
   fi
 fi
 if [[ $what == specialists ]]; then

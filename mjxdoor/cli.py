@@ -43,7 +43,8 @@ def _train(args) -> int:
 
 def _compare_brax(args) -> int:
   from mjxdoor import compare_brax
-  curve = compare_brax.run_brax_sac(args.env, args.budget_s, args.out)
+  curve = compare_brax.run_brax_sac(args.env, args.budget_s, args.out,
+                                    num_timesteps=args.num_timesteps, num_evals=args.num_evals)
   if args.ours:
     compare_brax.plot_comparison(f"{args.ours}/eval.csv", curve, f"{args.out}/comparison.png")
   return 0
@@ -135,6 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
   cb.add_argument("--budget-s", type=float, default=600.0, help="wall-clock budget (s)")
   cb.add_argument("--out", default="runs/brax_sac")
   cb.add_argument("--ours", help="our run directory, to plot both curves in one figure")
+  # brax checks the budget only when it evaluates: evaluations every 50 k steps keep the
+  # overshoot to about a minute of its speed on one GPU.
+  cb.add_argument("--num-timesteps", type=_positive, default=3_000_000,
+                  help="brax's num_timesteps (it evaluates every num_timesteps/num_evals)")
+  cb.add_argument("--num-evals", type=_positive, default=60)
   cb.set_defaults(func=_compare_brax)
   ex = sub.add_parser("export", help="write a run's policy as numpy weights (.npz)")
   ex.add_argument("run_dir")
