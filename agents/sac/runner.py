@@ -17,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agents import plots
+from agents.background_compile import BackgroundCompiled
 from agents.checkpoint import Checkpointer
 from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac.train import Trainer
@@ -154,6 +155,11 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     return jnp.tanh(mean)
 
   evaluator = _grid_evaluator(env, act, tc)
+  if evaluator is not None and max_chunks is None and jax.process_count() == 1:
+    # Compile the evaluator beside the training chunk rather than at the first evaluation
+    # (a run cut short by max_chunks does not evaluate: nothing to compile for).
+    evaluator = BackgroundCompiled(evaluator, (ts.policy_params, ts.normalizer),
+                                   jax.random.PRNGKey(0))
 
   def evaluate(ts, wall):
     if evaluator is None:
@@ -251,6 +257,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   ckpt.close()
   if writer:
     writer.close()
+  if isinstance(evaluator, BackgroundCompiled):
+    evaluator.wait()  # no compilation left running behind the caller
   result["state"] = ts
   result["trainer"] = trainer
   return result
