@@ -71,6 +71,9 @@ class TrainConfig:
   """Environment steps between deterministic grid evaluations (0: only at the end)."""
   eval_episodes: int = 2
   """Episodes per grid cell in each evaluation."""
+  compile_eval_early: bool = True
+  """Compile the grid evaluator in a background thread while the training program compiles,
+  rather than at the first evaluation."""
   eval_widths: tuple[float, ...] = (0.75, 0.9, 1.0, 1.25)
   """Door widths (m) of the evaluation grid: the paper's, 0.9 m unseen in its training."""
   eval_yaws: tuple[float, ...] = (-0.3, 0.0, 0.3)

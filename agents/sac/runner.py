@@ -155,7 +155,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     return jnp.tanh(mean)
 
   evaluator = _grid_evaluator(env, act, tc)
-  if evaluator is not None and max_chunks is None and jax.process_count() == 1:
+  if (tc.compile_eval_early and evaluator is not None and max_chunks is None
+      and jax.process_count() == 1):
     # Compile the evaluator beside the training chunk rather than at the first evaluation
     # (a run cut short by max_chunks does not evaluate: nothing to compile for).
     evaluator = BackgroundCompiled(evaluator, (ts.policy_params, ts.normalizer),
