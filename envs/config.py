@@ -40,6 +40,9 @@ class RewardConfig:
   robot; APF's hard limit is 90 N."""
   interaction_cap: float = 4.0
   """Largest interaction penalty per step (reached at 3× the budget with the default)."""
+  safety_stop: float = 10.0
+  """w_stop, on −1 when the grasp force passes the environment's ``force_stop`` (the episode
+  then ends, as the robot's safety monitor would stop it); nothing while force_stop is 0."""
   heading_weight: float = 0.5
   """Metres of passing potential per radian of heading error to the wall normal."""
   obstacle_safe_distance: float = 0.3
@@ -52,7 +55,7 @@ class RewardConfig:
 
   def __post_init__(self):
     for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
-              "interaction"):
+              "interaction", "safety_stop"):
       if getattr(self, f) < 0:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
@@ -89,6 +92,10 @@ class DoorEnvConfig:
   """Clear width (m) that counts as open: the robot's width."""
   open_angle: float = math.pi / 2
   """Door angle (rad) that ends the episode."""
+  force_stop: float = 0.0
+  """Peak grasp force (N) within a control period that ends the episode unopened, as the
+  onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
+  wrist); a policy trained with it learns to stay below. 0: never (the paper's setup)."""
   observe_door_signs: bool = False
   """Append the door's (ψx, ψy) to the observation (``layout.DOOR_SIGNS_FIELD``): the policy
   is told the opening type ST3 found instead of inferring it from what it feels and sees."""
@@ -125,6 +132,8 @@ class DoorEnvConfig:
       raise ValueError("closer_torque, hinge_damping and hinge_friction must be >= 0")
     if not 0 < self.success_width < lo:
       raise ValueError(f"success_width {self.success_width} must lie in (0, min width {lo})")
+    if self.force_stop < 0:
+      raise ValueError(f"force_stop {self.force_stop} N must be >= 0 (0: no stop)")
     if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
       raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
 

@@ -140,6 +140,7 @@ class DoorEnv(Env):
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
     metrics["opened"] = zero
     metrics["grasp_force"] = zero
+    metrics["force_stop"] = zero
     return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
   def step(self, state: State, action: jax.Array) -> State:
@@ -160,18 +161,21 @@ class DoorEnv(Env):
       obs = self._with_door_signs(obs, info["psi"])
     angle = d.qpos[ids.hinge_qpos]
     potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
+    # The robot's safety monitor would have stopped it here: the episode ends, unopened.
+    stopped = (grasp_force > cfg.force_stop) & finite if cfg.force_stop > 0 else jnp.zeros((), bool)
     with jax.named_scope("reward"):
       terms = rewards.terms(
           angle=angle, prev_angle=info["prev_angle"], potential=potential,
           prev_potential=info["prev_potential"], lidar=lidar_clean, footprint=self._footprint,
           collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
-          joint_limit=self._limits, action=action, grasp_force=grasp_force, cfg=cfg.reward)
+          joint_limit=self._limits, action=action, grasp_force=grasp_force, stopped=stopped,
+          cfg=cfg.reward)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1
     clear = rs.clear_width(info["width"], angle, xp=jnp)
-    opened_now = (clear >= cfg.success_width) & ~collided & ~info["success"]
-    terminated = (angle >= cfg.open_angle) | collided | ~finite
+    opened_now = (clear >= cfg.success_width) & ~collided & ~stopped & ~info["success"]
+    terminated = (angle >= cfg.open_angle) | collided | stopped | ~finite
     truncated = (step >= cfg.episode_steps) & ~terminated
     reward = jnp.where(finite, reward, 0.0)
     obs = jnp.where(finite, obs, 0.0)
@@ -191,6 +195,7 @@ class DoorEnv(Env):
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
     metrics["grasp_force"] = jnp.where(finite, grasp_force, 0.0)
+    metrics["force_stop"] = stopped.astype(jnp.float32)
     # 1 on the step the door first counts as open: summed over an episode, its success.
     metrics["opened"] = opened_now.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)

@@ -3,9 +3,11 @@
 r = r_mss + r_ctl
   r_mss = w_opn·opening + w_pss·passing + w_obs·obstacle + w_col·collision
   r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_int·interaction
+           + w_stop·safety_stop
 The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
 transmits beyond a budget, in [−interaction_cap, 0]) is this project's addition to the paper's
-reward; its weight is 0 in the paper's setup.
+reward; its weight is 0 in the paper's setup. So is ``safety_stop`` (−1 on the step the grasp
+force passes the environment's ``force_stop``), which is 0 unless that stop is set.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ import jax.numpy as jnp
 from envs.config import RewardConfig
 
 TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
-         "interaction")
+         "interaction", "safety_stop")
 
 
 def pass_potential(base_pose, cfg: RewardConfig):
@@ -26,7 +28,8 @@ def pass_potential(base_pose, cfg: RewardConfig):
 
 
 def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
-          effort_limit, joint_pos, joint_limit, action, grasp_force, cfg: RewardConfig):
+          effort_limit, joint_pos, joint_limit, action, grasp_force, stopped=False,
+          cfg: RewardConfig):
   """Raw reward terms (unweighted), each named as in ``TERMS``."""
   # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
   # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
@@ -49,6 +52,7 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       # slamming the door open in a few steps the cheapest way, as it did.
       "interaction": -jnp.minimum(
           jnp.maximum(grasp_force / cfg.interaction_force - 1.0, 0.0) ** 2, cfg.interaction_cap),
+      "safety_stop": -jnp.asarray(stopped, jnp.float32),
   }
 
 

@@ -310,3 +310,30 @@ def test_interaction_force_must_be_positive():
     envs.make("door_push_ccw", **{"reward.interaction_force": 0.0})
   with pytest.raises(ValueError, match="interaction_cap"):
     envs.make("door_push_ccw", **{"reward.interaction_cap": -1.0})
+
+
+def test_force_stop_ends_the_episode_unopened(pushed):
+  rest, s = pushed
+  # A stop between the force of standing still and that of driving into the door.
+  limit = 0.5 * (float(rest.metrics["grasp_force"].max()) + float(s.metrics["grasp_force"].min()))
+  stop_env = envs.make("door_push_ccw", force_stop=limit)
+  reset, step = jax.jit(jax.vmap(stop_env.reset)), jax.jit(jax.vmap(stop_env.step))
+  s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))  # the ``pushed`` fixture's worlds
+  still = step(s0, jnp.zeros((N, 9)))
+  assert not still.done.any() and not still.metrics["force_stop"].any()
+  drive = jnp.zeros((N, 9)).at[:, 7].set(0.8)
+  x = s0
+  for _ in range(3):
+    x = step(x, drive)
+    if x.done.all():
+      break
+  assert x.done.all() and x.metrics["force_stop"].all()
+  assert not x.info["truncation"].any() and not x.info["success"].any()
+  np.testing.assert_array_equal(np.asarray(x.metrics["reward/safety_stop"]), -1.0)
+  # The paper's setup never stops: the same pushes in the default environment did not end.
+  assert not s.metrics["force_stop"].any() and not s.done.any()
+
+
+def test_force_stop_must_not_be_negative():
+  with pytest.raises(ValueError, match="force_stop"):
+    envs.make("door_push_ccw", force_stop=-1.0)
