@@ -141,3 +141,23 @@ def test_joint_error_never_takes_a_limited_joint_through_its_stop():
   err = arm_model.joint_error(target, q)
   assert err[0] == pytest.approx(2 * np.pi - 6.0)  # continuous joint 1: the short way, via ±π
   assert err[3] == pytest.approx(-4.77)  # joint 4 (±2.57): back the long way, not via ±π
+
+
+def test_lever_side_is_voted_over_views_and_converted_per_base_pose():
+  from mjxdoor.door_types import HandleType
+  from mjxdoor.onboard.apf.grasp_point import Grasp
+  from mjxdoor.onboard.apf.st1_approach import Approach
+  st1 = Approach(APFConfig(), HandleType.LEVER)
+  # Many views see the tip toward −y of the door; one late view's mask flips it.
+  for radius in (0.07, 0.09, 0.08):
+    st1._vote(-1.0, radius)  # pylint: disable=protected-access
+  side, radius = st1._vote(1.0, 0.05)  # pylint: disable=protected-access
+  assert side == -1.0 and radius == pytest.approx(0.08)
+  # A tie goes to the latest view.
+  tie = Approach(APFConfig(), HandleType.LEVER)
+  tie._vote(1.0, 0.1)  # pylint: disable=protected-access
+  assert tie._vote(-1.0, 0.06) == (-1.0, 0.06)  # pylint: disable=protected-access
+  # The door-frame side, seen from a base facing the door (yaw π: door −y is the base's +y).
+  st1.grasp_door = Grasp(np.array([-0.08, 0.27, 1.0]), np.array([-1.0, 0.0, 0.0]), -1.0, 0.08)
+  assert st1.grasp_in_base(np.array([1.0, 0.2, np.pi])).lever_side == 1.0
+  assert st1.grasp_in_base(np.array([1.0, 0.2, 0.0])).lever_side == -1.0

@@ -28,7 +28,7 @@ DEPTH_BAND = 0.015
 class Grasp:
   position: np.ndarray  # (3,) base frame, m
   normal: np.ndarray    # (3,) door normal toward the robot, base frame
-  lever_side: float     # lever: +1 when the tip lies to the base's left of its axis, else −1
+  lever_side: float     # lever: +1 when the tip lies to the left of its axis (the frame's +y), else −1
   lever_radius: float   # lever: axis → grasp point (m); 0 for knob and bar
 
 

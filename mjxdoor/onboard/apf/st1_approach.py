@@ -7,6 +7,10 @@ of view or too close for the camera. The base drives (pure pursuit) to stand
 ``approach_reach`` in front of the handle, facing the door's normal, with the hand at most
 ``MAX_HAND_LATERAL`` to the side; meanwhile the arm aligns the hand with the door normal at
 the handle's height. With no handle in view the base turns in place to look for one.
+
+A lever's side (which way its tip points from its axis) is voted over every view: one view's
+mask that takes a few door pixels for lever can flip it, and a grasp on the wrong side of the
+axis presses the lever the wrong way in ST2. Its radius is the median of the agreeing views.
 """
 from __future__ import annotations
 
@@ -31,6 +35,8 @@ LATERAL_TOLERANCE = 0.06
 """Sideways error of the approach that is left for the arm to take up (m)."""
 SEARCH_RATE = 0.3
 """Turn rate while looking for a handle (rad/s)."""
+LEVER_RADIUS_VIEWS = 7
+"""The lever radius is the median over this many of the latest views that agree on its side."""
 
 
 def _to_door(base_pose, vec, point: bool):
@@ -53,6 +59,7 @@ class Approach:
     self.grasp_door: Grasp | None = None  # in the door frame
     self.estimate_base: hd.HandleEstimate | None = None
     self.misses = 0
+    self.lever_votes: list[tuple[float, float]] = []  # (side in the door frame, radius) per view
     home = arm_model.forward(np.array(rs.HOME_QPOS))
     self.home_pos = home.ee_pos
 
@@ -70,15 +77,29 @@ class Approach:
     g = grasp_point(pts, est.position, est.normal, est.vertical, self.handle)
     pose = r.base_pose
     self.estimate_base = est
+    # The side as a direction along the door (door frame y), where every view agrees on it.
+    side_door = float(np.sign(_to_door(pose, np.array([0.0, g.lever_side, 0.0]), False)[1]) or 1.0)
+    side, radius = self._vote(side_door, g.lever_radius)
     self.grasp_door = Grasp(_to_door(pose, g.position, True), _to_door(pose, g.normal, False),
-                            g.lever_side, g.lever_radius)
+                            side, radius)
     return None
 
+  def _vote(self, side: float, radius: float) -> tuple[float, float]:
+    """The lever side of most views so far (the latest on a tie) and the median radius of the
+    latest views that agree with it."""
+    self.lever_votes.append((side, radius))
+    total = sum(v for v, _ in self.lever_votes)
+    majority = float(np.sign(total)) if total else side
+    agreeing = [r for v, r in self.lever_votes if v == majority][-LEVER_RADIUS_VIEWS:]
+    return majority, float(np.median(agreeing))
+
   def grasp_in_base(self, base_pose) -> Grasp:
+    """The grasp in the base frame at ``base_pose``; ``lever_side`` there: +1 when the tip lies
+    to the base's left of the axis."""
     g = self.grasp_door
-    side_door = _to_door(base_pose, np.array([0.0, g.lever_side, 0.0]), False)
+    side_base = _to_base(base_pose, np.array([0.0, g.lever_side, 0.0]), False)[1]
     return Grasp(_to_base(base_pose, g.position, True), _to_base(base_pose, g.normal, False),
-                 float(np.sign(_to_base(base_pose, side_door, False)[1]) or 1.0), g.lever_radius)
+                 float(np.sign(side_base) or 1.0), g.lever_radius)
 
   def door_yaw(self) -> float:
     """Heading (door frame) that faces the door: against its normal."""
