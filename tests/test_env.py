@@ -1,5 +1,4 @@
 """The batched MJX door environment: sizes, slices, randomisation, rewards, robustness."""
-import math
 
 import jax
 import jax.numpy as jnp
