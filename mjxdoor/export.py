@@ -107,8 +107,15 @@ def export(run_dir, step: int | None = None, out=None) -> pathlib.Path:
   template = trainer.learner_state(jax.random.PRNGKey(0))
   leaves, treedef = jax.tree.flatten(template)
   restored = jax.tree.unflatten(treedef, [saved.get(f"{i:05d}", x) for i, x in enumerate(leaves)])
-  arrays, names = policy_arrays(restored.policy_params, restored.normalizer,
-                                cfg.sac.normalize_observations)
+  return write_run_policy(run_dir, restored.policy_params, restored.normalizer, cfg, env,
+                          int(step), out)
+
+
+def write_run_policy(run_dir, policy_params, normalizer, cfg: experiment.ExperimentConfig, env,
+                     step: int, out=None) -> pathlib.Path:
+  """The policy and normaliser of a run at ``step`` as ``out`` (default RUN_DIR/policy.npz)."""
+  run_dir = pathlib.Path(run_dir)
+  arrays, names = policy_arrays(policy_params, normalizer, cfg.sac.normalize_observations)
   provenance = {"experiment": cfg.name, "run_dir": str(run_dir), "checkpoint_step": int(step),
                 "commit": _commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat()}
   out = out or run_dir / "policy.npz"

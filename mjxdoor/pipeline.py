@@ -1,4 +1,5 @@
-"""``mjxdoor run EXPERIMENT``: train → export → benchmark, gathered in one run directory.
+"""``mjxdoor run EXPERIMENT``: train (which exports the policy) → benchmark, gathered in one
+run directory.
 
 The experiment file's ``[experiment]``, ``[env]``, ``[sac]`` and ``[train]`` tables drive the
 training (``agents.sac.runner``), its optional ``[benchmark]`` table the benchmark
@@ -48,7 +49,7 @@ def load(name: str, sets=()) -> tuple[experiment.ExperimentConfig, bconfig.Bench
 def run(name: str, sets=(), out=None, progress: bool = True, command: str | None = None) -> dict:
   """Train, export and benchmark ``name``; returns the stage times and the benchmark result."""
   from agents.sac import runner
-  from mjxdoor import benchmark, export
+  from mjxdoor import benchmark
   cfg, bench = load(name, sets)
   run_dir = pathlib.Path(out or f"runs/{cfg.name}")
   ckpt = run_dir / "checkpoints"
@@ -64,9 +65,7 @@ def run(name: str, sets=(), out=None, progress: bool = True, command: str | None
   record["train"] = {k: trained[k] for k in ("env_steps", "grad_steps", "finished")}
   if not trained["finished"]:
     raise ValueError(f"training in {run_dir} stopped before its end; nothing exported")
-  t = time.perf_counter()
-  policy = export.export(run_dir, out=run_dir / "policy.npz")
-  record["stages"]["export_s"] = time.perf_counter() - t
+  policy = trained["policy"]  # a finished run of a door environment writes RUN_DIR/policy.npz
   t = time.perf_counter()
   result = benchmark.run(bench.replace(policy=str(policy)), run_dir, progress=progress,
                          command=command)

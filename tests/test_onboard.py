@@ -53,6 +53,19 @@ def exported(tmp_path_factory):
   return path, trainer, ts
 
 
+def test_the_policy_a_run_writes_equals_the_export_of_its_checkpoint(exported, tmp_path):
+  path, trainer, ts = exported
+  cfg = experiment.load(str(path.parent / "config.toml"))
+  direct = export.write_run_policy(path.parent, ts.policy_params, ts.normalizer, cfg,
+                                   trainer.env, 100, out=tmp_path / "direct.npz")
+  with np.load(path) as a, np.load(direct) as b:
+    assert sorted(a.files) == sorted(b.files)
+    for k in a.files:
+      if k != "metadata":
+        np.testing.assert_array_equal(a[k], b[k])
+  assert Policy.load(direct).metadata["checksum"] == Policy.load(path).metadata["checksum"]
+
+
 def test_export_round_trip_and_parity_with_flax(exported):
   path, trainer, ts = exported
   policy = Policy.load(path)

@@ -61,7 +61,7 @@ def test_run_gathers_every_artifact_in_one_directory(tmp_path, experiment_file, 
   assert all(e["steps"] <= 5 for e in cell["per_episode"])
   record = json.loads((run / "run.json").read_text())
   assert record["train"]["finished"] and record["train"]["env_steps"] >= 200
-  assert set(record["stages"]) == {"train_s", "export_s", "benchmark_s"}
+  assert set(record["stages"]) == {"train_s", "benchmark_s"}
   assert record["command"].startswith(f"mjxdoor run {experiment_file}") and \
       "--set benchmark.steps=5" in record["command"]
   assert record["grid_success"] == {"rl-c/push_ccw": cell["success_rate"]}
