@@ -143,3 +143,26 @@ def test_st4_can_be_run_by_an_exported_policy():
   push_ccw = OpeningType.PUSH_CCW
   assert set(policy.door_signs) == {(push_ccw.psi_x, push_ccw.psi_y)}  # the type ST3 found
   assert r.task.state == "FAILED" and "not open" in r.task.reason  # a still policy opens nothing
+
+
+def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path, monkeypatch):
+  from mjxdoor.onboard import Policy, PolicyFileError
+  from mjxdoor.sim import apf_benchmark, apf_full
+
+  class _Seen(Exception):
+    pass
+
+  def fake_run_full(*args, policy=None, **kwargs):
+    raise _Seen(policy)
+
+  monkeypatch.setattr(apf_full, "run_full", fake_run_full)
+  with pytest.raises(_Seen) as seen:
+    apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz"))  # pylint: disable=protected-access
+  assert isinstance(seen.value.args[0], Policy) and seen.value.args[0].door_signs
+  with pytest.raises(_Seen) as seen:
+    apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None))  # pylint: disable=protected-access
+  assert seen.value.args[0] is None  # no policy: APF's own ST4
+  bad = tmp_path / "bad.npz"
+  bad.write_bytes(b"not a policy")
+  with pytest.raises(PolicyFileError):
+    apf_benchmark.main(["--policy", str(bad), "--timing-only"])

@@ -1,7 +1,8 @@
 """The APF pipeline's measured targets: ``python -m mjxdoor.sim.apf_benchmark``.
 
 * full-sequence success (ST1 → drive through the doorway, no collision) over opening types ×
-  handle types × widths × seeds, with ST3's opening type checked in every run that got there;
+  handle types × widths × seeds, with ST3's opening type checked in every run that got there
+  (``--policy P``: an exported RL policy runs ST4 instead of the APF opener);
 * one controller period (hand state by forward kinematics, APF, IK) timed on this CPU, on the
   readings of a real ST4 run.
 
@@ -28,11 +29,14 @@ WIDTHS = (0.75, 0.9, 1.25)
 
 def _one(cell) -> dict:
   os.environ.setdefault("MUJOCO_GL", "egl")
+  from mjxdoor.onboard import Policy
   from mjxdoor.sim.apf_full import run_full
-  opening, handle, width, seed, masks = cell
-  r = run_full(opening, handle, width, seed, masks=masks)
+  opening, handle, width, seed, masks, policy = cell
+  r = run_full(opening, handle, width, seed, masks=masks,
+               policy=Policy.load(policy) if policy else None)
   t = r.task
   return dict(opening=opening, handle=handle, width=width, seed=seed, masks=r.masks,
+              st4=f"rl:{policy}" if policy else "apf",
               success=bool(r.success),
               state=t.state, reason=t.reason, collided=bool(r.collided),
               st3_opening=t.opening, st3_correct=(t.opening == opening) if t.opening else None,
@@ -42,10 +46,11 @@ def _one(cell) -> dict:
 
 
 def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers: int = 2,
-             progress: bool = True, masks: str | None = None) -> list[dict]:
+             progress: bool = True, masks: str | None = None, policy=None) -> list[dict]:
   """Every door of the grid; ST1's masks from ``masks`` (``run_full``; default the shipped
-  segmentation network)."""
-  cells = [(o, h, w, s, masks) for o in openings for h in handles for w in widths
+  segmentation network); ST4 by the exported policy file ``policy`` if given, else APF."""
+  policy = str(policy) if policy else None
+  cells = [(o, h, w, s, masks, policy) for o in openings for h in handles for w in widths
            for s in range(seeds)]
   rows = []
   bar = _progress(len(cells), progress)
@@ -158,7 +163,11 @@ def main(argv=None) -> int:
   p.add_argument("--quiet", action="store_true")
   p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
                  help="ST1's handle mask (default: the shipped segmentation network)")
+  p.add_argument("--policy", help="an exported policy (.npz) that runs ST4 instead of APF")
   a = p.parse_args(argv)
+  if a.policy:
+    from mjxdoor.onboard import Policy
+    Policy.load(a.policy)  # a bad file is refused here, by name, before any run starts
   t = timing()
   print(f"controller period (FK + APF + IK), {t['calls']} calls: wall p50 {t['p50_ms']:.3f} ms, "
         f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms; thread CPU time p50 "
@@ -168,7 +177,8 @@ def main(argv=None) -> int:
                                       text=True).stdout.strip())
   if not a.timing_only:
     start = time.perf_counter()
-    rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet, a.masks)
+    rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet, a.masks,
+                    a.policy)
     record.update(rows=rows, wall_s=time.perf_counter() - start)
     print(summary(rows))
   if a.json:
