@@ -11,6 +11,8 @@ from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.scene import PhysicsConfig
 
 ANY_OPENING = "any"
+MAX_INITIAL_ANGLE = 0.5
+"""Largest door angle (rad) an episode may start from: ST4 still has the opening to do."""
 
 
 @dataclass(frozen=True)
@@ -41,8 +43,9 @@ class RewardConfig:
   interaction_cap: float = 4.0
   """Largest interaction penalty per step (reached at 3× the budget with the default)."""
   safety_stop: float = 10.0
-  """w_stop, on −1 when the grasp force passes the environment's ``force_stop`` (the episode
-  then ends, as the robot's safety monitor would stop it); nothing while force_stop is 0."""
+  """w_stop, on −1 when the grasp force passes the environment's ``force_stop`` or the wrist
+  torque its ``torque_stop`` (the episode then ends, as the robot's safety monitor would stop
+  it); nothing while both are 0."""
   heading_weight: float = 0.5
   """Metres of passing potential per radian of heading error to the wall normal."""
   obstacle_safe_distance: float = 0.3
@@ -96,6 +99,14 @@ class DoorEnvConfig:
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
   onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
   wrist); a policy trained with it learns to stay below. 0: never (the paper's setup)."""
+  torque_stop: float = 0.0
+  """Peak wrist torque (N·m) within a control period that ends the episode unopened, as the
+  monitor stops the robot at its hard torque limit (``APFConfig``: 15 N·m): the grasp
+  weld's torque plus its force's moment about the wrist sensor. 0: never."""
+  initial_angle_range: tuple[float, float] = (0.0, 0.0)
+  """Door angle (rad) drawn at every reset, the hand at the handle of the ajar leaf: the
+  paper starts ST4 from a closed door; the onboard pipeline hands ST4 a door that ST3 has
+  opened a little (its δ_x of hand travel: about 0.07–0.15 rad)."""
   observe_door_signs: bool = False
   """Append the door's (ψx, ψy) to the observation (``layout.DOOR_SIGNS_FIELD``): the policy
   is told the opening type ST3 found instead of inferring it from what it feels and sees."""
@@ -134,6 +145,12 @@ class DoorEnvConfig:
       raise ValueError(f"success_width {self.success_width} must lie in (0, min width {lo})")
     if self.force_stop < 0:
       raise ValueError(f"force_stop {self.force_stop} N must be >= 0 (0: no stop)")
+    if self.torque_stop < 0:
+      raise ValueError(f"torque_stop {self.torque_stop} N·m must be >= 0 (0: no stop)")
+    alo, ahi = self.initial_angle_range
+    if not 0.0 <= alo <= ahi <= MAX_INITIAL_ANGLE:
+      raise ValueError(f"initial_angle_range {self.initial_angle_range}: need 0 <= min <= max "
+                       f"<= {MAX_INITIAL_ANGLE} rad (a door ajar, not yet open)")
     if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
       raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
 

@@ -86,28 +86,35 @@ class DoorEnv(Env):
 
   def reset(self, rng: jax.Array) -> State:
     cfg = self._cfg
-    rng, k_w, k_y, k_o, k_obs = jax.random.split(rng, 5)
+    rng, k_w, k_y, k_o, k_a, k_obs = jax.random.split(rng, 6)
     width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
     yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
     psi = self._psi_table[jax.random.randint(k_o, (), 0, self._psi_table.shape[0])]
-    return self.reset_to(rng, width, yaw, psi, k_obs)
+    lo, hi = cfg.initial_angle_range
+    angle = jax.random.uniform(k_a, (), minval=lo, maxval=hi)
+    return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle)
 
-  def reset_to(self, rng, width, yaw, psi, obs_key=None) -> State:
-    """Reset to a given door ``width`` (m), base ``yaw`` (rad) and signs ``psi`` = (ψx, ψy)."""
+  def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0) -> State:
+    """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy) and
+    door ``angle`` (rad, 0: closed)."""
     with jax.named_scope("reset"):
       ids = self._ids
       width, yaw = jnp.asarray(width, jnp.float32), jnp.asarray(yaw, jnp.float32)
-      psi = jnp.asarray(psi, jnp.float32)
+      psi, angle = jnp.asarray(psi, jnp.float32), jnp.asarray(angle, jnp.float32)
       identity = jnp.asarray([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
       m = self._world_model(width, psi, identity)
-      # The base stands so that the hand, in its grasp posture, is at the handle.
-      target = (jnp.stack(scene.door_layout(width, psi[0], psi[1])["hinge"])
-                + jnp.stack(scene.door_layout(width, psi[0], psi[1])["handle_pos"])
-                + jnp.stack(scene.grasp_point_in_handle(self._handle, psi[1])))
+      # The base stands so that the hand, in its grasp posture, is at the handle of the leaf
+      # turned by ``angle`` about its hinge (whose axis is ψx·ψy·z).
+      lay = scene.door_layout(width, psi[0], psi[1])
+      in_leaf = (jnp.stack(lay["handle_pos"])
+                 + jnp.stack(scene.grasp_point_in_handle(self._handle, psi[1])))
+      turned = spatial.yaw_rotation(psi[0] * psi[1] * angle, jnp) @ in_leaf[:2]
+      target = jnp.stack(lay["hinge"])[:2] + turned
       side = (psi[1] < 0).astype(jnp.int32)
-      base_xy = target[:2] - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base_table[side, :2]
+      base_xy = target - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base_table[side, :2]
       qpos = (self._data0.qpos.at[ids.base_qpos].set(jnp.stack([base_xy[0], base_xy[1], yaw]))
-              .at[ids.arm_qpos].set(self._grasp_qpos_table[side]))
+              .at[ids.arm_qpos].set(self._grasp_qpos_table[side])
+              .at[ids.hinge_qpos].set(angle))
       d = self._data0.replace(qpos=qpos)
       d = mjx.kinematics(m, d)
       # "Grasp where the hand is": the weld holds today's relative pose, whatever the yaw.
@@ -125,7 +132,7 @@ class DoorEnv(Env):
         "relpose": relpose,
         "step": jnp.zeros((), jnp.int32),
         "base_cmd": jnp.zeros(2),
-        "prev_angle": jnp.zeros(()),
+        "prev_angle": angle,
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
         "success": jnp.zeros((), bool),
         "time_to_open": jnp.zeros(()),
@@ -140,6 +147,7 @@ class DoorEnv(Env):
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
     metrics["opened"] = zero
     metrics["grasp_force"] = zero
+    metrics["wrist_torque"] = zero
     metrics["force_stop"] = zero
     return State(pipeline_state=d, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
 
@@ -149,8 +157,8 @@ class DoorEnv(Env):
     action = jnp.clip(action, -1.0, 1.0)
     cmd = action * self._action_scale
     with jax.named_scope("physics"):
-      d, base_cmd, collided, grasp_force = self._simulate(m, state.pipeline_state, cmd,
-                                                          info["base_cmd"])
+      d, base_cmd, collided, grasp_force, wrist_torque = self._simulate(
+          m, state.pipeline_state, cmd, info["base_cmd"])
     finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
     # A world whose physics blew up keeps its last finite state and ends; it is reset by the
     # auto-reset wrapper and counted, so it never poisons the batch.
@@ -162,7 +170,12 @@ class DoorEnv(Env):
     angle = d.qpos[ids.hinge_qpos]
     potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
     # The robot's safety monitor would have stopped it here: the episode ends, unopened.
-    stopped = (grasp_force > cfg.force_stop) & finite if cfg.force_stop > 0 else jnp.zeros((), bool)
+    stopped = jnp.zeros((), bool)
+    if cfg.force_stop > 0:
+      stopped = stopped | (grasp_force > cfg.force_stop)
+    if cfg.torque_stop > 0:
+      stopped = stopped | (wrist_torque > cfg.torque_stop)
+    stopped = stopped & finite
     with jax.named_scope("reward"):
       terms = rewards.terms(
           angle=angle, prev_angle=info["prev_angle"], potential=potential,
@@ -195,6 +208,7 @@ class DoorEnv(Env):
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
     metrics["grasp_force"] = jnp.where(finite, grasp_force, 0.0)
+    metrics["wrist_torque"] = jnp.where(finite, wrist_torque, 0.0)
     metrics["force_stop"] = stopped.astype(jnp.float32)
     # 1 on the step the door first counts as open: summed over an episode, its success.
     metrics["opened"] = opened_now.astype(jnp.float32)
@@ -247,16 +261,16 @@ class DoorEnv(Env):
   def _simulate(self, m, d, cmd, base_cmd):
     """Physics substeps of one control period, with the base's no-slip velocity servo.
 
-    Also returns whether any contact penetrated and the peak force (N) the grasp weld
-    transmitted between hand and handle: what the wrist force/torque sensor would feel,
-    less the gripper's own weight and inertia."""
+    Also returns whether any contact penetrated, and the peak force (N) the grasp weld
+    transmitted between hand and handle and the peak torque (N·m) it put on the wrist: what
+    the wrist force/torque sensor would feel, less the gripper's own weight and inertia."""
     ids, cfg = self._ids, self._cfg
     dt = cfg.physics.timestep
     max_step = jnp.asarray([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * dt
     target = cmd[rs.ARM_DOF:]
 
     def substep(carry, _):
-      d, base_cmd, collided, peak = carry
+      d, base_cmd, collided, peak, peak_torque = carry
       # Acceleration-limited (v, ω), then world-frame velocities with zero lateral slip.
       base_cmd = base_cmd + jnp.clip(target - base_cmd, -max_step, max_step)
       yaw = d.qpos[ids.base_qpos[2]]
@@ -265,12 +279,30 @@ class DoorEnv(Env):
       ctrl = d.ctrl.at[ids.arm_act].set(cmd[:rs.ARM_DOF]).at[ids.base_act].set(base_ctrl)
       d = mjx.step(m, d.replace(ctrl=ctrl))
       collided = collided | jnp.any(d._impl.contact.dist < 0.0)  # pylint: disable=protected-access
-      force = jnp.linalg.norm(d._impl.efc_force[ids.grasp_force_rows])  # pylint: disable=protected-access
-      return (d, base_cmd, collided, jnp.maximum(peak, force)), None
+      force, torque = self._grasp_wrench(d)
+      return (d, base_cmd, collided, jnp.maximum(peak, jnp.linalg.norm(force)),
+              jnp.maximum(peak_torque, jnp.linalg.norm(torque))), None
 
-    (d, base_cmd, collided, peak), _ = jax.lax.scan(
-        substep, (d, base_cmd, jnp.zeros((), bool), jnp.zeros(())), None, length=cfg.substeps)
-    return d, base_cmd, collided, peak
+    zero = jnp.zeros(())
+    (d, base_cmd, collided, peak, peak_torque), _ = jax.lax.scan(
+        substep, (d, base_cmd, jnp.zeros((), bool), zero, zero), None, length=cfg.substeps)
+    return d, base_cmd, collided, peak, peak_torque
+
+  def _grasp_wrench(self, d):
+    """Force (N) the grasp weld transmits and the torque (N·m) it puts on the wrist sensor,
+    in the world frame, from the weld's constraint rows of the step ``d`` came from.
+
+    MuJoCo's weld has three rows of force and three of rotation, the latter in the gripper's
+    frame and at half the torque (its rotational residual is half a quaternion's vector
+    part). The sensor also feels the force's moment about it. Checked against MuJoCo C's
+    wrist torque sensor in the tests."""
+    ids = self._ids
+    efc = d._impl.efc_force  # pylint: disable=protected-access
+    force = efc[ids.grasp_force_rows]
+    rot = d.xmat[ids.gripper_body]
+    weld_torque = 0.5 * ids.grasp_torquescale * (rot @ efc[ids.grasp_torque_rows])
+    anchor = d.xpos[ids.gripper_body] + rot @ ids.grasp_anchor
+    return force, weld_torque + jnp.cross(anchor - d.site_xpos[ids.ft_site], force)
 
   def _observation(self, m, d, key):
     """The 53 numbers of SPEC §4 (layout in ``mjxdoor.onboard.layout``), and clean LiDAR."""
@@ -339,6 +371,10 @@ class _Ids:
     self.lidar_site = m.site("lidar").id
     self.grasp_eq = m.eq("grasp").id
     self.grasp_force_rows = grasp_force_rows(m, self.grasp_eq)
+    self.grasp_torque_rows = self.grasp_force_rows + 3
+    self.grasp_anchor = np.asarray(m.eq_data[self.grasp_eq, 0:3], np.float32)
+    self.grasp_torquescale = float(m.eq_data[self.grasp_eq, 10])
+    self.ft_site = m.site("ft").id
 
 
 def grasp_force_rows(m: mujoco.MjModel, grasp_eq: int) -> np.ndarray:

@@ -7,7 +7,8 @@ r = r_mss + r_ctl
 The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
 transmits beyond a budget, in [−interaction_cap, 0]) is this project's addition to the paper's
 reward; its weight is 0 in the paper's setup. So is ``safety_stop`` (−1 on the step the grasp
-force passes the environment's ``force_stop``), which is 0 unless that stop is set.
+force passes the environment's ``force_stop`` or the wrist torque its ``torque_stop``), which
+is 0 unless a stop is set.
 """
 from __future__ import annotations
 

@@ -6,7 +6,10 @@
 # env for BUDGET_S, plotted against ours (OURS=DIR names our run if not OUT_DIR/ours);
 # any: the told-ψ generalist (door_any_signs) until every type reaches 0.95 (at most BUDGET_S;
 # resumes OUT_DIR/any if there, so a budget longer than one call is reached over several);
-# specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison).
+# specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison);
+# specialists_shared: the four at once, sharing the GPU for BUDGET_S of wall clock (the same
+# total GPU time as one run of BUDGET_S, without four compilations eating a quarter each);
+# onboard: the generalist for the onboard pipeline (door_any_onboard) for BUDGET_S.
 set -uo pipefail
 out=${1:?output directory}; what=${2:-all}; budget=${3:-300}
 mkdir -p "$out"
@@ -43,4 +46,19 @@ if [[ $what == specialists ]]; then
       --set experiment.env="\"door_$opening\"" --set experiment.name="\"spec_$opening\"" \
       --set train.max_wall_s=$((budget / 4)) --set train.checkpoint_every=0
   done
+fi
+if [[ $what == specialists_shared ]]; then
+  for opening in push_ccw push_cw pull_ccw pull_cw; do
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.2 python3 -m mjxdoor.cli train paper_push_ccw \
+      --out "$out/spec_$opening" --quiet \
+      --set experiment.env="\"door_$opening\"" --set experiment.name="\"spec_$opening\"" \
+      --set train.max_wall_s="$budget" --set train.checkpoint_every=0 \
+      --set train.eval_every=153600 > "$out/spec_$opening.log" 2>&1 &
+  done
+  wait
+  tail -n 3 "$out"/spec_*.log
+fi
+if [[ $what == onboard ]]; then
+  python3 -m mjxdoor.cli train door_any_onboard --out "$out/onboard" --quiet \
+    --set train.max_wall_s="$budget" --set train.checkpoint_every=0
 fi

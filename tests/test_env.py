@@ -291,6 +291,78 @@ def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
   assert mjx_force == pytest.approx(c_force, rel=0.05)
 
 
+def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
+  """The weld's wrench moved to the wrist sensor equals MuJoCo C's own torque sensor there
+  (less the gripper's weight, as the robot interface reports it)."""
+  from mujoco import mjx
+  import mujoco
+  _, s = pushed
+  one = jax.tree.map(lambda x: x[0], s)
+  world = env._world_model(one.info["width"], one.info["psi"], one.info["relpose"])  # pylint: disable=protected-access
+  m = env.mj_model
+  for f in _WORLD_FIELDS:
+    getattr(m, f)[:] = np.asarray(getattr(world, f))
+  flags = m.opt.disableflags
+  m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+  try:
+    d = mujoco.MjData(m)
+    ps = one.pipeline_state
+    d.qpos[:], d.qvel[:], d.ctrl[:] = np.asarray(ps.qpos), np.asarray(ps.qvel), np.asarray(ps.ctrl)
+    mujoco.mj_forward(m, d)
+    ft = m.site("ft").id
+    rot = d.site_xmat[ft].reshape(3, 3)
+    gripper = m.body("gripper").id
+    g = rot.T @ (m.opt.gravity * m.body_subtreemass[gripper])
+    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[ft])
+    adr = m.sensor_adr[m.sensor("wrist_torque").id]
+    c_torque = rot @ (d.sensordata[adr:adr + 3] + np.cross(com, g))
+  finally:
+    m.opt.disableflags = flags
+  _, mjx_torque = env._grasp_wrench(jax.jit(mjx.forward)(world, ps))  # pylint: disable=protected-access
+  assert np.linalg.norm(c_torque) > 2.0  # pushing the door loads the wrist
+  np.testing.assert_allclose(np.asarray(mjx_torque), c_torque,
+                             atol=0.05 * np.linalg.norm(c_torque))
+  # The metric is the peak over the period's substeps: at least the end state's.
+  assert float(one.metrics["wrist_torque"]) >= 0.9 * float(np.linalg.norm(mjx_torque))
+
+
+def test_torque_stop_ends_the_episode_unopened(pushed):
+  rest, s = pushed
+  limit = 0.5 * (float(rest.metrics["wrist_torque"].max()) + float(s.metrics["wrist_torque"].min()))
+  stop_env = envs.make("door_push_ccw", torque_stop=limit)
+  reset, step = jax.jit(jax.vmap(stop_env.reset)), jax.jit(jax.vmap(stop_env.step))
+  s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))
+  assert not step(s0, jnp.zeros((N, 9))).done.any()
+  x = s0
+  for _ in range(3):
+    x = step(x, jnp.zeros((N, 9)).at[:, 7].set(0.8))
+    if x.done.all():
+      break
+  assert x.done.all() and x.metrics["force_stop"].all() and not x.info["success"].any()
+  with pytest.raises(ValueError, match="torque_stop"):
+    envs.make("door_push_ccw", torque_stop=-1.0)
+
+
+@pytest.mark.parametrize("name", ["door_push_cw", "door_pull_ccw"])
+def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(name):
+  """Episodes may start where ST3 hands over: the leaf ajar, the hand still at its handle."""
+  env = envs.make(name, initial_angle_range=(0.1, 0.25))
+  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  s0 = reset(jax.random.split(jax.random.PRNGKey(5), N))
+  angle = np.asarray(s0.pipeline_state.qpos[:, env._ids.hinge_qpos])  # pylint: disable=protected-access
+  assert ((angle >= 0.1) & (angle <= 0.25)).all() and np.ptp(angle) > 0.01
+  np.testing.assert_allclose(np.asarray(s0.info["prev_angle"]), angle)
+  still = step(s0, jnp.zeros((N, 9)))
+  # Standing still, nothing pulls: the grasp is where the hand already was, and the door
+  # neither moves nor earns opening reward for the angle it started with.
+  assert float(still.metrics["grasp_force"].max()) < 3.0
+  assert not still.metrics["collision"].any() and not still.done.any()
+  np.testing.assert_allclose(np.asarray(still.metrics["door_angle"]), angle, atol=2e-3)
+  assert float(np.abs(still.metrics["reward/opening"]).max()) < 2e-3
+  with pytest.raises(ValueError, match="initial_angle_range"):
+    envs.make(name, initial_angle_range=(0.2, 0.1))
+
+
 def test_interaction_term_follows_the_peak_grasp_force(env, pushed):
   ref = env.config.reward.interaction_force
   for state in pushed:
