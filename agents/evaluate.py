@@ -28,7 +28,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   The door's opening type is ``psi`` = (ψx, ψy) (default: the environment's first). With
   ``psis``, a list of such pairs, the grid is repeated for each type in the same program
   (cells ordered type-major, then width, then yaw) and the result holds ``psi_x``/``psi_y``
-  per cell too; ``split_by_opening`` cuts it back into one grid per type.
+  per cell too; ``split_by_opening`` cuts it back into one grid per type. An environment
+  that draws its handle type (``handle="any"``) runs episode ``e`` of every cell with handle
+  ``e mod (number of types)``: with as many episodes as types, every cell meets each once.
   """
   if psis is None:
     if psi is None:
@@ -45,6 +47,8 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   w = jnp.repeat(jnp.asarray(cell_w), episodes)
   y = jnp.repeat(jnp.asarray(cell_y), episodes)
   psi_all = jnp.repeat(jnp.asarray(cell_psi), episodes, axis=0)
+  n_handles = len(getattr(env.config, "handles", ())) or 1
+  handle = jnp.asarray(episode_handles(n_cells, episodes, n_handles))
   steps = env.config.episode_steps
 
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
@@ -52,7 +56,11 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
 
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
-    state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
+    if n_handles > 1:
+      state = jax.vmap(lambda k, w_, y_, p, h: env.reset_to(k, w_, y_, p, handle=h))(
+          keys, w, y, psi_all, handle)
+    else:  # environments without handle types (probes, wrappers) keep the plain signature
+      state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
     sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|
 
     def body(carry, _):
@@ -86,6 +94,12 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
     return out
 
   return jax.jit(evaluate)
+
+
+def episode_handles(n_cells: int, episodes: int, n_handles: int) -> np.ndarray:
+  """The handle type (an index) of every evaluation world, cell-major: episode ``e`` of each
+  cell meets type ``e mod n_handles``."""
+  return np.tile(np.arange(episodes, dtype=np.int32) % n_handles, n_cells)
 
 
 def split_by_opening(result: dict, n_openings: int) -> list[dict]:

@@ -11,6 +11,7 @@ from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.scene import PhysicsConfig
 
 ANY_OPENING = "any"
+ANY_HANDLE = "any"
 MAX_INITIAL_ANGLE = 0.5
 """Largest door angle (rad) an episode may start from: ST4 still has the opening to do."""
 
@@ -77,6 +78,8 @@ class DoorEnvConfig:
   opening: str = OpeningType.PUSH_CCW.value
   """Opening type, or ``"any"`` to draw one per episode."""
   handle: str = HandleType.LEVER.value
+  """Handle type, or ``"any"`` to draw one per episode (lever, knob or bar): the onboard
+  pipeline meets all three, and each loads the wrist differently."""
   width_range: tuple[float, float] = rs.DOOR_WIDTH_RANGE
   """Door width (m) drawn uniformly at every reset."""
   yaw_range: tuple[float, float] = (-0.3, 0.3)
@@ -117,7 +120,11 @@ class DoorEnvConfig:
     valid = [t.value for t in OpeningType] + [ANY_OPENING]
     if self.opening not in valid:
       raise ValueError(f"unknown opening {self.opening!r}; choose one of {valid}")
-    HandleType.parse(self.handle)
+    if self.handle != ANY_HANDLE:
+      try:
+        HandleType.parse(self.handle)
+      except ValueError as e:
+        raise ValueError(f"{e}, or {ANY_HANDLE!r}") from None
     lo, hi = self.width_range
     if not (0 < lo <= hi):
       raise ValueError(f"width_range {self.width_range}: need 0 < min <= max")
@@ -157,6 +164,12 @@ class DoorEnvConfig:
   @property
   def substeps(self) -> int:
     return int(round(self.control_dt / self.physics.timestep))
+
+  @property
+  def handles(self) -> tuple[HandleType, ...]:
+    if self.handle == ANY_HANDLE:
+      return tuple(HandleType)
+    return (HandleType.parse(self.handle),)
 
   @property
   def openings(self) -> tuple[OpeningType, ...]:

@@ -1,12 +1,14 @@
 """ST4 door opening and passing as a brax ``Env`` on MJX (SPEC §4).
 
 One environment instance simulates one world; batch it with ``jax.vmap``. The door width,
-the base's initial yaw and (for ``opening="any"``) the opening type are drawn at every reset
-and kept in ``state.info``; the width-dependent model fields are rebuilt from them inside
-``step`` (``_world_model``), so one batch holds many different doors at once.
+the base's initial yaw, the door's initial angle and (for ``opening="any"``, ``handle="any"``)
+the opening and handle types are drawn at every reset and kept in ``state.info``; the
+model fields that depend on them are rebuilt inside ``step`` (``_world_model``), so one batch
+holds many different doors at once.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -24,15 +26,26 @@ from mjxdoor.door_types import HandleType
 from mjxdoor.onboard import layout, lidar, spatial
 
 
+BAR_LOCK_DAMPING = 1.0e4
+"""Damping (N·m·s/rad) that locks the shared model's handle joint in a world with a bar
+handle (mixed handle types): the joint's range alone is a soft limit, scaled to the handle's
+tiny inertia, that the arm's load would turn. Integrated implicitly, so stable; 30 N·m turns
+it by 3 mrad/s."""
+
+
 class DoorEnv(Env):
   """Open the door (handle already grasped and unlatched) and pass through it."""
 
   def __init__(self, config: DoorEnvConfig = DoorEnvConfig()):
     self._cfg = config
-    self._handle = HandleType.parse(config.handle)
+    self._handles = config.handles
+    self._mixed_handles = len(self._handles) > 1
+    # Mixed handles share the lever's model (a body on a hinge); _world_model gives each world
+    # its type's grasp point and joint (a bar's is locked at zero: a bar has none).
     first = config.openings[0]
     scene_cfg = scene.SceneConfig(
-        width=float(np.mean(config.width_range)), opening=first, handle=self._handle,
+        width=float(np.mean(config.width_range)), opening=first,
+        handle=HandleType.LEVER if self._mixed_handles else self._handles[0],
         latched=False, grasped=True, finger_joints=False, closer_torque=config.closer_torque,
         hinge_damping=config.hinge_damping, hinge_friction=config.hinge_friction,
         physics=config.physics)
@@ -48,6 +61,15 @@ class DoorEnv(Env):
     self._grasp_qpos_table = jnp.asarray(np.stack([p[0] for p in postures]), jnp.float32)
     self._ee_in_base_table = jnp.asarray(np.stack([p[1] for p in postures]), jnp.float32)
     self._psi_table = jnp.asarray([[o.psi_x, o.psi_y] for o in config.openings], jnp.float32)
+    ranges = {HandleType.LEVER: (0.0, rs.LEVER_RANGE), HandleType.KNOB: (-rs.KNOB_RANGE, rs.KNOB_RANGE),
+              HandleType.BAR: (0.0, 0.0)}
+    self._handle_range_table = jnp.asarray([ranges[h] for h in self._handles], jnp.float32)
+    self._is_lever = jnp.asarray([h is HandleType.LEVER for h in self._handles])
+    if self._mixed_handles:
+      own = float(mj_model.dof_damping[self._ids.handle_dof])
+      self._handle_damping_table = jnp.asarray(
+          [BAR_LOCK_DAMPING if h is HandleType.BAR else own for h in self._handles], jnp.float32)
+      self._handle_body_tables = self._handle_body_fields(scene_cfg)
     self._beam_angles = lidar.beam_angles(config.lidar_rays_per_sector)
     self._footprint = jnp.asarray(
         lidar.sector_min(lidar.footprint_ranges(self._beam_angles)[None],
@@ -89,25 +111,27 @@ class DoorEnv(Env):
     rng, k_w, k_y, k_o, k_a, k_obs = jax.random.split(rng, 6)
     width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
     yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
+    k_o, k_h = jax.random.split(k_o)
     psi = self._psi_table[jax.random.randint(k_o, (), 0, self._psi_table.shape[0])]
+    handle = jax.random.randint(k_h, (), 0, len(self._handles))
     lo, hi = cfg.initial_angle_range
     angle = jax.random.uniform(k_a, (), minval=lo, maxval=hi)
-    return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle)
+    return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle, handle=handle)
 
-  def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0) -> State:
-    """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy) and
-    door ``angle`` (rad, 0: closed)."""
+  def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0, handle=0) -> State:
+    """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy),
+    door ``angle`` (rad, 0: closed) and ``handle`` (an index into ``config.handles``)."""
     with jax.named_scope("reset"):
       ids = self._ids
       width, yaw = jnp.asarray(width, jnp.float32), jnp.asarray(yaw, jnp.float32)
       psi, angle = jnp.asarray(psi, jnp.float32), jnp.asarray(angle, jnp.float32)
+      handle = jnp.asarray(handle, jnp.int32)
       identity = jnp.asarray([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
-      m = self._world_model(width, psi, identity)
+      m = self._world_model(width, psi, identity, handle)
       # The base stands so that the hand, in its grasp posture, is at the handle of the leaf
       # turned by ``angle`` about its hinge (whose axis is ψx·ψy·z).
       lay = scene.door_layout(width, psi[0], psi[1])
-      in_leaf = (jnp.stack(lay["handle_pos"])
-                 + jnp.stack(scene.grasp_point_in_handle(self._handle, psi[1])))
+      in_leaf = jnp.stack(lay["handle_pos"]) + self._grasp_point(psi[1], handle)
       turned = spatial.yaw_rotation(psi[0] * psi[1] * angle, jnp) @ in_leaf[:2]
       target = jnp.stack(lay["hinge"])[:2] + turned
       side = (psi[1] < 0).astype(jnp.int32)
@@ -122,13 +146,14 @@ class DoorEnv(Env):
           d.xpos[ids.handle_body], d.xmat[ids.handle_body], d.xquat[ids.handle_body],
           d.xpos[ids.gripper_body], d.xmat[ids.gripper_body], d.xquat[ids.gripper_body],
           jnp.asarray(self.mj_model.eq_data[ids.grasp_eq, 0:3]), jnp)
-      m = self._world_model(width, psi, relpose)
+      m = self._world_model(width, psi, relpose, handle)
       d = mjx.forward(m, d)
     info = {
         "rng": rng,
         "width": width,
         "yaw0": yaw,
         "psi": psi,
+        "handle": handle,
         "relpose": relpose,
         "step": jnp.zeros((), jnp.int32),
         "base_cmd": jnp.zeros(2),
@@ -153,7 +178,7 @@ class DoorEnv(Env):
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg, ids, info = self._cfg, self._ids, state.info
-    m = self._world_model(info["width"], info["psi"], info["relpose"])
+    m = self._world_model(info["width"], info["psi"], info["relpose"], info["handle"])
     action = jnp.clip(action, -1.0, 1.0)
     cmd = action * self._action_scale
     with jax.named_scope("physics"):
@@ -228,14 +253,34 @@ class DoorEnv(Env):
         "nonfinite": info["nonfinite"],
     }
 
-  def _world_model(self, width, psi, relpose) -> mjx.Model:
-    """The model of one world: its door width, opening type and grasp (see module doc)."""
+  def _handle_body_fields(self, scene_cfg) -> dict:
+    """Per handle type, the handle body's mass properties and ``body_invweight0`` as its own
+    model has them. The last matters most: MuJoCo scales a constraint's softness by the
+    bodies' inverse weights, so a weld to a light, jointed lever yields far more than one to a
+    bar fixed on a 30 kg leaf (4 against 12 N·m at the wrist for the same push)."""
+    hb = self._ids.handle_body
+    fields = ("body_mass", "body_inertia", "body_ipos", "body_invweight0")
+    rows = {f: [] for f in fields}
+    for h in self._handles:
+      own = scene.load_model(dataclasses.replace(scene_cfg, handle=h))
+      for f in fields:
+        rows[f].append(np.asarray(getattr(own, f)[hb], np.float32))
+    return {f: jnp.asarray(np.stack(v)) for f, v in rows.items()}
+
+  def _grasp_point(self, psi_y, handle):
+    """Where the fingers hold the world's handle, in the handle body's frame."""
+    table = jnp.stack([jnp.stack(scene.grasp_point_in_handle(h, psi_y)) for h in self._handles])
+    return table[handle]
+
+  def _world_model(self, width, psi, relpose, handle=0) -> mjx.Model:
+    """The model of one world: its door width, opening type, handle type (an index into
+    ``config.handles``) and grasp (see module doc)."""
     ids, m = self._ids, self._mjx_model
     px, py = psi[0], psi[1]
     lay = {k: jnp.stack(v) if isinstance(v, tuple) else v
            for k, v in scene.door_layout(width, px, py).items()}
     leaf_half = lay["leaf_half"]
-    grasp_point = jnp.stack(scene.grasp_point_in_handle(self._handle, py))
+    grasp_point = self._grasp_point(py, handle)
     changes = {
         "body_pos": m.body_pos.at[ids.door_body].set(lay["hinge"])
                     .at[ids.handle_body].set(lay["handle_pos"]),
@@ -253,7 +298,17 @@ class DoorEnv(Env):
         "jnt_axis": m.jnt_axis.at[ids.hinge_joint].set(jnp.stack([0.0, 0.0, px * py])),
         "eq_data": m.eq_data.at[ids.grasp_eq, 3:10].set(relpose),
     }
-    if ids.handle_joint >= 0 and self._handle is HandleType.LEVER:
+    if self._mixed_handles:
+      # A lever turns about −ψy·x, a knob about −x; a bar's joint is locked by its range.
+      axis = jnp.where(self._is_lever[handle], jnp.stack([-py, 0.0, 0.0]),
+                       jnp.asarray([-1.0, 0.0, 0.0]))
+      changes["jnt_axis"] = changes["jnt_axis"].at[ids.handle_joint].set(axis)
+      changes["jnt_range"] = m.jnt_range.at[ids.handle_joint].set(self._handle_range_table[handle])
+      changes["dof_damping"] = m.dof_damping.at[ids.handle_dof].set(
+          self._handle_damping_table[handle])
+      for f, table in self._handle_body_tables.items():
+        changes[f] = changes.get(f, getattr(m, f)).at[ids.handle_body].set(table[handle])
+    elif ids.handle_joint >= 0 and self._handles[0] is HandleType.LEVER:
       changes["jnt_axis"] = changes["jnt_axis"].at[ids.handle_joint].set(
           jnp.stack([-py, 0.0, 0.0]))
     return m.tree_replace(changes)
@@ -359,6 +414,7 @@ class _Ids:
       self.handle_joint = jnt("handle_joint")
     except KeyError:
       self.handle_joint = -1
+    self.handle_dof = int(m.jnt_dofadr[self.handle_joint]) if self.handle_joint >= 0 else -1
     self.base_body = m.body("base").id
     self.door_body = m.body("door").id
     self.handle_body = m.body("handle").id

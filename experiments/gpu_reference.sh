@@ -9,7 +9,8 @@
 # specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison);
 # specialists_shared: the four at once, sharing the GPU for BUDGET_S of wall clock (the same
 # total GPU time as one run of BUDGET_S, without four compilations eating a quarter each);
-# onboard: the generalist for the onboard pipeline (door_any_onboard) for BUDGET_S.
+# onboard: the generalist for the onboard pipeline (EXPERIMENT, default door_any_onboard;
+# door_any_all_handles for every handle type) for BUDGET_S.
 set -uo pipefail
 out=${1:?output directory}; what=${2:-all}; budget=${3:-300}
 mkdir -p "$out"
@@ -59,6 +60,6 @@ if [[ $what == specialists_shared ]]; then
   tail -n 3 "$out"/spec_*.log
 fi
 if [[ $what == onboard ]]; then
-  python3 -m mjxdoor.cli train door_any_onboard --out "$out/onboard" --quiet \
+  python3 -m mjxdoor.cli train "${EXPERIMENT:-door_any_onboard}" --out "$out/onboard" --quiet \
     --set train.max_wall_s="$budget" --set train.checkpoint_every=0
 fi

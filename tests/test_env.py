@@ -363,6 +363,44 @@ def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(name):
     envs.make(name, initial_angle_range=(0.2, 0.1))
 
 
+def test_mixed_handles_draw_every_type_and_match_their_own_models():
+  """``handle="any"``: one model for all three types, each world behaving as its own type's
+  model does (lever and knob exactly; the bar, whose joint is locked rather than absent,
+  within 20 %) under the same push and twist."""
+  mixed = envs.make("door_push_ccw", handle="any")
+  assert [h.value for h in mixed.config.handles] == ["lever", "knob", "bar"]
+  drawn = jax.jit(jax.vmap(mixed.reset))(jax.random.split(jax.random.PRNGKey(3), 12))
+  assert set(np.asarray(drawn.info["handle"]).tolist()) == {0, 1, 2}
+  act = jnp.zeros(9).at[7].set(0.5).at[5].set(0.6).at[0].set(0.3)
+
+  def rollout(env, **kw):
+    s = env.reset_to(jax.random.PRNGKey(0), 0.9, 0.1, jnp.asarray([1.0, 1.0]), **kw)
+
+    def body(s, _):
+      s = env.step(s, act)
+      return s, jnp.stack([s.metrics["wrist_torque"], s.metrics["grasp_force"],
+                           s.metrics["door_angle"]])
+    return jax.lax.scan(body, s, None, length=4)[1]
+
+  in_mixed = jax.jit(lambda h: rollout(mixed, handle=h))
+  for index, name, rtol in ((1, "knob", 0.01), (2, "bar", 0.2)):
+    own = np.asarray(jax.jit(lambda: rollout(envs.make("door_push_ccw", handle=name)))())
+    got = np.asarray(in_mixed(index))
+    np.testing.assert_allclose(got[:, :2], own[:, :2], rtol=rtol, err_msg=name)
+    np.testing.assert_allclose(got[:, 2], own[:, 2], atol=0.01, err_msg=name)
+  # The types differ where it matters: the rigid bar passes far more twist to the wrist.
+  assert float(in_mixed(2)[0, 0]) > 2.0 * float(in_mixed(1)[0, 0])
+  with pytest.raises(ValueError, match="'any'"):
+    envs.make("door_push_ccw", handle="doorknob")
+
+
+def test_evaluation_worlds_cycle_through_the_handle_types():
+  from agents.evaluate import episode_handles
+  np.testing.assert_array_equal(episode_handles(2, 3, 3), [0, 1, 2, 0, 1, 2])
+  np.testing.assert_array_equal(episode_handles(2, 4, 3), [0, 1, 2, 0, 0, 1, 2, 0])
+  np.testing.assert_array_equal(episode_handles(3, 2, 1), np.zeros(6))
+
+
 def test_interaction_term_follows_the_peak_grasp_force(env, pushed):
   ref = env.config.reward.interaction_force
   for state in pushed:
