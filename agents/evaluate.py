@@ -30,7 +30,8 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   (cells ordered type-major, then width, then yaw) and the result holds ``psi_x``/``psi_y``
   per cell too; ``split_by_opening`` cuts it back into one grid per type. An environment
   that draws its handle type (``handle="any"``) runs episode ``e`` of every cell with handle
-  ``e mod (number of types)``: with as many episodes as types, every cell meets each once.
+  ``e mod (number of types)``: with as many episodes as types, every cell meets each once;
+  ``handle_success_rate`` (cells, types) is then each type's success.
   """
   if psis is None:
     if psi is None:
@@ -84,6 +85,11 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
            "collision_rate": collided.mean(1)}
     if len(psis) > 1:
       out |= {"psi_x": jnp.asarray(cell_psi[:, 0]), "psi_y": jnp.asarray(cell_psi[:, 1])}
+    if n_handles > 1:
+      # (cells, handle types): each type's share of a cell's episodes that opened the door.
+      of_type = np.arange(episodes)[:, None] % n_handles == np.arange(n_handles)[None]
+      out["handle_success_rate"] = (success @ jnp.asarray(of_type, jnp.float32)
+                                    / jnp.asarray(np.maximum(of_type.sum(0), 1), jnp.float32))
     if per_episode:
       per_step = (sums[:, 1:] / jnp.maximum(sums[:, :1], 1.0)).reshape(n_cells, episodes, 3)
       out |= {"episode_success": success, "episode_time_s": time,

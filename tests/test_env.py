@@ -268,20 +268,32 @@ def pushed(fns):
   return rest, s
 
 
-def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
-  from mujoco import mjx
-  import mujoco
-  from envs.door_env import grasp_force_rows
-  _, s = pushed
-  one = jax.tree.map(lambda x: x[0], s)
+def _first_world_in_c(env, batched):
+  """The first world of ``batched``: its MJX model, state, and the env's MuJoCo C model set
+  to that world's fields (changed in place)."""
+  one = jax.tree.map(lambda x: x[0], batched)
   world = env._world_model(one.info["width"], one.info["psi"], one.info["relpose"])  # pylint: disable=protected-access
   m = env.mj_model
   for f in _WORLD_FIELDS:
     getattr(m, f)[:] = np.asarray(getattr(world, f))
+  return one, world, m
+
+
+def _c_data(m, ps):
+  import mujoco
   d = mujoco.MjData(m)
-  ps = one.pipeline_state
   d.qpos[:], d.qvel[:], d.ctrl[:] = np.asarray(ps.qpos), np.asarray(ps.qvel), np.asarray(ps.ctrl)
   mujoco.mj_forward(m, d)
+  return d
+
+
+def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
+  from mujoco import mjx
+  import mujoco
+  from envs.door_env import grasp_force_rows
+  one, world, m = _first_world_in_c(env, pushed[1])
+  ps = one.pipeline_state
+  d = _c_data(m, ps)
   rows = grasp_force_rows(m, m.eq("grasp").id)
   assert (d.efc_type[rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY).all()
   c_force = np.linalg.norm(d.efc_force[rows])
@@ -296,19 +308,12 @@ def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
   (less the gripper's weight, as the robot interface reports it)."""
   from mujoco import mjx
   import mujoco
-  _, s = pushed
-  one = jax.tree.map(lambda x: x[0], s)
-  world = env._world_model(one.info["width"], one.info["psi"], one.info["relpose"])  # pylint: disable=protected-access
-  m = env.mj_model
-  for f in _WORLD_FIELDS:
-    getattr(m, f)[:] = np.asarray(getattr(world, f))
+  one, world, m = _first_world_in_c(env, pushed[1])
+  ps = one.pipeline_state
   flags = m.opt.disableflags
   m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
   try:
-    d = mujoco.MjData(m)
-    ps = one.pipeline_state
-    d.qpos[:], d.qvel[:], d.ctrl[:] = np.asarray(ps.qpos), np.asarray(ps.qvel), np.asarray(ps.ctrl)
-    mujoco.mj_forward(m, d)
+    d = _c_data(m, ps)
     ft = m.site("ft").id
     rot = d.site_xmat[ft].reshape(3, 3)
     gripper = m.body("gripper").id

@@ -62,3 +62,16 @@ def test_grid_evaluator_repeats_the_grid_for_each_opening_type():
   grids = split_by_opening(res, 4)
   assert [tuple(g["psi_x"]) for g in grids] == [(o.psi_x,) * 2 for o in openings]
   np.testing.assert_allclose(grids[2]["width"], [0.8, 1.2])
+
+
+def test_grid_evaluator_meets_every_handle_type_in_every_cell():
+  """``handle="any"``: episode e of each cell has handle type e mod 3, and each type's success
+  is read from its own episodes."""
+  env = envs.make("door_push_ccw", handle="any", episode_steps=8)
+  push = lambda params, obs: jnp.zeros(obs.shape[:-1] + (env.action_size,)).at[..., 7].set(1.0)
+  evaluate = make_grid_evaluator(env, push, (0.8, 1.2), (0.0,), episodes=3, per_episode=True)
+  res = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(0)))
+  assert res["handle_success_rate"].shape == (2, 3)
+  np.testing.assert_array_equal(res["handle_success_rate"], res["episode_success"])
+  np.testing.assert_allclose(res["handle_success_rate"].mean(1), res["success_rate"])
+  assert res["success_rate"].max() > 0  # driving into a push door opens it

@@ -145,7 +145,11 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
-  eval_log = _CsvLog(run_dir / "eval.csv", EVAL_COLUMNS + ("grid_success_min", *per_type),
+  handles = getattr(env.config, "handles", ()) if openings else ()
+  per_handle = ([f"success_{h.value}" for h in handles]
+                if len(handles) > 1 and tc.eval_episodes >= len(handles) else [])
+  eval_log = _CsvLog(run_dir / "eval.csv",
+                     EVAL_COLUMNS + ("grid_success_min", *per_type, *per_handle),
                      resume_step, primary)
   writer = _tensorboard(run_dir) if primary else None
 
@@ -169,9 +173,12 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
                                              jax.random.PRNGKey(int(ts.env_steps))))
     succ = float(res["success_rate"].mean())
     by_type = res["success_rate"].reshape(max(len(openings), 1), -1).mean(1)
+    by_handle = res["handle_success_rate"].mean(0) if per_handle else np.zeros(0)
     row = {"env_steps": int(ts.env_steps), "wall_s": wall, "grid_success": succ,
-           "grid_success_min": float(by_type.min()),
+           # Every opening type, and every handle type, must reach a stopping target.
+           "grid_success_min": float(np.concatenate([by_type, by_handle]).min()),
            **{k: float(v) for k, v in zip(per_type, by_type)},
+           **{k: float(v) for k, v in zip(per_handle, by_handle)},
            "grid_time_s": float(np.nanmean(res["mean_time_s"])) if np.isfinite(res["mean_time_s"]).any() else float("nan"),
            "grid_collision": float(res["collision_rate"].mean())}
     eval_log.append(row)
@@ -180,7 +187,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
           {k: v.tolist() for k, v in res.items()} | {"env_steps": int(ts.env_steps)}, indent=1))
     if writer:
       writer.add_scalar("eval/grid_success", succ, int(ts.env_steps))
-      for k in per_type:
+      for k in (*per_type, *per_handle):
         writer.add_scalar(f"eval/{k}", row[k], int(ts.env_steps))
     return res, row
 
@@ -218,7 +225,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
         latest_eval = evaluate(ts, now - t0)
         erow = latest_eval[1]
         if primary:
-          types = "".join(f", {k[8:]} {erow[k]:.2f}" for k in per_type)
+          types = "".join(f", {k[8:]} {erow[k]:.2f}" for k in (*per_type, *per_handle))
           bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success "
                     f"{erow['grid_success']:.2f}{types}")
         next_eval += tc.eval_every
