@@ -197,3 +197,18 @@ def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
     policy.act(env_obs[0, :53])
   with pytest.raises(ValueError, match="±1"):
     policy.act(env_obs[0, :53], (0.5, 1.0))
+
+
+def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
+  """The onboard pipeline stops commanding an RL ST4 at the door angle where the policy's
+  training episodes ended; a file that does not record it has no such angle."""
+  path, _, _ = exported
+  cfg = experiment.load("smoke_cpu")
+  assert Policy.load(path).trained_open_angle == pytest.approx(cfg.make_env().config.open_angle)
+
+  def drop_env(arrays):
+    meta = json.loads(str(arrays["metadata"]))
+    meta["env"] = {}
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  bare = _rewrite(path, tmp_path / "bare.npz", drop_env)
+  assert Policy.load(bare).trained_open_angle is None

@@ -106,6 +106,13 @@ class Policy:
       raise ValueError(f"observation must have shape ({layout.OBS_SIZE},), got {obs.shape}")
     return self.act_batch(obs[None], door_signs)[0]
 
+  @property
+  def trained_open_angle(self) -> float | None:
+    """Door angle (rad) at which the policy's training episodes ended (the environment's
+    ``open_angle``), or None when its file does not say: beyond it the policy never acted."""
+    angle = self.metadata.get("env", {}).get("config", {}).get("open_angle")
+    return float(angle) if isinstance(angle, (int, float)) else None
+
   def to_physical(self, action) -> np.ndarray:
     """Joint velocities (rad/s), base v (m/s) and ω (rad/s) for an action in [−1, 1]."""
     return np.asarray(action) * np.asarray(layout.ACTION_SCALE)

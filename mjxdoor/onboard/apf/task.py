@@ -126,7 +126,13 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       qd, v, w = _rl_st4(policy, robot, r, (result.psi_x, result.psi_y))
       h = rd.hand_state(r)
       opener.angle = opener.arc.angle(h.rot_door)
-      step = Step(_raw(qd, v, w), DONE if opener.opened else "running",
+      # The policy's training episodes ended at its open angle: past it, it would go on
+      # pushing a door already at its stop (the wrist force then spikes past the limit).
+      trained = policy.trained_open_angle
+      done = opener.opened or (trained is not None and opener.angle >= trained)
+      if done:  # the policy's episode is over: it does not command this period
+        qd, v, w = np.zeros(7), 0.0, 0.0
+      step = Step(_raw(qd, v, w), DONE if done else "running",
                   f"door at {np.degrees(opener.angle):.0f}° (estimated)")
     elif name == "ST4":
       step = opener.step(r)
