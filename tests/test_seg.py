@@ -1,4 +1,5 @@
 """Learned handle segmentation: generator labels, numpy/flax parity, training, export, safety."""
+import dataclasses
 import json
 import pathlib
 import subprocess
@@ -166,6 +167,18 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
   assert json.loads((tmp_path / "run" / "eval.json").read_text())["steps"] == 40
   model = seg.HandleSegmenter.load(result["export"])
   assert model.metadata["provenance"]["step"] == 40 and model.metadata["model"]["width1"] == 4
+  # Training on from that run starts where it ended, not from an untrained loss.
+  more = dataclasses.replace(cfg, train=dataclasses.replace(
+      cfg.train, steps=2, learning_rate=1e-4, init_from=str(tmp_path / "run")))
+  again = train.train(more, tmp_path / "again", log=lambda *_: None,
+                      data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
+  assert again["loss_first"] < 0.95 * result["loss_first"]
+  other = dataclasses.replace(more, model=dataclasses.replace(cfg.model, width1=6))
+  with pytest.raises(ValueError, match="could not be restored"):
+    train.train(other, tmp_path / "other", log=lambda *_: None,
+                data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
+  with pytest.raises(ValueError, match="no checkpoints"):
+    train.warm_start(tmp_path / "nowhere", None)
 
 
 def test_experiment_files_are_typed_and_checked():

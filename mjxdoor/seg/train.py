@@ -95,6 +95,25 @@ def evaluate_flax(net, params, data: dict, count: int | None = None, batch: int 
 
 
 # ------------------------------------------------------------------ the run
+def warm_start(run_dir, params, opt_state=None):
+  """The weights of ``run_dir``'s latest checkpoint, in the structure of ``params`` (and of
+  the trainer's ``opt_state``, as saved beside them); ``ValueError`` naming the directory
+  when there is none or it holds another model."""
+  from agents.checkpoint import Checkpointer
+  source = pathlib.Path(run_dir) / "checkpoints"
+  if not source.is_dir():
+    raise ValueError(f"train.init_from {run_dir}: no checkpoints/ there (a train-seg run "
+                     "directory is needed)")
+  ckpt = Checkpointer(source)
+  try:
+    if ckpt.latest_step() is None:
+      raise ValueError(f"train.init_from {run_dir}: its checkpoints/ holds no checkpoint")
+    restored, _ = ckpt.restore({"params": params, "opt_state": opt_state, "step": 0})
+  finally:
+    ckpt.close()
+  return restored["params"]
+
+
 def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dict:
   """Train and export; ``data`` = (training split, held-out split) instead of rendering."""
   from agents.checkpoint import Checkpointer
@@ -116,6 +135,9 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
                                                 max(t.steps, t.warmup_steps + 1), t.learning_rate * 0.02)
   opt = optax.adamw(schedule, weight_decay=t.weight_decay)
   opt_state = opt.init(params)
+  if t.init_from:  # trained weights, a fresh optimiser and schedule
+    params = warm_start(t.init_from, params, opt_state)
+    opt_state = opt.init(params)
   grad_fn = jax.value_and_grad(make_loss(net, t), has_aux=True)
 
   @jax.jit

@@ -128,7 +128,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       opener.angle = opener.arc.angle(h.rot_door)
       # The policy's training episodes ended at its open angle: past it, it would go on
       # pushing a door already at its stop (the wrist force then spikes past the limit).
-      trained = policy.trained_open_angle
+      trained = getattr(policy, "trained_open_angle", None)  # an onboard.Policy says
       done = opener.opened or (trained is not None and opener.angle >= trained)
       if done:  # the policy's episode is over: it does not command this period
         qd, v, w = np.zeros(7), 0.0, 0.0
