@@ -173,12 +173,21 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
   again = train.train(more, tmp_path / "again", log=lambda *_: None,
                       data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
   assert again["loss_first"] < 0.95 * result["loss_first"]
+  # The exported file holds the same weights: the same first loss on the same batch.
+  from_file = dataclasses.replace(more, train=dataclasses.replace(more.train, init_from=result["export"]))
+  again_file = train.train(from_file, tmp_path / "again_file", log=lambda *_: None,
+                           data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
+  assert again_file["loss_first"] == pytest.approx(again["loss_first"], rel=1e-5)
   other = dataclasses.replace(more, model=dataclasses.replace(cfg.model, width1=6))
   with pytest.raises(ValueError, match="could not be restored"):
     train.train(other, tmp_path / "other", log=lambda *_: None,
                 data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
   with pytest.raises(ValueError, match="no checkpoints"):
     train.warm_start(tmp_path / "nowhere", None)
+  narrow = seg_config.load("seg_handles", ["model.width1=6"])
+  with pytest.raises(ValueError, match="layers .* differ"):
+    train.train(dataclasses.replace(narrow, train=from_file.train), tmp_path / "narrow",
+                log=lambda *_: None, data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
 
 
 def test_experiment_files_are_typed_and_checked():

@@ -82,9 +82,10 @@ class SegTrainConfig:
   time_budget_s: float = 0.0
   """Stop after this much training wall time (0: no limit); the step reached is recorded."""
   init_from: str = ""
-  """A segmentation run directory: start from the weights of its latest checkpoint (with a
-  fresh optimiser and schedule) rather than random ones — a shipped model trained on for
-  longer. Its [model] must be this one's. Empty: random weights."""
+  """A segmentation run directory (the weights of its latest checkpoint) or an exported
+  ``handle_seg.npz``: start from those weights, with a fresh optimiser and schedule, rather
+  than random ones — a shipped model trained on for longer. Its [model] must be this one's.
+  Empty: random weights."""
   seed: int = 0
 
   def __post_init__(self):

@@ -95,23 +95,38 @@ def evaluate_flax(net, params, data: dict, count: int | None = None, batch: int 
 
 
 # ------------------------------------------------------------------ the run
-def warm_start(run_dir, params, opt_state=None):
-  """The weights of ``run_dir``'s latest checkpoint, in the structure of ``params`` (and of
-  the trainer's ``opt_state``, as saved beside them); ``ValueError`` naming the directory
-  when there is none or it holds another model."""
+def warm_start(source, params, opt_state=None):
+  """Trained weights in the structure of ``params``: from a train-seg run directory (its
+  latest checkpoint, restored beside the trainer's ``opt_state``) or from an exported
+  ``handle_seg.npz`` (validated as the robot loads it). ``ValueError`` naming the source when
+  there are none or they belong to another model."""
+  source = pathlib.Path(source)
+  if source.suffix == ".npz":
+    return _params_from_export(source, params)
   from agents.checkpoint import Checkpointer
-  source = pathlib.Path(run_dir) / "checkpoints"
-  if not source.is_dir():
-    raise ValueError(f"train.init_from {run_dir}: no checkpoints/ there (a train-seg run "
-                     "directory is needed)")
-  ckpt = Checkpointer(source)
+  checkpoints = source / "checkpoints"
+  if not checkpoints.is_dir():
+    raise ValueError(f"train.init_from {source}: no checkpoints/ there (a train-seg run "
+                     "directory or an exported .npz is needed)")
+  ckpt = Checkpointer(checkpoints)
   try:
     if ckpt.latest_step() is None:
-      raise ValueError(f"train.init_from {run_dir}: its checkpoints/ holds no checkpoint")
+      raise ValueError(f"train.init_from {source}: its checkpoints/ holds no checkpoint")
     restored, _ = ckpt.restore({"params": params, "opt_state": opt_state, "step": 0})
   finally:
     ckpt.close()
   return restored["params"]
+
+
+def _params_from_export(path, params):
+  model = seg.HandleSegmenter.load(path)
+  p = params["params"]
+  wrong = {name: (model.layers[name][0].shape, p[name]["kernel"].shape) for name in seg.LAYERS
+           if model.layers[name][0].shape != p[name]["kernel"].shape}
+  if wrong:
+    raise ValueError(f"train.init_from {path}: its layers (file, this [model]) differ: {wrong}")
+  return {"params": {name: {"kernel": jnp.asarray(model.layers[name][0]),
+                            "bias": jnp.asarray(model.layers[name][1])} for name in seg.LAYERS}}
 
 
 def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dict:
