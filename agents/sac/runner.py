@@ -92,6 +92,11 @@ def _eval_openings(env) -> tuple:
   return tuple(env.config.openings) if hasattr(env, "reset_to") else ()
 
 
+def _eval_handles(env) -> tuple:
+  """The handle types the grid's episodes cycle through (door environments only)."""
+  return tuple(env.config.handles) if hasattr(env, "reset_to") else ()
+
+
 def _grid_evaluator(env, act, tc):
   """The width × yaw grid evaluator, repeated for each opening type the environment draws
   (``door_any``: all four); door environments only (they can be reset to a cell)."""
@@ -145,7 +150,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
-  handles = getattr(env.config, "handles", ()) if openings else ()
+  handles = _eval_handles(env)
   per_handle = ([f"success_{h.value}" for h in handles]
                 if len(handles) > 1 and tc.eval_episodes >= len(handles) else [])
   eval_log = _CsvLog(run_dir / "eval.csv",
