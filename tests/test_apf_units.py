@@ -161,3 +161,17 @@ def test_lever_side_is_voted_over_views_and_converted_per_base_pose():
   st1.grasp_door = Grasp(np.array([-0.08, 0.27, 1.0]), np.array([-1.0, 0.0, 0.0]), -1.0, 0.08)
   assert st1.grasp_in_base(np.array([1.0, 0.2, np.pi])).lever_side == 1.0
   assert st1.grasp_in_base(np.array([1.0, 0.2, 0.0])).lever_side == -1.0
+
+
+@pytest.mark.parametrize("width, angle, moving, opened", [
+    (1.5, 1.30, False, True),    # a wide leaf stalled at 74°: 1.1 m clear, open enough
+    (1.5, 1.30, True, False),    # still turning: open on towards the target
+    (0.75, 1.30, False, False),  # a narrow leaf at 74° leaves 0.5 m: not for a 0.66 m robot
+    (1.5, 1.00, False, False),   # below open_enough_angle, however wide
+    (0.75, 1.62, True, True)])   # at the target angle
+def test_a_stalled_door_is_open_once_the_robot_fits_through(width, angle, moving, opened):
+  from mjxdoor.onboard.apf.opener import STALL_PERIODS, DoorOpener
+  door = DoorOpener(APFConfig(), 1, 1)
+  door.width, door.angle = width, angle
+  door.history = [angle - (0.02 * (STALL_PERIODS - i) if moving else 0.0) for i in range(STALL_PERIODS)]
+  assert door.opened is opened

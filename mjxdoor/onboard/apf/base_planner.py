@@ -22,6 +22,8 @@ BETWEEN_JAMBS = -0.01
 """How far that is (m, the wall spans x ∈ ±WALL_THICKNESS/2)."""
 DEADBAND = 0.04
 """Depth error (m) the base leaves alone: chasing less makes it chatter."""
+PUSH_FOLLOW_DEPTH = 0.6
+"""Furthest x (m) the base's front edge follows a push door's leaf into the doorway."""
 
 
 def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
@@ -33,7 +35,7 @@ def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
     # The leaf, hinged at the far jamb, leaves the base's strip open up to x ≈ gap·tan θ.
     if gap <= 0:
       return wall_face
-    return float(np.clip(gap * np.tan(a), wall_face, 0.6)) if angle > 0.05 else wall_face
+    return float(np.clip(gap * np.tan(a), wall_face, PUSH_FOLLOW_DEPTH)) if angle > 0.05 else wall_face
   # Pull: while the leaf still crosses the base's strip, stay behind its nearest point.
   if a < 0.02:
     return wall_face

@@ -81,8 +81,10 @@ class APFConfig:
   """Stop opening at this estimated door angle (rad)."""
   pull_release_angle: float = 0.9
   """A pull door is let go at this angle (rad) and pushed on from its inner face."""
-  open_enough_angle: float = 1.4
-  """A door stalled beyond this estimated angle counts as open (rad)."""
+  open_enough_angle: float = 1.2
+  """A door stalled beyond this estimated angle counts as open (rad) if its clear width lets
+  the robot through (``pass_clearance``): a 1.5 m leaf stalls near 75°, when the base may
+  follow no deeper, with 1.1 m clear; a narrow door still has to go to its target."""
   radius_prior: float = 0.8
   """Hinge-to-handle radius assumed until the arc measures it (m)."""
   pose_gain: float = 1.5
