@@ -175,3 +175,52 @@ def test_a_stalled_door_is_open_once_the_robot_fits_through(width, angle, moving
   door.width, door.angle = width, angle
   door.history = [angle - (0.02 * (STALL_PERIODS - i) if moving else 0.0) for i in range(STALL_PERIODS)]
   assert door.opened is opened
+
+
+def test_st1_keeps_an_estimate_whole_views_gave_over_one_cut_off_by_the_image_border(monkeypatch):
+  from mjxdoor.door_types import HandleType
+  from mjxdoor.onboard.apf import st1_approach
+  from mjxdoor.onboard.apf.grasp_point import Grasp
+  # Stand-ins for detection: the grasp lies at the mask's mean column (in metres), as a
+  # centroid does, so a mask cut off at the border pulls it inward.
+  monkeypatch.setattr(st1_approach.hd, "estimate", lambda depth, mask, k, T, rng=None: hd.HandleEstimate(
+      np.array([1.0, 0.0, 1.0]), np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 100, 100))
+  monkeypatch.setattr(st1_approach.hd, "backproject", lambda depth, mask, k: np.c_[
+      np.argwhere(mask)[:, ::-1] * 0.01, np.ones(mask.sum())])
+  monkeypatch.setattr(st1_approach, "grasp_point", lambda pts, c, n, v, handle: Grasp(
+      np.array([1.0, pts[:, 0].mean(), 1.0]), np.asarray(n), 1.0, 0.0))
+
+  def view(first_col, last_col):
+    mask = np.zeros((24, 32), bool)
+    mask[10:14, first_col:last_col + 1] = True
+    return None, np.ones((24, 32)), mask, None, np.eye(4)
+
+  r = Readings(*(np.zeros(7),) * 3, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+  st1 = st1_approach.Approach(APFConfig(), HandleType.BAR)
+  assert st1_approach.touches_border(view(20, 31)[2]) and not st1_approach.touches_border(view(20, 30)[2])
+  assert st1.observe(r, view(20, 31)) is None            # cut off, but nothing better yet
+  assert st1.grasp_cut_off
+  assert st1.observe(r, view(18, 30)) is None            # whole: replaces the cut-off one
+  whole = st1.grasp_door.position.copy()
+  assert whole[1] == pytest.approx(0.24)
+  assert "border" in st1.observe(r, view(25, 31))        # cut off: ignored
+  np.testing.assert_allclose(st1.grasp_door.position, whole)
+
+
+@pytest.mark.parametrize("force, periods, contact", [
+    (0.6, 3, True),    # a leaf that swings away from the palm: light, but held
+    (0.6, 2, False),   # not held long enough yet
+    (0.4, 6, False),   # below half the contact force: noise, not a handle
+    (1.5, 1, True)])   # a handle that pushes back
+def test_st2_feels_a_door_that_yields_as_contact(force, periods, contact):
+  from mjxdoor.door_types import HandleType
+  from mjxdoor.onboard.apf.grasp_point import Grasp
+  from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
+  cfg = APFConfig()
+  ee = arm_model.forward(READY).ee_pos
+  st2 = GraspAndUnlatch(cfg, HandleType.BAR, Grasp(ee + [0.05, 0.0, 0.0], np.array([-1.0, 0.0, 0.0]), 1.0, 0.0), 0.0)
+  st2.phase, st2.reach_target = "reach", ee.copy()
+  for _ in range(periods):
+    st2(Readings(READY, np.zeros(7), np.zeros(7), np.array([force, 0.0, 0.0]), np.zeros(3),
+                 np.zeros(3), np.zeros(3)))
+  assert (st2.phase == "grasp") is contact

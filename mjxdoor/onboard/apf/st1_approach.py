@@ -11,6 +11,10 @@ the handle's height. With no handle in view the base turns in place to look for 
 A lever's side (which way its tip points from its axis) is voted over every view: one view's
 mask that takes a few door pixels for lever can flip it, and a grasp on the wrong side of the
 axis presses the lever the wrong way in ST2. Its radius is the median of the agreeing views.
+
+Close in, the handle slides off the image's edge as the base turns to face the door; a mask
+cut off by the border has its centroid pulled inward (5 cm on a 1.5 m door's bar, enough for
+the hand to miss it in ST2), so such a view replaces only an estimate that was cut off too.
 """
 from __future__ import annotations
 
@@ -39,6 +43,12 @@ LEVER_RADIUS_VIEWS = 7
 """The lever radius is the median over this many of the latest views that agree on its side."""
 
 
+def touches_border(mask) -> bool:
+  """Whether a handle mask reaches the image's edge (the handle may go on beyond it)."""
+  m = np.asarray(mask, bool)
+  return bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+
+
 def _to_door(base_pose, vec, point: bool):
   x, y, yaw = base_pose
   out = rot_z(yaw) @ vec
@@ -58,6 +68,7 @@ class Approach:
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     self.grasp_door: Grasp | None = None  # in the door frame
     self.estimate_base: hd.HandleEstimate | None = None
+    self.grasp_cut_off = False  # whether grasp_door came from a view cut off by the border
     self.misses = 0
     self.lever_votes: list[tuple[float, float]] = []  # (side in the door frame, radius) per view
     home = arm_model.forward(np.array(rs.HOME_QPOS))
@@ -72,6 +83,9 @@ class Approach:
       return str(e)
     if np.linalg.norm(est.position - base_from_cam[:3, 3]) < MIN_VIEW_DISTANCE:
       return "handle too close to the camera"
+    cut_off = touches_border(mask)
+    if cut_off and self.grasp_door is not None and not self.grasp_cut_off:
+      return "handle cut off by the image border"
     pts = hd.backproject(np.asarray(depth, float), np.asarray(mask, bool), k)
     pts = pts @ base_from_cam[:3, :3].T + base_from_cam[:3, 3]
     g = grasp_point(pts, est.position, est.normal, est.vertical, self.handle)
@@ -82,6 +96,7 @@ class Approach:
     side, radius = self._vote(side_door, g.lever_radius)
     self.grasp_door = Grasp(_to_door(pose, g.position, True), _to_door(pose, g.normal, False),
                             side, radius)
+    self.grasp_cut_off = cut_off
     return None
 
   def _vote(self, side: float, radius: float) -> tuple[float, float]:

@@ -32,6 +32,11 @@ MAX_PRESS = 0.14
 """Lever: pressing further than this (m) without meeting the stop means nothing is held."""
 MAX_TWIST = 1.6
 """Knob: twisting further than this (rad) without meeting the stop means nothing is held."""
+YIELDING_CONTACT = 0.5
+YIELDING_PERIODS = 3
+"""A door that is not latched (a bar) swings away from the palm with less than
+``contact_force`` at the handle of a wide leaf (0.8 N at 1.5 m): this fraction of it, held
+for this many periods, is contact too."""
 
 
 def _roll(rot: np.ndarray) -> float:
@@ -47,6 +52,7 @@ class GraspAndUnlatch:
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     self.phase, self.t = "pregrasp", 0.0
     self.reach_target = None
+    self.yielding = 0  # periods in a row with a light contact force
     self.press = 0.0
     self.turn_start = None
     self.result_turn = 0.0
@@ -71,7 +77,9 @@ class GraspAndUnlatch:
       self.reach_target = self.reach_target + self.approach * cfg.reach_speed * cfg.control_dt
       cmd = hand_to(h, r, self.reach_target, self.rot, cfg, self.pi,
                     max_linear=2 * cfg.reach_speed)
-      if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
+      force = np.linalg.norm(h.wrench[:3])
+      self.yielding = self.yielding + 1 if force > YIELDING_CONTACT * cfg.contact_force else 0
+      if force > cfg.contact_force or self.yielding >= YIELDING_PERIODS:
         self._enter("grasp")
         self.hold = h.frames.ee_pos.copy()
         return Step(cmd, note="contact")
