@@ -224,3 +224,15 @@ def test_st2_feels_a_door_that_yields_as_contact(force, periods, contact):
     st2(Readings(READY, np.zeros(7), np.zeros(7), np.array([force, 0.0, 0.0]), np.zeros(3),
                  np.zeros(3), np.zeros(3)))
   assert (st2.phase == "grasp") is contact
+
+
+def test_the_base_moves_in_slowly_while_the_hand_holds_the_door():
+  from mjxdoor.onboard.apf.pass_through import ADVANCE_SPEED, PassThrough
+  cfg = APFConfig()
+  assert ADVANCE_SPEED < cfg.base_max_v
+  # The hand holds the door; the base, a third of a metre short of its goal and turned off
+  # the centre line, drives in at no more than ADVANCE_SPEED (0.25 m/s at the old full speed).
+  r = Readings(READY, np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
+               np.array([0.0, -0.05, 0.1]), np.zeros(3))
+  step = PassThrough(cfg, r)(r)
+  assert 0.0 < step.command.v <= ADVANCE_SPEED + 1e-9

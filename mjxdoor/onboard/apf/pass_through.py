@@ -19,6 +19,10 @@ RETREAT = 0.12
 """The hand backs off the released handle this far along its approach axis (m)."""
 ADVANCE_TIME = 6.0
 """Longest the base moves in while holding the door (s)."""
+ADVANCE_SPEED = 0.1
+"""Base speed while it moves in holding the door (m/s): at full speed, and turning onto the
+centre line, the hand held 0.9 m ahead is swept faster than the arm can take back, and a
+rigid bar grasp passed 100 N within 0.2 s (1.5 m doors)."""
 CLEAR_TIME = 4.0
 """Longest the hand may take back to its q_init position (s), in a straight line first: a
 joint-space move from beside the leaf could sweep the arm through it."""
@@ -56,7 +60,7 @@ class PassThrough:
       if self.phase == "advance":
         # As far in as the arm's reach band allows, on the centre line.
         goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.reach_min
-        base = base_planner.drive_to(pose, (goal_x, 0.0), cfg)
+        base = base_planner.drive_to(pose, (goal_x, 0.0), cfg, max_v=ADVANCE_SPEED)
         if abs(goal_x - pose[0]) < 0.03 or self.t > ADVANCE_TIME:
           self._next("release")
       elif self.phase == "release":
