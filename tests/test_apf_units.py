@@ -21,7 +21,7 @@ READY = np.array([0.3, 0.6, 3.0, -1.6, 0.2, 1.0, 1.5])  # a posture away from si
     (dict(kp_force=-0.1), "kp_force"), (dict(control_dt=float("nan")), "control_dt"),
     (dict(reach_min=0.9), "reach_min"), (dict(hard_force_limit=500.0), "sensor"),
     (dict(detection_retries=True), "number"), (dict(joint_velocity_scale=1.5), "fraction"),
-    (dict(force_limit_passive=50.0), "passive")])
+    (dict(force_limit_passive=50.0), "passive"), (dict(hold_max_omega=0.8), "hold_max_omega")])
 def test_config_rejects_bad_values(change, match):
   with pytest.raises(ValueError, match=match):
     APFConfig(**change)
@@ -236,3 +236,13 @@ def test_the_base_moves_in_slowly_while_the_hand_holds_the_door():
                np.array([0.0, -0.05, 0.1]), np.zeros(3))
   step = PassThrough(cfg, r)(r)
   assert 0.0 < step.command.v <= ADVANCE_SPEED + 1e-9
+  # Turning onto the centre line, no faster than hold_max_omega (the free base: base_max_omega).
+  assert 0.0 < abs(step.command.omega) <= cfg.hold_max_omega + 1e-9
+
+
+def test_drive_to_caps_the_turn_rate_it_is_given():
+  from mjxdoor.onboard.apf import base_planner
+  cfg = APFConfig()
+  far_aside = (np.array([-1.0, 0.4, 0.0]), (0.5, 0.0))
+  assert base_planner.drive_to(*far_aside, cfg)[1] == pytest.approx(-cfg.base_max_omega)
+  assert base_planner.drive_to(*far_aside, cfg, max_omega=0.1)[1] == pytest.approx(-0.1)

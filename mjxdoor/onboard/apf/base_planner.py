@@ -46,7 +46,8 @@ def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
 
 
 def drive_to(base_pose, goal_xy, cfg: APFConfig, final_yaw: float = 0.0,
-             max_v: float | None = None, deadband: float = DEADBAND) -> tuple[float, float]:
+             max_v: float | None = None, deadband: float = DEADBAND,
+             max_omega: float | None = None) -> tuple[float, float]:
   """(v, ω) toward ``goal_xy`` in the door frame by pure pursuit along x: the base drives
   (ahead or back) to the goal's depth and steers toward its line on the way, its heading
   kept within ``max_heading`` of ``final_yaw`` so the arm, holding the door, is never swung
@@ -57,7 +58,8 @@ def drive_to(base_pose, goal_xy, cfg: APFConfig, final_yaw: float = 0.0,
   steer = np.arctan2(dy, cfg.lookahead) if moving else 0.0
   heading = final_yaw + np.clip(steer if dx >= 0 else -steer, -cfg.max_heading, cfg.max_heading)
   err = float(spatial.wrap_angle(heading - yaw))
-  omega = float(np.clip(cfg.heading_gain * err, -cfg.base_max_omega, cfg.base_max_omega))
+  turn_cap = cfg.base_max_omega if max_omega is None else max_omega
+  omega = float(np.clip(cfg.heading_gain * err, -turn_cap, turn_cap))
   along = np.cos(yaw - final_yaw)
   v = cfg.base_gain * dx / max(along, 0.3) if moving else 0.0
   cap = cfg.base_max_v if max_v is None else max_v

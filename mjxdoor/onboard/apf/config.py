@@ -107,6 +107,10 @@ class APFConfig:
   """Base speed cap while the hand holds the door (m/s)."""
   base_max_omega: float = 0.5
   """Base turn-rate cap (rad/s)."""
+  hold_max_omega: float = 0.25
+  """Base turn-rate cap while the hand holds the door open (rad/s): the arm must turn the
+  hand back as fast about the base, and near q_init, where joints 1 and 3 are nearly
+  coaxial, 0.5 rad/s set them oscillating against each other (a 1.5 m knob door, 98 N)."""
   lookahead: float = 0.6
   """Pure-pursuit look-ahead of the base's steering (m)."""
   max_heading: float = 0.35
@@ -182,6 +186,8 @@ class APFConfig:
       raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
     if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:
       raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
+    if self.hold_max_omega > self.base_max_omega:
+      raise ValueError("hold_max_omega must not exceed base_max_omega")
     if self.hard_force_limit >= self.sensor_force_range:
       raise ValueError("hard_force_limit must lie inside the sensor's range")
     if self.hard_torque_limit >= self.sensor_torque_range:

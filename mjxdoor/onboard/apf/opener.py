@@ -84,7 +84,8 @@ class DoorOpener:
     # A goal that jumps with every period's force makes the base chatter: low-pass it.
     self.goal_x = goal[0] if self.goal_x is None else self.goal_x + GOAL_SMOOTHING * (
         goal[0] - self.goal_x)
-    base = base_planner.drive_to(r.base_pose, (self.goal_x, goal[1]), cfg)
+    base = base_planner.drive_to(r.base_pose, (self.goal_x, goal[1]), cfg,
+                                 max_omega=cfg.hold_max_omega)
     return controller.step(h.frames, r.q, h.wrench, to_base(twist, yaw), base, self.pi, cfg,
                            posture=self.posture)
 

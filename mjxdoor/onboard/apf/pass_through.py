@@ -60,7 +60,8 @@ class PassThrough:
       if self.phase == "advance":
         # As far in as the arm's reach band allows, on the centre line.
         goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.reach_min
-        base = base_planner.drive_to(pose, (goal_x, 0.0), cfg, max_v=ADVANCE_SPEED)
+        base = base_planner.drive_to(pose, (goal_x, 0.0), cfg, max_v=ADVANCE_SPEED,
+                                     max_omega=cfg.hold_max_omega)
         if abs(goal_x - pose[0]) < 0.03 or self.t > ADVANCE_TIME:
           self._next("release")
       elif self.phase == "release":
