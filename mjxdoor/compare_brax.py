@@ -42,12 +42,14 @@ def _restore_replicate():
 
 
 def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 20_000_000,
-                 num_evals: int = 40, **overrides) -> list[dict]:
-  """Train until ``budget_s`` of wall clock has passed; returns the evaluation curve."""
+                 num_evals: int = 40, env_overrides: dict | None = None,
+                 **overrides) -> list[dict]:
+  """Train until ``budget_s`` of wall clock has passed; returns the evaluation curve.
+  ``env_overrides`` go to ``envs.make`` (the comparison uses the environment as registered)."""
   _restore_replicate()
   import envs
   from brax.training.agents.sac import train as sac
-  env = envs.make(env_name)
+  env = envs.make(env_name, **(env_overrides or {}))
   settings = {**BRAX_SETTINGS, **overrides}
   curve: list[dict] = []
   out = pathlib.Path(out_dir)
