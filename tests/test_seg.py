@@ -184,6 +184,10 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
                 data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
   with pytest.raises(ValueError, match="no checkpoints"):
     train.warm_start(tmp_path / "nowhere", None)
+  # A missing file is named before any view is rendered (data=None would render them).
+  missing = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, init_from=str(tmp_path / "nope.npz")))
+  with pytest.raises(ValueError, match="nope.npz"):
+    train.train(missing, tmp_path / "missing", log=lambda *_: None)
   narrow = seg_config.load("seg_handles", ["model.width1=6"])
   with pytest.raises(ValueError, match="layers .* differ"):
     train.train(dataclasses.replace(narrow, train=from_file.train), tmp_path / "narrow",

@@ -137,11 +137,6 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   out.mkdir(parents=True, exist_ok=True)
   (out / "config.toml").write_text(seg_config.dumps(cfg))
   d, t = cfg.data, cfg.train
-  if data is None:
-    data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log, d.workers),
-            dataset.load_split(dataset.HELDOUT, d.heldout_images,
-                               d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log, d.workers))
-  train_data, heldout = data
   net = SegNet(cfg.model)
   h, w = seg.IMAGE_SHAPE
   params = net.init(jax.random.PRNGKey(t.seed), jnp.zeros((1, h // seg.PATCH, w // seg.PATCH,
@@ -150,9 +145,14 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
                                                 max(t.steps, t.warmup_steps + 1), t.learning_rate * 0.02)
   opt = optax.adamw(schedule, weight_decay=t.weight_decay)
   opt_state = opt.init(params)
-  if t.init_from:  # trained weights, a fresh optimiser and schedule
+  if t.init_from:  # trained weights, a fresh optimiser and schedule (checked before rendering)
     params = warm_start(t.init_from, params, opt_state)
     opt_state = opt.init(params)
+  if data is None:
+    data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log, d.workers),
+            dataset.load_split(dataset.HELDOUT, d.heldout_images,
+                               d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log, d.workers))
+  train_data, heldout = data
   grad_fn = jax.value_and_grad(make_loss(net, t), has_aux=True)
 
   @jax.jit
