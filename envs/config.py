@@ -113,10 +113,20 @@ class DoorEnvConfig:
   observe_door_signs: bool = False
   """Append the door's (ψx, ψy) to the observation (``layout.DOOR_SIGNS_FIELD``): the policy
   is told the opening type ST3 found instead of inferring it from what it feels and sees."""
+  start_postures: str = ""
+  """A hand-over postures file (``mjxdoor.sim.handover``: the arm where APF's ST1–ST3 left
+  it, per opening and handle type) that training episodes start from, a recorded posture of
+  their own door type drawn per episode; empty: the one grasp posture per latch side (the
+  paper's start). Evaluation grids (``reset_to``) keep the grasp posture."""
+  start_postures_share: float = 0.75
+  """Share of training episodes that start from ``start_postures`` (the rest from the grasp
+  posture, so the paper's start stays in the training distribution)."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
   def __post_init__(self):
+    if not 0.0 <= self.start_postures_share <= 1.0:
+      raise ValueError(f"start_postures_share {self.start_postures_share} outside [0, 1]")
     valid = [t.value for t in OpeningType] + [ANY_OPENING]
     if self.opening not in valid:
       raise ValueError(f"unknown opening {self.opening!r}; choose one of {valid}")

@@ -33,6 +33,30 @@ tiny inertia, that the arm's load would turn. Integrated implicitly, so stable; 
 it by 3 mrad/s."""
 
 
+def _start_posture_tables(config: DoorEnvConfig):
+  """``config.start_postures`` as tables over (opening, handle) in the order of
+  ``config.openings`` × ``config.handles``: joint angles (…, K, 7), grasp points in the base
+  frame (…, K, 3) and the count of recorded postures per pair (rows past it repeat)."""
+  from mjxdoor.sim import handover
+  path = handover.resolve(config.start_postures)
+  rec = handover.load(path)
+  rows = []
+  for o in config.openings:
+    for h in config.handles:
+      match = np.nonzero((rec["opening"] == handover.OPENINGS.index(o.value))
+                         & (rec["handle"] == handover.HANDLES.index(h.value)))[0]
+      if not len(match):
+        raise ValueError(f"start_postures {path}: no hand-over posture of a {o.value} door "
+                         f"with a {h.value} handle")
+      rows.append(match)
+  k = max(len(r) for r in rows)
+  shape = (len(config.openings), len(config.handles), k)
+  q = np.stack([rec["q"][np.resize(r, k)] for r in rows]).reshape(shape + (7,))
+  ee = kinematics.ee_in_base(q.reshape(-1, 7)).reshape(shape + (3,))
+  counts = np.array([len(r) for r in rows]).reshape(shape[:2])
+  return (jnp.asarray(q, jnp.float32), jnp.asarray(ee, jnp.float32), jnp.asarray(counts))
+
+
 class DoorEnv(Env):
   """Open the door (handle already grasped and unlatched) and pass through it."""
 
@@ -61,6 +85,7 @@ class DoorEnv(Env):
     self._grasp_qpos_table = jnp.asarray(np.stack([p[0] for p in postures]), jnp.float32)
     self._ee_in_base_table = jnp.asarray(np.stack([p[1] for p in postures]), jnp.float32)
     self._psi_table = jnp.asarray([[o.psi_x, o.psi_y] for o in config.openings], jnp.float32)
+    self._start_postures = _start_posture_tables(config) if config.start_postures else None
     ranges = {HandleType.LEVER: (0.0, rs.LEVER_RANGE), HandleType.KNOB: (-rs.KNOB_RANGE, rs.KNOB_RANGE),
               HandleType.BAR: (0.0, 0.0)}
     self._handle_range_table = jnp.asarray([ranges[h] for h in self._handles], jnp.float32)
@@ -116,11 +141,20 @@ class DoorEnv(Env):
     handle = jax.random.randint(k_h, (), 0, len(self._handles))
     lo, hi = cfg.initial_angle_range
     angle = jax.random.uniform(k_a, (), minval=lo, maxval=hi)
-    return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle, handle=handle)
+    posture = -1
+    if self._start_postures is not None:  # (splitting only then keeps other runs' streams)
+      k_p, k_s = jax.random.split(k_h)
+      posture = jnp.where(jax.random.uniform(k_s) < cfg.start_postures_share,
+                          jax.random.randint(k_p, (), 0, 1 << 30), -1)
+    return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle, handle=handle,
+                         posture=posture)
 
-  def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0, handle=0) -> State:
+  def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0, handle=0,
+               posture=-1) -> State:
     """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy),
-    door ``angle`` (rad, 0: closed) and ``handle`` (an index into ``config.handles``)."""
+    door ``angle`` (rad, 0: closed) and ``handle`` (an index into ``config.handles``).
+    ``posture`` ≥ 0 picks (modulo their count) one of ``config.start_postures`` recorded for
+    this opening and handle type; −1: the grasp posture."""
     with jax.named_scope("reset"):
       ids = self._ids
       width, yaw = jnp.asarray(width, jnp.float32), jnp.asarray(yaw, jnp.float32)
@@ -134,10 +168,10 @@ class DoorEnv(Env):
       in_leaf = jnp.stack(lay["handle_pos"]) + self._grasp_point(psi[1], handle)
       turned = spatial.yaw_rotation(psi[0] * psi[1] * angle, jnp) @ in_leaf[:2]
       target = jnp.stack(lay["hinge"])[:2] + turned
-      side = (psi[1] < 0).astype(jnp.int32)
-      base_xy = target - spatial.yaw_rotation(yaw, jnp) @ self._ee_in_base_table[side, :2]
+      arm_q, ee_in_base = self._start_posture(psi, handle, posture)
+      base_xy = target - spatial.yaw_rotation(yaw, jnp) @ ee_in_base[:2]
       qpos = (self._data0.qpos.at[ids.base_qpos].set(jnp.stack([base_xy[0], base_xy[1], yaw]))
-              .at[ids.arm_qpos].set(self._grasp_qpos_table[side])
+              .at[ids.arm_qpos].set(arm_q)
               .at[ids.hinge_qpos].set(angle))
       d = self._data0.replace(qpos=qpos)
       d = mjx.kinematics(m, d)
@@ -266,6 +300,19 @@ class DoorEnv(Env):
       for f in fields:
         rows[f].append(np.asarray(getattr(own, f)[hb], np.float32))
     return {f: jnp.asarray(np.stack(v)) for f, v in rows.items()}
+
+  def _start_posture(self, psi, handle, posture):
+    """Arm joint angles and grasp point in the base frame an episode starts from."""
+    side = (psi[1] < 0).astype(jnp.int32)
+    q, ee = self._grasp_qpos_table[side], self._ee_in_base_table[side]
+    if self._start_postures is None:
+      return q, ee
+    table_q, table_ee, counts = self._start_postures
+    opening = jnp.argmin(jnp.abs(self._psi_table - psi).sum(-1))
+    k = jnp.maximum(posture, 0) % counts[opening, handle]
+    use = jnp.asarray(posture) >= 0
+    return (jnp.where(use, table_q[opening, handle, k], q),
+            jnp.where(use, table_ee[opening, handle, k], ee))
 
   def _grasp_point(self, psi_y, handle):
     """Where the fingers hold the world's handle, in the handle body's frame."""

@@ -64,6 +64,20 @@ def grasp_posture(handle_height: float, lateral: float):
   return q, target
 
 
+def ee_in_base(arm_qs) -> np.ndarray:
+  """Positions (N, 3) in the base frame of the ``ee`` site (the grasp point) for arm postures
+  (N, 7)."""
+  m = scene.load_model(scene.SceneConfig(base_pose=(0.0, 0.0, 0.0), finger_joints=False))
+  d = mujoco.MjData(m)
+  qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in scene.ARM_JOINTS])
+  out = []
+  for q in np.asarray(arm_qs, float).reshape(-1, 7):
+    d.qpos[qadr] = q
+    mujoco.mj_kinematics(m, d)
+    out.append(site_in_base(m, d)[0])
+  return np.array(out).reshape(-1, 3)
+
+
 def place_for_grasp(m: mujoco.MjModel, d: mujoco.MjData, yaw: float, psi_y: int,
                     handle_height: float = rs.HANDLE_HEIGHT) -> None:
   """The ST4 start: arm in its grasp posture (hand on the latch side of the base), base at

@@ -46,7 +46,7 @@ class Record:
 
 @dataclass
 class TaskResult:
-  state: str  # "DONE", "FAILED" or "STOPPED"
+  state: str  # "DONE", "FAILED", "STOPPED" (a fault) or "PAUSED" (``stop_before``)
   records: list[Record] = field(default_factory=list)
   handle_class: str = ""
   grasp_door: np.ndarray | None = None    # estimated grasp point, door frame (m)
@@ -97,9 +97,13 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs):
 
 
 def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
-             on_step=None, seed: int = 0) -> TaskResult:
+             on_step=None, seed: int = 0, stop_before: str | None = None) -> TaskResult:
   """Run the whole task on ``robot``; ``policy`` (an ``onboard.Policy``) runs ST4 instead of
-  the APF opener. ``on_step()`` is called after every period (logging, video)."""
+  the APF opener. ``on_step()`` is called after every period (logging, video).
+  ``stop_before`` (a subtask name) ends the run, state ``PAUSED``, where that subtask would
+  begin, the robot stopped as it is (to record what one subtask hands the next)."""
+  if stop_before is not None and stop_before not in SUBTASKS[1:]:
+    raise ValueError(f"stop_before must be one of {SUBTASKS[1:]}, got {stop_before!r}")
   m = TaskMachine()
   handle = HandleType.parse(robot.handle_class())
   result = TaskResult("FAILED", m.records, handle_class=handle.value)
@@ -188,7 +192,13 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       result.state = "DONE"
       robot.command(np.zeros(7), 0.0, 0.0)
       return result
-    m.enter(SUBTASKS[SUBTASKS.index(name) + 1], t)
+    following = SUBTASKS[SUBTASKS.index(name) + 1]
+    if following == stop_before:
+      m.finish("PAUSED")
+      result.state, result.reason = "PAUSED", f"stopped before {following}"
+      robot.command(np.zeros(7), 0.0, 0.0)
+      return result
+    m.enter(following, t)
 
 
 def _horizontal(v) -> np.ndarray:

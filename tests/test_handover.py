@@ -1,0 +1,87 @@
+"""What APF's ST1–ST3 hand over to ST4, and training episodes that start from it."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from mjxdoor import kinematics, robot_spec as rs
+from mjxdoor.sim import handover
+
+SHIPPED = handover.resolve("artifacts/handover_postures.npz")
+
+
+def test_the_sequence_pauses_before_st4_in_a_posture_unlike_the_grasp_posture():
+  row = handover.record_one(("pull_ccw", "knob", 1.0, 0, "renderer"))
+  assert row is not None and row["opening"] == 2 and row["handle"] == 1
+  # ST3 pulled the leaf ajar by its exploration travel, and stopped there.
+  assert 0.03 < row["door_angle"] < 0.3
+  grasp_q, _ = kinematics.grasp_posture(rs.HANDLE_HEIGHT, rs.GRASP_LATERAL_OFFSET)
+  # The arm got there by velocity IK along its approach: not the episodes' grasp posture.
+  assert np.abs(row["q"] - grasp_q).max() > 0.3
+
+
+def test_run_task_rejects_an_unknown_subtask_to_stop_before():
+  from mjxdoor.onboard.apf.task import run_task
+  with pytest.raises(ValueError, match="stop_before"):
+    run_task(robot=None, stop_before="ST9")
+
+
+def test_the_shipped_file_covers_every_opening_and_handle_type():
+  rec = handover.load(SHIPPED)
+  pairs = set(zip(rec["opening"].tolist(), rec["handle"].tolist()))
+  assert pairs == {(o, h) for o in range(4) for h in range(3)}
+  assert ((rec["door_angle"] > 0.0) & (rec["door_angle"] < 0.5)).all()
+
+
+def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
+  rec = handover.load(SHIPPED)
+  path = handover.write(tmp_path / "h.npz", rec, {"note": "test"})
+  np.testing.assert_array_equal(handover.load(path)["q"], rec["q"])
+  with np.load(path) as f:
+    arrays = dict(f)
+  arrays["q"] = arrays["q"] + 0.1  # changed after writing: the checksum no longer matches
+  np.savez(tmp_path / "bad.npz", **arrays)
+  with pytest.raises(handover.HandoverFileError, match="checksum"):
+    handover.load(tmp_path / "bad.npz")
+  (tmp_path / "junk.npz").write_bytes(b"not a zip")
+  with pytest.raises(handover.HandoverFileError, match="not a readable"):
+    handover.load(tmp_path / "junk.npz")
+  one_type = {k: v[rec["opening"] == 0] for k, v in rec.items()}
+  partial = handover.write(tmp_path / "push_ccw_only.npz", one_type, {})
+  with pytest.raises(ValueError, match="no hand-over posture of a push_cw door"):
+    envs.make("door_any", start_postures=str(partial))
+  with pytest.raises(ValueError, match="start_postures_share"):
+    envs.make("door_any", start_postures=str(SHIPPED), start_postures_share=1.5)
+
+
+def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
+  env = envs.make("door_any", handle="any", start_postures=str(SHIPPED),
+                  start_postures_share=0.5, initial_angle_range=(0.0, 0.2))
+  rec = handover.load(SHIPPED)
+  names = [o.value for o in env.config.openings]
+  n = 16
+  s0 = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
+  ids = env._ids  # pylint: disable=protected-access
+  q = np.asarray(s0.pipeline_state.qpos[:, ids.arm_qpos])
+  psi, handle = np.asarray(s0.info["psi"]), np.asarray(s0.info["handle"])
+  recorded = 0
+  for i in range(n):
+    opening = next(k for k, o in enumerate(env.config.openings)
+                   if (o.psi_x, o.psi_y) == tuple(psi[i]))
+    own = rec["q"][(rec["opening"] == handover.OPENINGS.index(names[opening]))
+                   & (rec["handle"] == handle[i])]
+    side_grasp, _ = kinematics.grasp_posture(rs.HANDLE_HEIGHT, -psi[i, 1] * rs.GRASP_LATERAL_OFFSET)
+    if np.abs(own - q[i]).max(1).min() < 1e-5:
+      recorded += 1
+    else:  # the other share starts in the grasp posture of its latch side
+      np.testing.assert_allclose(q[i], side_grasp, atol=1e-5)
+  assert 3 <= recorded <= n - 3
+  # Standing still, the weld holds the hand where the recorded posture put it: no pull.
+  still = jax.jit(jax.vmap(env.step))(s0, jnp.zeros((n, env.action_size)))
+  assert float(still.metrics["grasp_force"].max()) < 3.0 and not still.done.any()
+  # Evaluation grids keep the paper's start: the grasp posture.
+  grid = env.reset_to(jax.random.PRNGKey(0), 1.0, 0.0, jnp.asarray([1.0, 1.0]))
+  np.testing.assert_allclose(np.asarray(grid.pipeline_state.qpos[ids.arm_qpos]),
+                             kinematics.grasp_posture(rs.HANDLE_HEIGHT, -rs.GRASP_LATERAL_OFFSET)[0],
+                             atol=1e-5)
