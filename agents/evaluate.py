@@ -15,7 +15,7 @@ PAPER_YAWS = (-0.3, 0.0, 0.3)
 
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
                         yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None,
-                        per_episode: bool = False, psis=None):
+                        per_episode: bool = False, psis=None, start_postures: bool = False):
   """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
 
   ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
@@ -31,7 +31,10 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   per cell too; ``split_by_opening`` cuts it back into one grid per type. An environment
   that draws its handle type (``handle="any"``) runs episode ``e`` of every cell with handle
   ``e mod (number of types)``: with as many episodes as types, every cell meets each once;
-  ``handle_success_rate`` (cells, types) is then each type's success.
+  ``handle_success_rate`` (cells, types) is then each type's success. ``start_postures``
+  (an environment built with ``start_postures``): world ``i`` starts in that file's posture
+  ``i`` of its opening and handle type (cycling), as an RL ST4 takes over from APF's ST3;
+  otherwise every world starts in the grasp posture (the paper's start).
   """
   if psis is None:
     if psi is None:
@@ -50,6 +53,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   psi_all = jnp.repeat(jnp.asarray(cell_psi), episodes, axis=0)
   n_handles = len(getattr(env.config, "handles", ())) or 1
   handle = jnp.asarray(episode_handles(n_cells, episodes, n_handles))
+  if start_postures and not getattr(env.config, "start_postures", ""):
+    raise ValueError("start_postures: the environment has no start_postures file")
+  posture = jnp.arange(w.shape[0]) if start_postures else jnp.full(w.shape[0], -1)
   steps = env.config.episode_steps
 
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
@@ -57,9 +63,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
 
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
-    if n_handles > 1:
-      state = jax.vmap(lambda k, w_, y_, p, h: env.reset_to(k, w_, y_, p, handle=h))(
-          keys, w, y, psi_all, handle)
+    if n_handles > 1 or start_postures:
+      state = jax.vmap(lambda k, w_, y_, p, h, q: env.reset_to(k, w_, y_, p, handle=h, posture=q))(
+          keys, w, y, psi_all, handle, posture)
     else:  # environments without handle types (probes, wrappers) keep the plain signature
       state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
     sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|

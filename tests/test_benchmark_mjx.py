@@ -1,5 +1,6 @@
 """``rl-mjx``: the exported policy in batched MJX gives the same kind of records as on the C robot."""
 import numpy as np
+import pytest
 
 from mjxdoor import benchmark
 from mjxdoor.benchmark import config as bconfig
@@ -26,3 +27,22 @@ def test_mjx_and_c_records_agree_for_a_policy_that_holds_still(tmp_path):
   for m in ("mean_joint_acc", "mean_joint7_acc"):
     np.testing.assert_allclose(mjx[m], c[m], rtol=0.02, atol=1e-4)
   assert "## rl-mjx, push_ccw" in (tmp_path / "out" / "grid.md").read_text()
+
+
+def test_hand_over_starts_put_the_arm_in_the_recorded_postures(tmp_path):
+  """``start_postures``: the arm starts where APF's ST3 left it, so a policy that holds still
+  holds a different posture (other gravity torques) than from the grasp posture."""
+  policy = write_policy(tmp_path / "zero.npz", scale=0.0)
+  base = {"controllers": ["rl-mjx"], "widths": [1.0], "yaws": [0.0], "episodes": 2,
+          "steps": 2, "policy": str(policy), "openings": ["pull_ccw"]}
+  effort = {}
+  for name, extra in (("grasp", {}), ("handover", {"start_postures": "artifacts/handover_postures.npz"})):
+    cell, = benchmark.run(bconfig.from_dict(base | extra), tmp_path / name, progress=False)["cells"]
+    effort[name] = [e["mean_joint_effort"] for e in cell["per_episode"]]
+  # Two episodes of one cell: two recorded postures (of two start poses: close, not equal),
+  # against one grasp posture twice.
+  grasp, handed = np.asarray(effort["grasp"]), np.asarray(effort["handover"])
+  assert abs(grasp[0] - grasp[1]) < 1e-4 * grasp[0] and abs(handed[0] - handed[1]) > 1e-3
+  assert abs(handed.mean() - grasp.mean()) > 0.03 * grasp.mean()
+  with pytest.raises(ValueError, match="rl-mjx controller only"):
+    bconfig.from_dict(base | {"controllers": ["rl-c"], "start_postures": "x.npz"})

@@ -29,7 +29,7 @@ def _command_line(args, positional: tuple[str, ...] = ()) -> str:
 def _flags(args) -> dict:
   names = {"controllers": "controllers", "widths": "widths", "yaws": "yaws",
            "episodes": "episodes", "openings": "opening", "handle": "handle", "steps": "steps",
-           "seed": "seed", "policy": "policy"}
+           "seed": "seed", "policy": "policy", "start_postures": "start_postures"}
   return {k: getattr(args, a, None) for k, a in names.items()}
 
 
@@ -88,6 +88,9 @@ def _grid_args(p, controllers: bool = True) -> None:
   p.add_argument("--seed", type=int, help="seed of the first episode (default 0)")
   p.add_argument("--policy", help="exported .npz or run directory (default: "
                                   "artifacts/door_push_ccw.npz)")
+  p.add_argument("--start-postures", metavar="FILE",
+                 help="rl-mjx only: start every episode where APF's ST1-ST3 leave the arm "
+                      "(e.g. artifacts/handover_postures.npz)")
 
 
 def add_commands(sub) -> None:

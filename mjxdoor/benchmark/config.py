@@ -43,6 +43,10 @@ class BenchmarkConfig:
   seed: int = 0
   policy: str | None = None
   """Exported ``.npz`` or a run directory; None: ``artifacts/door_push_ccw.npz``."""
+  start_postures: str = ""
+  """``rl-mjx`` only: a hand-over postures file (``mjxdoor.sim.handover``); every episode
+  starts with the arm where APF's ST1–ST3 left it for a door of the same type (cycling
+  through the file), as an RL ST4 takes over in the full pipeline. Empty: the grasp posture."""
 
   def __post_init__(self):
     norm = {"controllers": tuple(str(c) for c in self.controllers),
@@ -81,6 +85,8 @@ def validate(cfg: BenchmarkConfig) -> None:
     raise ValueError("no opening type given")
   if cfg.episodes < 1 or cfg.steps < 1:
     raise ValueError(f"episodes ({cfg.episodes}) and steps ({cfg.steps}) must be >= 1")
+  if cfg.start_postures and set(cfg.controllers) != {"rl-mjx"}:
+    raise ValueError(f"start_postures is for the rl-mjx controller only, not {list(cfg.controllers)}")
   # The environment's own checks hold the supported ranges (one home for those numbers).
   import envs.registry
   try:
@@ -117,6 +123,7 @@ class _Fields:
   steps: int = 1
   seed: int = 0
   policy: str | None = None
+  start_postures: str = ""
 
 
 def split_sets(sets) -> tuple[dict, list[str]]:
