@@ -18,7 +18,6 @@ import numpy as np
 
 from mjxdoor import kinematics, scene
 from mjxdoor import robot_spec as rs
-from mjxdoor.onboard import spatial
 
 PENETRATION_BOUND = 0.01
 """Deepest contact allowed (m): ten times solimp's 1 mm width; sound contacts stay at a few mm."""
