@@ -117,7 +117,8 @@ class DoorEnvConfig:
   """A hand-over postures file (``mjxdoor.sim.handover``: the arm where APF's ST1–ST3 left
   it, per opening and handle type) that training episodes start from, a recorded posture of
   their own door type drawn per episode; empty: the one grasp posture per latch side (the
-  paper's start). Evaluation grids (``reset_to``) keep the grasp posture."""
+  paper's start). Evaluation grids keep the grasp posture unless asked for these
+  (``make_grid_evaluator(..., start_postures=True)``)."""
   start_postures_share: float = 0.75
   """Share of training episodes that start from ``start_postures`` (the rest from the grasp
   posture, so the paper's start stays in the training distribution)."""

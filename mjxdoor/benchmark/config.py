@@ -85,8 +85,11 @@ def validate(cfg: BenchmarkConfig) -> None:
     raise ValueError("no opening type given")
   if cfg.episodes < 1 or cfg.steps < 1:
     raise ValueError(f"episodes ({cfg.episodes}) and steps ({cfg.steps}) must be >= 1")
-  if cfg.start_postures and set(cfg.controllers) != {"rl-mjx"}:
-    raise ValueError(f"start_postures is for the rl-mjx controller only, not {list(cfg.controllers)}")
+  if cfg.start_postures:
+    if set(cfg.controllers) != {"rl-mjx"}:
+      raise ValueError(f"start_postures is for the rl-mjx controller only, not {list(cfg.controllers)}")
+    from mjxdoor.sim import handover  # a bad file is named before any episode runs
+    handover.load(handover.resolve(cfg.start_postures))
   # The environment's own checks hold the supported ranges (one home for those numbers).
   import envs.registry
   try:
