@@ -13,7 +13,9 @@
 # door_any_all_handles for every handle type) for BUDGET_S;
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
-# architecture from the shipped weights, and a wider one from scratch, both on batches of 64.
+# architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
+# their cosine schedules ending with the time budget (the step counts are never reached)
+# (SEG_MEM: each one's share of GPU memory, so that an RL run can share the GPU).
 set -uo pipefail
 out=${1:?output directory}; what=${2:-all}; budget=${3:-300}
 mkdir -p "$out"
@@ -74,12 +76,12 @@ d.load_split(d.TRAIN, ${SEG_VIEWS:-9600}, 0, '$cache', print, $(nproc))
 d.load_split(d.HELDOUT, ${SEG_HELDOUT:-480}, d.HELDOUT_SEED_OFFSET, '$cache', print, $(nproc))"
   common=(--set data.train_images=${SEG_VIEWS:-9600} --set data.heldout_images=${SEG_HELDOUT:-480} --set "data.cache_dir=\"$cache\"" --set train.batch_size=64
           --set train.eval_every=2000 --set train.checkpoint_every=4000 --set train.time_budget_s="$budget")
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 python3 -m mjxdoor.cli train-seg seg_handles --out "$out/seg_ft" "${common[@]}" \
-    --set train.init_from=\"artifacts/handle_seg.npz\" --set train.steps=20000 --set train.learning_rate=1e-3 \
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${SEG_MEM:-0.4} python3 -m mjxdoor.cli train-seg seg_handles --out "$out/seg_ft" "${common[@]}" \
+    --set train.init_from=\"artifacts/handle_seg.npz\" --set train.steps=200000 --set train.learning_rate=1e-3 \
     --set train.warmup_steps=200 > "$out/seg_ft.log" 2>&1 &
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 python3 -m mjxdoor.cli train-seg seg_handles --out "$out/seg_wide" "${common[@]}" \
+  XLA_PYTHON_CLIENT_MEM_FRACTION=${SEG_MEM:-0.4} python3 -m mjxdoor.cli train-seg seg_handles --out "$out/seg_wide" "${common[@]}" \
     --set model.width1=32 --set model.width2=64 --set model.width3=96 --set model.fuse_width=48 \
-    --set train.steps=30000 > "$out/seg_wide.log" 2>&1 &
+    --set train.steps=200000 > "$out/seg_wide.log" 2>&1 &
   wait
   tail -n 2 "$out"/seg_*.log
 fi

@@ -194,6 +194,20 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
                 log=lambda *_: None, data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
 
 
+def test_the_learning_rate_decays_to_the_end_of_steps_or_of_the_time_budget():
+  t = seg_config.SegTrainConfig(steps=1000, warmup_steps=100, learning_rate=1e-3)
+  assert train.learning_rate(t, 50, 0.0) == pytest.approx(5e-4)
+  assert train.learning_rate(t, 100, 0.0) == pytest.approx(1e-3)
+  assert train.learning_rate(t, 550, 1e6) == pytest.approx(1e-3 * (0.02 + 0.98 * 0.5))
+  assert train.learning_rate(t, 1000, 0.0) == pytest.approx(1e-3 * train.FINAL_LR_SHARE)
+  # With a wall-time budget the clock can end the cosine first: halfway through the budget
+  # is halfway down the cosine however few steps were taken; at the budget, the floor.
+  timed = dataclasses.replace(t, time_budget_s=60.0)
+  assert train.learning_rate(timed, 200, 30.0) == pytest.approx(1e-3 * (0.02 + 0.98 * 0.5))
+  assert train.learning_rate(timed, 200, 90.0) == pytest.approx(1e-3 * train.FINAL_LR_SHARE)
+  assert train.learning_rate(timed, 550, 1.0) == pytest.approx(train.learning_rate(t, 550, 1.0))
+
+
 def test_experiment_files_are_typed_and_checked():
   cfg = seg_config.load("seg_handles")
   assert cfg.name == "seg_handles" and cfg.train.crop == (128, 160)

@@ -80,7 +80,9 @@ class SegTrainConfig:
   """Held-out views used by the evaluations during training (the final one uses all)."""
   checkpoint_every: int = 500
   time_budget_s: float = 0.0
-  """Stop after this much training wall time (0: no limit); the step reached is recorded."""
+  """Stop after this much training wall time (0: no limit); the step reached is recorded.
+  The cosine decay ends at whichever comes first, ``steps`` or this budget, so a run cut
+  short by the clock still finishes at the low learning rate."""
   init_from: str = ""
   """A segmentation run directory (the weights of its latest checkpoint) or an exported
   ``handle_seg.npz``: start from those weights, with a fresh optimiser and schedule, rather

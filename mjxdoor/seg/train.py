@@ -95,6 +95,22 @@ def evaluate_flax(net, params, data: dict, count: int | None = None, batch: int 
 
 
 # ------------------------------------------------------------------ the run
+FINAL_LR_SHARE = 0.02
+"""The cosine decay ends at this share of ``train.learning_rate``."""
+
+
+def learning_rate(t: seg_config.SegTrainConfig, step: int, elapsed_s: float) -> float:
+  """Linear warm-up over ``warmup_steps``, then a cosine to ``FINAL_LR_SHARE`` of the peak at
+  the end of the run: ``steps``, or ``time_budget_s`` of wall time if that comes first."""
+  if step <= t.warmup_steps:
+    return t.learning_rate * step / max(t.warmup_steps, 1)
+  progress = (step - t.warmup_steps) / max(t.steps - t.warmup_steps, 1)
+  if t.time_budget_s:
+    progress = max(progress, elapsed_s / t.time_budget_s)
+  cosine = 0.5 * (1.0 + np.cos(np.pi * min(progress, 1.0)))
+  return float(t.learning_rate * (FINAL_LR_SHARE + (1.0 - FINAL_LR_SHARE) * cosine))
+
+
 def warm_start(source, params, opt_state=None):
   """Trained weights in the structure of ``params``: from a train-seg run directory (its
   latest checkpoint, restored beside the trainer's ``opt_state``) or from an exported
@@ -141,9 +157,9 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   h, w = seg.IMAGE_SHAPE
   params = net.init(jax.random.PRNGKey(t.seed), jnp.zeros((1, h // seg.PATCH, w // seg.PATCH,
                                                            seg.PATCH ** 2 * seg.INPUT_CHANNELS)))
-  schedule = optax.warmup_cosine_decay_schedule(0.0, t.learning_rate, max(t.warmup_steps, 1),
-                                                max(t.steps, t.warmup_steps + 1), t.learning_rate * 0.02)
-  opt = optax.adamw(schedule, weight_decay=t.weight_decay)
+  # The rate is set from the host each step (learning_rate below): it follows the clock
+  # as well as the step count, which a step-indexed optax schedule cannot.
+  opt = optax.inject_hyperparams(optax.adamw)(learning_rate=0.0, weight_decay=t.weight_decay)
   opt_state = opt.init(params)
   if t.init_from:  # trained weights, a fresh optimiser and schedule (checked before rendering)
     params = warm_start(t.init_from, params, opt_state)
@@ -156,7 +172,8 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   grad_fn = jax.value_and_grad(make_loss(net, t), has_aux=True)
 
   @jax.jit
-  def step_fn(params, opt_state, rgb, depth, mask, label):
+  def step_fn(params, opt_state, lr, rgb, depth, mask, label):
+    opt_state.hyperparams["learning_rate"] = lr
     (_, aux), grads = grad_fn(params, rgb, depth, mask, label)
     updates, opt_state = opt.update(grads, opt_state, params)
     return optax.apply_updates(params, updates), opt_state, aux
@@ -173,10 +190,11 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
       rgb = np.where(flip[:, None, None, None], rgb[:, :, ::-1], rgb)
       depth = np.where(flip[:, None, None], depth[:, :, ::-1], depth)
       mask = np.where(flip[:, None, None], mask[:, :, ::-1], mask)
-    params, opt_state, aux = step_fn(params, opt_state, rgb, depth, mask, label)
+    lr = learning_rate(t, step, time.perf_counter() - start)
+    params, opt_state, aux = step_fn(params, opt_state, np.float32(lr), rgb, depth, mask, label)
     if step % 25 == 0 or step in (1, t.steps):
-      row = {"step": step, "wall_s": round(time.perf_counter() - start, 1),
-             **{k: float(v) for k, v in aux.items()}}
+      values = {k: float(v) for k, v in aux.items()}  # waits for the step: then the clock
+      row = {"step": step, "wall_s": round(time.perf_counter() - start, 1), "lr": lr, **values}
       rows.append(row)
       log(f"step {step:5d}  {row['wall_s']:6.0f} s  loss {row['loss']:.4f}  dice {row['dice']:.3f}"
           f"  class {row['class_ce']:.3f}")
