@@ -74,6 +74,9 @@ if [[ $what == seg ]]; then
 from mjxdoor.seg import dataset as d
 d.load_split(d.TRAIN, ${SEG_VIEWS:-9600}, 0, '$cache', print, $(nproc))
 d.load_split(d.HELDOUT, ${SEG_HELDOUT:-480}, d.HELDOUT_SEED_OFFSET, '$cache', print, $(nproc))"
+  # SEG_END_S: end training this many seconds after the script started, however long the
+  # rendering took (instead of BUDGET_S), so that the whole run fits one device call.
+  [[ -n ${SEG_END_S:-} ]] && budget=$(( SEG_END_S - SECONDS )) && echo "seg training budget: $budget s"
   common=(--set data.train_images=${SEG_VIEWS:-9600} --set data.heldout_images=${SEG_HELDOUT:-480} --set "data.cache_dir=\"$cache\"" --set train.batch_size=64
           --set train.eval_every=2000 --set train.checkpoint_every=4000 --set train.time_budget_s="$budget")
   XLA_PYTHON_CLIENT_MEM_FRACTION=${SEG_MEM:-0.4} python3 -m mjxdoor.cli train-seg seg_handles --out "$out/seg_ft" "${common[@]}" \
