@@ -10,7 +10,8 @@
 # specialists_shared: the four at once, sharing the GPU for BUDGET_S of wall clock (the same
 # total GPU time as one run of BUDGET_S, without four compilations eating a quarter each);
 # onboard: the generalist for the onboard pipeline (EXPERIMENT, default door_any_onboard;
-# door_any_all_handles for every handle type) for BUDGET_S;
+# door_any_all_handles for every handle type) for BUDGET_S; resumes OUT_DIR/onboard if there
+# (its checkpoint holds no replay buffer, so it travels between machines);
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
 # architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
@@ -65,8 +66,12 @@ if [[ $what == specialists_shared ]]; then
   tail -n 3 "$out"/spec_*.log
 fi
 if [[ $what == onboard ]]; then
-  python3 -m mjxdoor.cli train "${EXPERIMENT:-door_any_onboard}" --out "$out/onboard" --quiet \
-    --set train.max_wall_s="$budget" --set train.checkpoint_every=0
+  if [[ -f "$out/onboard/config.toml" ]]; then  # a later call: go on from the last checkpoint
+    python3 -m mjxdoor.cli train --resume "$out/onboard" --quiet
+  else
+    python3 -m mjxdoor.cli train "${EXPERIMENT:-door_any_onboard}" --out "$out/onboard" --quiet \
+      --set train.max_wall_s="$budget" --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
+  fi
 fi
 if [[ $what == seg ]]; then
   cache=${SEG_CACHE:-/tmp/seg_cache}
