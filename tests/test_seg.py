@@ -127,6 +127,15 @@ def test_space_to_depth_round_trip_keeps_pixel_positions():
   np.testing.assert_array_equal(seg.depth_to_space(cells, 4, np), x[..., 0])
 
 
+def test_mask_pool_stays_finite_for_extreme_logits():
+  features = np.ones((1, 2, 2, 3))
+  head = np.full((1, 2, 2, seg.PATCH ** 2), -1e4)
+  head[0, 0, 0] = 1e4  # one certain handle cell among certain background
+  with np.errstate(over="raise", invalid="raise"):
+    pooled = seg.mask_pool(features, head, np)
+  assert np.allclose(pooled, 1.0 / (1.0 + 1e-3))
+
+
 def test_largest_blob_drops_a_stray_blob():
   mask = np.zeros((H, W), bool)
   mask[100:120, 100:140] = True   # the handle

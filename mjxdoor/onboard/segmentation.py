@@ -184,7 +184,9 @@ def forward(layers: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def mask_pool(features, head, xp):
   """Mean of the cell features (..., h, w, C) weighted by each cell's mask probability (the
   sigmoid of its largest sub-pixel logit): (..., C)."""
-  weight = 1.0 / (1.0 + xp.exp(-head.max(-1, keepdims=True)))
+  # The tanh form of the sigmoid: exp(-x) overflows for the strongly negative logits of
+  # background cells.
+  weight = 0.5 * (1.0 + xp.tanh(0.5 * head.max(-1, keepdims=True)))
   return (weight * features).sum((-3, -2)) / (weight.sum((-3, -2)) + 1e-3)
 
 
