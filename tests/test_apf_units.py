@@ -9,7 +9,7 @@ import pytest
 from mjxdoor.onboard import handle_detection as hd
 from mjxdoor.onboard.apf import arm_model, ik
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.door_arc import DoorArc
+from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle
 from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
 from mjxdoor.onboard.apf.readings import Readings, fault
 
@@ -89,6 +89,31 @@ def test_door_arc_recovers_hinge_and_angle_from_a_rigid_rotation():
     roll = np.array([[1, 0, 0], [0, np.cos(0.5), -np.sin(0.5)], [0, np.sin(0.5), np.cos(0.5)]])
     assert arc.angle(rz @ roll) == pytest.approx(theta, abs=1e-9)
     np.testing.assert_allclose(arc.hinge(p, theta), hinge, atol=1e-9)
+
+
+def test_door_arc_takes_hinge_and_angle_from_the_path_when_the_hand_yaws_behind_the_leaf():
+  # A pull-CW 1.4 m knob door (hinge at y = +0.7): the leaf turns clockwise; the hand on the
+  # round knob lags it in yaw by 12 % of the angle, as measured in the C simulation.
+  hinge, p0 = np.array([-0.02, 0.70]), np.array([-0.108, -0.609, 1.0])
+  arc = DoorArc.start(-1, 1, p0, np.eye(3), (1.0, 0.0, 0.0), 0.8)
+  rng = np.random.default_rng(0)
+  thetas = np.linspace(0.0, np.radians(59.0), 45)
+  rot = lambda a: np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+  path = np.array([hinge + rot(-t) @ (p0[:2] - hinge) for t in thetas])
+  path[1:] += rng.normal(0.0, 0.001, path[1:].shape)  # millimetre noise in the readings
+  lagged = 0.88 * thetas[-1]
+  off = np.linalg.norm(arc.hinge(path[-1], lagged) - hinge)
+  centre, angle = arc.fit_path(path)
+  assert off > 0.08  # the hinge from the hand's turn is a hand's width away
+  assert np.linalg.norm(centre - hinge) < 0.01 and angle == pytest.approx(thetas[-1], abs=0.01)
+  # A path too short, off any circle, or of an implausible radius gives no fit.
+  assert arc.fit_path(path[:10]) is None  # 12 degrees
+  bumpy = path.copy()
+  bumpy[::2] += 0.03
+  assert arc.fit_path(bumpy) is None
+  assert arc.fit_path(hinge + 3.0 * (path - hinge)) is None
+  assert fit_circle(np.c_[np.linspace(0, 1, 5), np.linspace(0, 2, 5)]) is None  # a line
+  assert fit_circle(path[:2]) is None
 
 
 def _readings(**change):

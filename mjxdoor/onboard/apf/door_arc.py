@@ -7,6 +7,12 @@ read from that axis, fixed in the hand: its heading in the door frame changes by
 point that the rotation by that angle leaves in place: from p = c + Rz(α)(p₀ − c),
 c = (I − Rz(α))⁻¹ (p − Rz(α) p₀), α = ψx·ψy·θ. From it follow the radius, the arc's tangent
 and the door's width — no door model is needed.
+
+A round knob also lets the hand yaw a little about the vertical while the leaf pulls it (8°
+behind the leaf at 60° on a 1.4 m door), which that hinge amplifies (16 cm off). The grasp
+point itself stays on the handle, on a circle round the hinge whatever the hand's yaw: once
+the hand has come a long way round, a circle fitted to its path (``fit_path``) gives the
+hinge and the angle from positions alone.
 """
 from __future__ import annotations
 
@@ -20,6 +26,31 @@ MIN_ANGLE_FOR_RADIUS = 0.12
 """Below this door angle (rad) the chord is too short for a radius worth trusting."""
 RADIUS_RANGE = (0.45, 1.6)
 """Plausible hinge-to-handle radii (m) for 0.75–1.5 m doors."""
+MIN_ARC_FOR_FIT = 0.5
+"""A circle fitted to a shorter arc of the hand's path (rad) is not trusted."""
+MAX_FIT_RESIDUAL = 0.01
+"""Largest RMS distance (m) of the path from its fitted circle: beyond, the grasp slipped or
+the path is no arc."""
+
+
+def fit_circle(points) -> tuple[np.ndarray, float, float] | None:
+  """Least-squares circle through 2-D ``points`` (N, 2): centre (2,), radius, RMS residual
+  (m); None for fewer than 3 points or points on a line. The algebraic (Kåsa) fit: linear in
+  (cx, cy, r² − |c|²), no iterations."""
+  pts = np.asarray(points, float)
+  if len(pts) < 3:
+    return None
+  x, y = pts[:, 0], pts[:, 1]
+  a = np.c_[2 * x, 2 * y, np.ones(len(pts))]
+  if np.linalg.matrix_rank(a, tol=1e-6) < 3:
+    return None
+  cx, cy, k = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
+  r2 = k + cx * cx + cy * cy
+  if not np.isfinite(r2) or r2 <= 0:
+    return None
+  centre, radius = np.array([cx, cy]), float(np.sqrt(r2))
+  residual = float(np.sqrt(np.mean((np.linalg.norm(pts - centre, axis=1) - radius) ** 2)))
+  return centre, radius, residual
 
 
 @dataclass
@@ -57,6 +88,23 @@ class DoorArc:
     rz = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     p = np.asarray(hand_pos)[:2]
     return np.linalg.solve(np.eye(2) - rz, p - rz @ self.start_pos)
+
+  def fit_path(self, path) -> tuple[np.ndarray, float] | None:
+    """Hinge (2,) and door angle (rad) from the hand's path ``path`` (N, 2) in the door frame,
+    from the closed door to now: a circle fitted to it, whose centre is the hinge. None
+    unless the path is an arc of a plausible radius, long enough and close to its circle."""
+    fit = fit_circle(path)
+    if fit is None:
+      return None
+    centre, radius, residual = fit
+    if not (RADIUS_RANGE[0] <= radius <= RADIUS_RANGE[1]) or residual > MAX_FIT_RESIDUAL:
+      return None
+    v0, v1 = self.start_pos - centre, np.asarray(path[-1], float)[:2] - centre
+    turned = np.arctan2(v0[0] * v1[1] - v0[1] * v1[0], v0 @ v1)  # signed, counter-clockwise
+    angle = float(self.rotation * turned)
+    if angle < MIN_ARC_FOR_FIT:
+      return None
+    return centre, angle
 
   def radius(self, hand_pos: np.ndarray, angle: float) -> float:
     c = self.hinge(hand_pos, angle)

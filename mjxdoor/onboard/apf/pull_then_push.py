@@ -61,6 +61,7 @@ class PullThenPush:
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
     self.z = self.pull.start_z
+    self.path = [self.arc.start_pos.copy()]  # the grasp point's way round, door frame
 
   @property
   def arc(self):
@@ -109,11 +110,18 @@ class PullThenPush:
     if self.phase == "pull":
       s = self.pull.step(r)
       self.angle = self.pull.angle
+      h = hand_state(r)
+      self.path.append(h.pos_door[:2].copy())
       hist = self.pull.history[-10:]
       stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE and self.angle > 0.6
       if self.angle >= cfg.pull_release_angle or stalled:
-        h = hand_state(r)
-        self.hinge = self.arc.hinge(h.pos_door, self.angle)
+        # Where the leaf is matters from here on (the hand lets go and must find its edge
+        # and face): from the path when it is a good arc, else from the hand's turn.
+        fitted = self.arc.fit_path(self.path)
+        if fitted is not None:
+          self.hinge, self.angle = fitted
+        else:
+          self.hinge = self.arc.hinge(h.pos_door, self.angle)
         if self.hinge is None:
           return Step(s.command, FAILED, "pull door: no hinge estimate")
         self.width = float(np.clip(2 * abs(self.hinge[1]), *rs.DOOR_WIDTH_RANGE))
