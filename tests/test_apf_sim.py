@@ -149,19 +149,21 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
   from mjxdoor.onboard import Policy, PolicyFileError
   from mjxdoor.sim import apf_benchmark, apf_full
 
-  class _Seen(Exception):
-    pass
+  seen = []
 
   def fake_run_full(*args, policy=None, **kwargs):
-    raise _Seen(policy)
+    seen.append(policy)
+    raise RuntimeError("the simulator broke")
 
   monkeypatch.setattr(apf_full, "run_full", fake_run_full)
-  with pytest.raises(_Seen) as seen:
-    apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz"))  # pylint: disable=protected-access
-  assert isinstance(seen.value.args[0], Policy) and seen.value.args[0].door_signs
-  with pytest.raises(_Seen) as seen:
-    apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None))  # pylint: disable=protected-access
-  assert seen.value.args[0] is None  # no policy: APF's own ST4
+  row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz"))  # pylint: disable=protected-access
+  assert isinstance(seen[-1], Policy) and seen[-1].door_signs
+  # One door's error is recorded as that door's failure, named; the grid goes on.
+  assert row["success"] is False and row["state"] == "ERROR"
+  assert row["reason"] == "error: RuntimeError: the simulator broke" and row["width"] == 0.9
+  assert "error: RuntimeError: the simulator broke" in apf_benchmark.summary([row])
+  apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None))  # pylint: disable=protected-access
+  assert seen[-1] is None  # no policy: APF's own ST4
   bad = tmp_path / "bad.npz"
   bad.write_bytes(b"not a policy")
   with pytest.raises(PolicyFileError):

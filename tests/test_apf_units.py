@@ -188,6 +188,29 @@ def test_lever_side_is_voted_over_views_and_converted_per_base_pose():
   assert st1.grasp_in_base(np.array([1.0, 0.2, 0.0])).lever_side == -1.0
 
 
+def test_st1_waits_for_a_handle_class_and_takes_that_of_most_views():
+  from mjxdoor.door_types import HandleType
+  from mjxdoor.onboard.apf import task
+  from mjxdoor.onboard.apf.st1_approach import Approach
+  st1 = Approach(APFConfig(), None)  # the network has seen no handle yet
+  assert st1.observe(None, (None, None, None, None, None)) == "handle class not known yet"
+  st1.vote_class(None)
+  assert st1.handle is None
+  # A far first view takes the knob for a lever; the views closer in outvote it.
+  for seen in (HandleType.LEVER, HandleType.KNOB, HandleType.KNOB):
+    st1.vote_class(seen)
+  assert st1.handle is HandleType.KNOB
+  tie = Approach(APFConfig(), HandleType.BAR)
+  tie.vote_class(HandleType.LEVER)
+  assert tie.handle is HandleType.LEVER  # a tie goes to the latest view
+
+  class _Blind:
+    def handle_class(self):
+      raise ValueError("no handle in view: the network sees no handle")
+
+  assert task._handle_class(_Blind()) is None  # pylint: disable=protected-access
+
+
 @pytest.mark.parametrize("width, angle, moving, opened", [
     (1.5, 1.30, False, True),    # a wide leaf stalled at 74°: 1.1 m clear, open enough
     (1.5, 1.30, True, False),    # still turning: open on towards the target

@@ -358,11 +358,13 @@ class SegmentedRobot:
     return rgb, depth, (s.mask if self.source == "learned" else bbox_mask(s.mask)), k, pose
 
   def handle_class(self) -> str:
-    """The class the network reports in the current view (the last confident one if the
-    handle is not in view now); raises ``ValueError`` when it has never seen a handle."""
+    """The class the network reported for the latest view (the last confident one if the
+    handle was not in it), taking a view first if none was taken; raises ``ValueError``
+    when it has never seen a handle. Reading it after each ``handle_view`` costs nothing."""
     if self.source == "renderer":
       return self._robot.handle_class()
-    self.handle_view()
+    if self.last is None:
+      self.handle_view()
     if not self._class:
       raise ValueError(f"no handle in view: {self.last.reason}")
     return self._class

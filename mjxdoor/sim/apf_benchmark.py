@@ -32,8 +32,14 @@ def _one(cell) -> dict:
   from mjxdoor.onboard import Policy
   from mjxdoor.sim.apf_full import run_full
   opening, handle, width, seed, masks, policy = cell
-  r = run_full(opening, handle, width, seed, masks=masks,
-               policy=Policy.load(policy) if policy else None)
+  try:
+    r = run_full(opening, handle, width, seed, masks=masks,
+                 policy=Policy.load(policy) if policy else None)
+  except Exception as e:  # one door's error is that door's failure, not the grid's end
+    return dict(opening=opening, handle=handle, width=width, seed=seed, masks=masks,
+                st4=f"rl:{policy}" if policy else "apf", success=False, state="ERROR",
+                reason=f"error: {type(e).__name__}: {e}", collided=False, st3_opening=None,
+                st3_correct=None, subtasks={})
   t = r.task
   return dict(opening=opening, handle=handle, width=width, seed=seed, masks=r.masks,
               st4=f"rl:{policy}" if policy else "apf",

@@ -62,7 +62,8 @@ def _to_base(base_pose, vec, point: bool):
 
 
 class Approach:
-  def __init__(self, cfg: APFConfig, handle: HandleType, seed: int = 0):
+  def __init__(self, cfg: APFConfig, handle: HandleType | None, seed: int = 0):
+    # handle None: not classified yet; the caller sets it once a view shows the handle.
     self.cfg, self.handle = cfg, handle
     self.rng = np.random.default_rng(seed)
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
@@ -71,12 +72,15 @@ class Approach:
     self.grasp_cut_off = False  # whether grasp_door came from a view cut off by the border
     self.misses = 0
     self.lever_votes: list[tuple[float, float]] = []  # (side in the door frame, radius) per view
+    self.class_votes: list[HandleType] = [handle] if handle is not None else []
     home = arm_model.forward(np.array(rs.HOME_QPOS))
     self.home_pos = home.ee_pos
 
   def observe(self, r: Readings, view) -> str | None:
     """Fold one wrist view into the estimate; returns why it was not used, if it was not."""
     _, depth, mask, k, base_from_cam = view
+    if self.handle is None:
+      return "handle class not known yet"
     try:
       est = hd.estimate(depth, mask, k, base_from_cam, rng=self.rng)
     except hd.NoHandle as e:
@@ -98,6 +102,17 @@ class Approach:
                             side, radius)
     self.grasp_cut_off = cut_off
     return None
+
+  def vote_class(self, handle: HandleType | None):
+    """One view's handle class (None: no handle seen yet). The class used from here on is
+    that of most views so far, the latest on a tie: a far first view may take a knob for a
+    lever (1.4 m door, 2.5 m away), the views closer in correct it."""
+    if handle is None:
+      return
+    self.class_votes.append(handle)
+    counts = {c: self.class_votes.count(c) for c in self.class_votes}
+    best = max(counts.values())
+    self.handle = next(c for c in reversed(self.class_votes) if counts[c] == best)
 
   def _vote(self, side: float, radius: float) -> tuple[float, float]:
     """The lever side of most views so far (the latest on a tie) and the median radius of the

@@ -83,6 +83,15 @@ class TaskMachine:
     log.info("task %s", state)
 
 
+def _handle_class(robot) -> HandleType | None:
+  """The class of the handle in view, or None while the robot has seen none (a segmentation
+  network that finds no handle in the first views: ST1 turns and looks on)."""
+  try:
+    return HandleType.parse(robot.handle_class())
+  except ValueError:
+    return None
+
+
 def _rl_st4(policy, robot, r: rd.Readings, door_signs):
   """One period of an exported RL policy on the same readings (and the LiDAR); a policy
   trained with the door signs gets the (ψx, ψy) ST3 found."""
@@ -105,8 +114,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
   if stop_before is not None and stop_before not in SUBTASKS[1:]:
     raise ValueError(f"stop_before must be one of {SUBTASKS[1:]}, got {stop_before!r}")
   m = TaskMachine()
-  handle = HandleType.parse(robot.handle_class())
-  result = TaskResult("FAILED", m.records, handle_class=handle.value)
+  handle = _handle_class(robot)  # None while no handle has been seen: ST1 looks for one
+  result = TaskResult("FAILED", m.records, handle_class=handle.value if handle else "")
   t = 0.0
   st1 = Approach(cfg, handle, seed=seed)
   current = st1
@@ -125,7 +134,9 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       return result
     name = m.state
     if name == "ST1":
-      step = current(r, robot.handle_view())
+      view = robot.handle_view()
+      st1.vote_class(_handle_class(robot))
+      step = current(r, view)
     elif name == "ST4" and policy is not None:
       qd, v, w = _rl_st4(policy, robot, r, (result.psi_x, result.psi_y))
       h = rd.hand_state(r)
@@ -173,6 +184,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       # The handle is on the latch side of the doorway's centre line (door frame y = 0).
       latch_side = float(np.sign(g.position[1]) or 1.0)
       hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.grasp_yaw
+      handle = st1.handle
+      result.handle_class = handle.value
       current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(hand_yaw)))
     elif name == "ST2":
       current = st3 = ExploreDoor(cfg, r, normal=_horizontal(result.normal_door))
