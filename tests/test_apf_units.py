@@ -203,12 +203,41 @@ def test_st1_waits_for_a_handle_class_and_takes_that_of_most_views():
   tie = Approach(APFConfig(), HandleType.BAR)
   tie.vote_class(HandleType.LEVER)
   assert tie.handle is HandleType.LEVER  # a tie goes to the latest view
+  # A base standing still sees the same view again: one vote per viewpoint.
+  still = Approach(APFConfig(), None)
+  still.vote_class(HandleType.KNOB, np.array([-2.0, 0.0, 0.0]))
+  for _ in range(5):
+    still.vote_class(HandleType.LEVER, np.array([-0.85, 0.35, 0.0]))
+  assert still.class_votes == [HandleType.KNOB, HandleType.LEVER]
+  still.vote_class(HandleType.KNOB, np.array([-0.80, 0.35, 0.0]))  # 5 cm on: a new view
+  assert still.handle is HandleType.KNOB
 
   class _Blind:
     def handle_class(self):
       raise ValueError("no handle in view: the network sees no handle")
 
   assert task._handle_class(_Blind()) is None  # pylint: disable=protected-access
+
+
+@pytest.mark.parametrize("lateral, outcome", [(0.03, "done now"), (0.08, "done parked"),
+                                              (0.20, "backs off")])
+def test_st1_accepts_a_small_sideways_error_once_parked_and_backs_off_from_a_large_one(lateral, outcome):
+  from mjxdoor.door_types import HandleType
+  from mjxdoor.onboard.apf import st1_approach as sa
+  from mjxdoor.onboard.apf.grasp_point import Grasp
+  from mjxdoor.onboard.apf.subtask import DONE
+  st1 = sa.Approach(APFConfig(), HandleType.KNOB)
+  st1.grasp_door = Grasp(np.array([-0.07, 0.3, 1.0]), np.array([-1.0, 0.0, 0.0]), 1.0, 0.07)
+  goal = st1.goal()
+  # At the right depth and heading (facing +x, the door), out sideways (door frame y).
+  r = _readings(base_pose=np.array([goal[0], goal[1] - lateral, 0.0]))
+  steps = [st1(r, None) for _ in range(sa.PARKED_PERIODS + 1)]
+  if outcome == "done now":
+    assert steps[0].status == DONE
+  elif outcome == "done parked":
+    assert all(s.status != DONE for s in steps[:sa.PARKED_PERIODS - 1]) and steps[-1].status == DONE
+  else:
+    assert all(s.status != DONE for s in steps) and steps[-1].command.v < 0  # reversing
 
 
 @pytest.mark.parametrize("width, angle, moving, opened", [

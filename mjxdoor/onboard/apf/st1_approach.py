@@ -37,6 +37,16 @@ MIN_VIEW_DISTANCE = 0.45
 ring leaves the image."""
 LATERAL_TOLERANCE = 0.06
 """Sideways error of the approach that is left for the arm to take up (m)."""
+PARKED_PERIODS = 10
+"""Periods at the right depth and heading but out sideways after which the base counts as
+parked: a differential drive cannot move sideways on the spot."""
+LATERAL_PARKED_TOLERANCE = 0.10
+"""Sideways error accepted once parked (m); beyond it the base backs off and comes in again."""
+BACK_OFF_PERIODS = 8
+"""Periods of reversing at approach speed before the base comes in again (0.5 m at 0.3 m/s)."""
+NEW_VIEWPOINT = (0.02, 0.02)
+"""Base motion (m, rad) that makes a view a new one for the class vote: a base standing still
+sees the same view again, which is no new evidence."""
 SEARCH_RATE = 0.3
 """Turn rate while looking for a handle (rad/s)."""
 LEVER_RADIUS_VIEWS = 7
@@ -73,6 +83,9 @@ class Approach:
     self.misses = 0
     self.lever_votes: list[tuple[float, float]] = []  # (side in the door frame, radius) per view
     self.class_votes: list[HandleType] = [handle] if handle is not None else []
+    self.vote_pose: np.ndarray | None = None
+    self.parked = 0  # periods at depth and heading with the sideways error left
+    self.backing = 0  # periods of reversing left
     home = arm_model.forward(np.array(rs.HOME_QPOS))
     self.home_pos = home.ee_pos
 
@@ -103,12 +116,20 @@ class Approach:
     self.grasp_cut_off = cut_off
     return None
 
-  def vote_class(self, handle: HandleType | None):
-    """One view's handle class (None: no handle seen yet). The class used from here on is
-    that of most views so far, the latest on a tie: a far first view may take a knob for a
-    lever (1.4 m door, 2.5 m away), the views closer in correct it."""
+  def vote_class(self, handle: HandleType | None, base_pose=None):
+    """One view's handle class (None: no handle seen yet), from the base pose ``base_pose``
+    (door frame; None: always a new view). The class used from here on is that of most
+    viewpoints so far, the latest on a tie: a far first view may take a knob for a lever
+    (1.4 m door, 2.5 m away), the views closer in correct it."""
     if handle is None:
       return
+    if base_pose is not None:
+      pose = np.asarray(base_pose, float)
+      if self.vote_pose is not None and self.class_votes and (
+          np.linalg.norm(pose[:2] - self.vote_pose[:2]) < NEW_VIEWPOINT[0]
+          and abs(np.angle(np.exp(1j * (pose[2] - self.vote_pose[2])))) < NEW_VIEWPOINT[1]):
+        return
+      self.vote_pose = pose
     self.class_votes.append(handle)
     counts = {c: self.class_votes.count(c) for c in self.class_votes}
     best = max(counts.values())
@@ -169,13 +190,21 @@ class Approach:
     if err < cfg.approach_tolerance:
       base = (0.0, float(np.clip(cfg.heading_gain * (yaw - pose[2]), -cfg.base_max_omega,
                                  cfg.base_max_omega)))
+    at_depth = err < cfg.approach_tolerance and yaw_err < cfg.approach_heading_tolerance
+    self.parked = self.parked + 1 if at_depth and lateral >= LATERAL_TOLERANCE else 0
+    if self.parked >= PARKED_PERIODS and lateral >= LATERAL_PARKED_TOLERANCE:
+      self.backing, self.parked = BACK_OFF_PERIODS, 0  # too far aside: back off, come again
+    if self.backing:
+      self.backing -= 1
+      base = (-cfg.approach_speed, 0.0)
     # The arm aligns: hand at the handle's height, approach axis along the door normal.
     g = self.grasp_in_base(pose)
     target = np.array([self.home_pos[0], self.home_pos[1], g.position[2]])
     cmd = hand_to(hand_state(r), r, target, facing(yaw - pose[2]), cfg, self.pi, base=base,
                   carried=True)
-    done = (err < cfg.approach_tolerance and lateral < LATERAL_TOLERANCE
-            and yaw_err < cfg.approach_heading_tolerance)
+    done = not self.backing and at_depth and (
+        lateral < LATERAL_TOLERANCE
+        or (self.parked >= PARKED_PERIODS and lateral < LATERAL_PARKED_TOLERANCE))
     return Step(cmd, DONE if done else "running",
                 f"handle at {np.round(g.position, 3)} m (base frame)" if done else "")
 

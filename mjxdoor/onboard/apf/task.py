@@ -135,7 +135,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     name = m.state
     if name == "ST1":
       view = robot.handle_view()
-      st1.vote_class(_handle_class(robot))
+      st1.vote_class(_handle_class(robot), r.base_pose)
       step = current(r, view)
     elif name == "ST4" and policy is not None:
       qd, v, w = _rl_st4(policy, robot, r, (result.psi_x, result.psi_y))
