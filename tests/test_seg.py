@@ -211,6 +211,8 @@ def test_the_learning_rate_decays_to_the_end_of_steps_or_of_the_time_budget():
   assert train.learning_rate(t, 1000, 0.0) == pytest.approx(1e-3 * train.FINAL_LR_SHARE)
   # With a wall-time budget the clock can end the cosine first: halfway through the budget
   # is halfway down the cosine however few steps were taken; at the budget, the floor.
+  with pytest.raises(ValueError, match="time_budget_s"):
+    seg_config.SegTrainConfig(time_budget_s=-1.0)
   timed = dataclasses.replace(t, time_budget_s=60.0)
   assert train.learning_rate(timed, 200, 30.0) == pytest.approx(1e-3 * (0.02 + 0.98 * 0.5))
   assert train.learning_rate(timed, 200, 90.0) == pytest.approx(1e-3 * train.FINAL_LR_SHARE)

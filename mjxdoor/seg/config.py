@@ -97,6 +97,8 @@ class SegTrainConfig:
       raise ValueError(f"train.crop {self.crop} must be two multiples of 16 (height, width)")
     if self.learning_rate <= 0 or self.warmup_steps < 0 or self.eval_every < 0:
       raise ValueError("train.learning_rate must be > 0, warmup_steps and eval_every >= 0")
+    if not self.time_budget_s >= 0:  # also NaN: it would end the cosine at once
+      raise ValueError(f"train.time_budget_s must be >= 0 (0: no limit), got {self.time_budget_s}")
 
 
 @dataclass(frozen=True)
