@@ -85,3 +85,17 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   np.testing.assert_allclose(np.asarray(grid.pipeline_state.qpos[ids.arm_qpos]),
                              kinematics.grasp_posture(rs.HANDLE_HEIGHT, -rs.GRASP_LATERAL_OFFSET)[0],
                              atol=1e-5)
+
+
+def test_training_can_evaluate_from_the_hand_over_postures(monkeypatch):
+  from agents.sac import runner
+  from mjxdoor import experiment as exp
+  seen = {}
+  monkeypatch.setattr(runner, "make_grid_evaluator",
+                      lambda *a, **kw: seen.update(kw) or "evaluator")
+  cfg = exp.load("door_any_all_handles", ["train.eval_from_start_postures=true"])
+  assert runner._grid_evaluator(cfg.make_env(), None, cfg.train) == "evaluator"  # pylint: disable=protected-access
+  assert seen["start_postures"] is True and len(seen["psis"]) == 4
+  # Without a postures file there is nothing to start from: refused when the file loads.
+  with pytest.raises(ValueError, match="eval_from_start_postures needs env.start_postures"):
+    exp.load("door_any_signs", ["train.eval_from_start_postures=true"])

@@ -78,6 +78,10 @@ class TrainConfig:
   """Door widths (m) of the evaluation grid: the paper's, 0.9 m unseen in its training."""
   eval_yaws: tuple[float, ...] = (-0.3, 0.0, 0.3)
   """Initial base yaws (rad) of the evaluation grid."""
+  eval_from_start_postures: bool = False
+  """Start every evaluation episode where ``env.start_postures`` records APF's ST3 handing
+  over (each world another recorded posture of its opening and handle type), not in the
+  paper's grasp posture: the success that matters for a policy meant to be the onboard ST4."""
   checkpoint_every: int = 1_000_000
   """Environment steps between checkpoints (0: only at the end)."""
   checkpoint_replay_buffer: bool = True
