@@ -100,8 +100,16 @@ def test_the_heldout_split_shares_no_range_with_training():
 
 
 # ------------------------------------------------------------------ the network
-def test_numpy_network_equals_flax_on_random_images():
-  net, params = _params(SegNetConfig(width1=8, width2=12, width3=16, fuse_width=8, class_hidden=8))
+def _layers(cfg, params) -> dict:
+  return {n: tuple(np.asarray(params["params"][n][p]) for p in ("kernel", "bias"))
+          for n in cfg.layer_names()}
+
+
+@pytest.mark.parametrize("refine_width", [0, 6])
+def test_numpy_network_equals_flax_on_random_images(refine_width):
+  cfg = SegNetConfig(width1=8, width2=12, width3=16, fuse_width=8, class_hidden=8,
+                     refine_width=refine_width)
+  net, params = _params(cfg)
   rng = np.random.default_rng(0)
   h, w = 64, 96  # the network is convolutional: any multiple of 16 (the robot's is 240×320)
   rgb = rng.integers(0, 256, (2, h, w, 3)).astype(np.uint8)
@@ -109,14 +117,44 @@ def test_numpy_network_equals_flax_on_random_images():
   depth[0, 5:9, 7:30] = np.nan  # holes read as far, in both
   x = seg.preprocess(rgb, depth, jnp)
   np.testing.assert_allclose(np.asarray(x[1]), seg.preprocess(rgb[1], depth[1]), atol=1e-5)
+  np.testing.assert_allclose(seg.cells_to_pixels(np.asarray(x[1]), seg.PATCH, np),
+                             seg.pixel_features(rgb[1], depth[1]), atol=1e-5)
   mask_j, cls_j = jax.jit(net.apply)(params, x)
-  layers = {n: tuple(np.asarray(params["params"][n][p]) for p in ("kernel", "bias"))
-            for n in seg.LAYERS}
+  layers = _layers(cfg, params)
+  assert ("refine_out" in layers) == bool(refine_width)
   for i in range(2):
-    mask_n, cls_n = seg.forward(layers, seg.preprocess(rgb[i], depth[i]))
+    pixels = seg.pixel_features(rgb[i], depth[i])
+    mask_n, cls_n = seg.forward(layers, seg.space_to_depth(pixels, seg.PATCH, np))
+    if refine_width:
+      coarse = mask_n
+      mask_n = seg.refine(layers, pixels, coarse)
+      assert np.abs(mask_n - coarse).max() > 1e-2  # the refinement changed the logits
     assert mask_n.shape == (h, w) and np.abs(mask_n).max() > 1e-2
     np.testing.assert_allclose(mask_n, np.asarray(mask_j[i]), atol=PARITY_TOL)
     np.testing.assert_allclose(cls_n, np.asarray(cls_j[i]), atol=PARITY_TOL)
+
+
+def test_the_robot_refines_near_the_handle_as_over_the_whole_frame(tmp_path):
+  cfg = SegNetConfig(width1=4, width2=6, width3=8, fuse_width=4, class_hidden=8, refine_width=6)
+  _, params = _params(cfg)
+  model = seg.HandleSegmenter.load(_export(tmp_path, params, cfg))
+  assert model.refined and model.metadata["schema_version"] == seg.SCHEMA_VERSION == 2
+  rng = np.random.default_rng(1)
+  rgb = rng.integers(0, 256, (H, W, 3)).astype(np.uint8)
+  depth = rng.uniform(0.5, 3.0, (H, W)).astype(np.float32)
+  pixels = seg.pixel_features(rgb, depth)
+  coarse, _ = seg.forward(model.layers, seg.space_to_depth(pixels, seg.PATCH, np))
+  whole = seg.refine(model.layers, pixels, coarse)
+  for r0, c0 in ((100, 150), (0, 0), (H - 12, W - 20)):  # inside and at the image's edges
+    blob = np.zeros((H, W), bool)
+    blob[r0:r0 + 12, c0:c0 + 20] = True
+    near = model._refined_mask(pixels, coarse, blob)  # pylint: disable=protected-access
+    box = np.zeros((H, W), bool)
+    box[max(r0 - seg.REFINE_MARGIN, 0):r0 + 12 + seg.REFINE_MARGIN,
+        max(c0 - seg.REFINE_MARGIN, 0):c0 + 20 + seg.REFINE_MARGIN] = True
+    np.testing.assert_array_equal(near[box], (whole > 0)[box])
+    assert not near[~box].any()  # nothing is looked for away from the cell network's blob
+    assert 0 < near.sum() < box.sum()  # random weights: a mixed window, so the check bites
 
 
 def test_space_to_depth_round_trip_keeps_pixel_positions():
@@ -197,6 +235,18 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
   missing = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, init_from=str(tmp_path / "nope.npz")))
   with pytest.raises(ValueError, match="nope.npz"):
     train.train(missing, tmp_path / "missing", log=lambda *_: None)
+  # A refinement trained alone onto a file without one: the cell network stays as it was.
+  cells_only = _rewrite(result["export"], tmp_path / "cells.npz", _schema_1, fix_checksum=True)
+  refine_only = dataclasses.replace(cfg, train=dataclasses.replace(
+      cfg.train, steps=30, init_from=str(cells_only), trainable="refine"))
+  refined = train.train(refine_only, tmp_path / "refined", log=lambda *_: None,
+                        data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
+  before, after = seg.HandleSegmenter.load(cells_only), seg.HandleSegmenter.load(refined["export"])
+  for name in seg.LAYERS:
+    for a, b in zip(before.layers[name], after.layers[name]):
+      np.testing.assert_array_equal(a, b)
+  assert after.refined and np.abs(after.layers["refine_out"][0]).max() > 0  # it learned ...
+  assert refined["loss_last"] < refined["loss_first"]  # ... and the loss fell
   narrow = seg_config.load("seg_handles", ["model.width1=6"])
   with pytest.raises(ValueError, match="layers .* differ"):
     train.train(dataclasses.replace(narrow, train=from_file.train), tmp_path / "narrow",
@@ -230,9 +280,27 @@ def test_experiment_files_are_typed_and_checked():
     seg_config.load({"train": {"steps": 2.5}})
   with pytest.raises(ValueError, match="multiples of 16"):
     seg_config.load("seg_handles", ["train.crop=[100, 160]"])
+  with pytest.raises(ValueError, match="train.trainable 'heads' unknown"):
+    seg_config.load("seg_handles", ['train.trainable="heads"'])
+  with pytest.raises(ValueError, match="needs train.init_from"):
+    seg_config.load("seg_handles", ['train.trainable="refine"'])
+  with pytest.raises(ValueError, match="model.refine_width > 0"):
+    seg_config.load("seg_handles", ['train.trainable="refine"', 'train.init_from="x.npz"',
+                                    "model.refine_width=0"])
+  with pytest.raises(ValueError, match="refine_width must be >= 0"):
+    seg_config.load("seg_handles", ["model.refine_width=-1"])
   round_trip = tmp = seg_config.dumps(cfg)
   import tomllib
   assert seg_config.load(tomllib.loads(tmp)) == cfg and "[model]" in round_trip
+
+
+def _schema_1(a):
+  """A file from before the refinement: the cell network alone."""
+  for name in seg.REFINE_LAYERS:
+    del a[f"{name}_kernel"], a[f"{name}_bias"]
+  meta = json.loads(str(a["metadata"]))
+  meta["schema_version"], meta["refine"] = 1, None
+  a["metadata"] = np.asarray(json.dumps(meta))
 
 
 def _rewrite(path, out, change, fix_checksum=False):
@@ -269,8 +337,19 @@ def test_corrupted_or_mismatched_files_are_refused(tmp_path):
         meta[k] = v(meta[k]) if callable(v) else v
       a["metadata"] = np.asarray(json.dumps(meta))
     return change
-  with pytest.raises(seg.SegmentationFileError, match="schema version"):
-    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "v.npz", meta_change(schema_version=2)))
+  with pytest.raises(seg.SegmentationFileError, match="schema version 3; this runtime reads version 1 or 2"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "v.npz", meta_change(schema_version=3)))
+  with pytest.raises(seg.SegmentationFileError, match="refine"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "r.npz",
+                                      meta_change(refine=lambda r: {**r, "logit_scale": 1.0})))
+
+  def wrong_refine(a):
+    a["refine2_kernel"] = a["refine2_kernel"][:, :, :-1]
+  with pytest.raises(seg.SegmentationFileError, match="'refine2' has shape"):
+    seg.HandleSegmenter.load(_rewrite(path, tmp_path / "rs.npz", wrong_refine, fix_checksum=True))
+
+  old = seg.HandleSegmenter.load(_rewrite(path, tmp_path / "v1.npz", _schema_1, fix_checksum=True))
+  assert seg.HandleSegmenter.load(path).refined and not old.refined
   with pytest.raises(seg.SegmentationFileError, match="format"):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "f.npz", meta_change(format="mjxdoor-policy")))
   with pytest.raises(seg.SegmentationFileError, match="input"):
@@ -286,8 +365,8 @@ def test_corrupted_or_mismatched_files_are_refused(tmp_path):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "s.npz", wrong_shape, fix_checksum=True))
 
   def missing(a):
-    del a["cls_out_bias"]
-  with pytest.raises(seg.SegmentationFileError, match="missing arrays"):
+    del a["cls_out_bias"], a["refine_out_bias"]
+  with pytest.raises(seg.SegmentationFileError, match=r"missing arrays \['cls_out_bias', 'refine_out_bias'\]"):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "m.npz", missing, fix_checksum=True))
 
   def nan(a):

@@ -26,10 +26,10 @@ def checksum(arrays: dict) -> str:
   return h.hexdigest()
 
 
-def read(path, fmt: str, schema_version: int, error: type[Exception], what: str) -> tuple[dict, dict]:
+def read(path, fmt: str, schema_version: int | tuple[int, ...], error: type[Exception], what: str) -> tuple[dict, dict]:
   """(arrays, metadata) of a ``fmt`` file at ``path``, or ``error`` naming what is wrong:
-  unreadable, no or malformed metadata, another format or schema version, a checksum that
-  does not match the arrays. ``what`` names the file kind in the messages."""
+  unreadable, no or malformed metadata, another format or schema version (``schema_version``:
+  the one readable, or a tuple of them), a checksum that does not match the arrays. ``what`` names the file kind in the messages."""
   try:
     with np.load(path, allow_pickle=False) as f:
       arrays = {k: f[k] for k in f.files}
@@ -45,9 +45,10 @@ def read(path, fmt: str, schema_version: int, error: type[Exception], what: str)
     raise error(f"{path}: metadata is not a JSON object")
   if meta.get("format") != fmt:
     raise error(f"{path}: format {meta.get('format')!r}, expected {fmt!r}")
-  if meta.get("schema_version") != schema_version:
+  readable = schema_version if isinstance(schema_version, tuple) else (schema_version,)
+  if meta.get("schema_version") not in readable:
     raise error(f"{path}: schema version {meta.get('schema_version')!r}; this runtime reads "
-                f"version {schema_version}")
+                f"version {' or '.join(map(str, readable))}")
   if meta.get("checksum") != checksum(arrays):
     raise error(f"{path}: checksum mismatch: the arrays were changed or damaged")
   return arrays, meta

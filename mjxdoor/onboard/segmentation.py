@@ -10,8 +10,10 @@ is "no handle" before the network runs, so ST1 never turns it into a pose.
 The network (trained in ``mjxdoor.seg``): the RGB-D image → ``preprocess`` (6 channels at
 full resolution, then space-to-depth by ``PATCH``: 80×60 cells of 96 numbers for 320×240) →
 a small encoder–decoder over the cells (``ARCHITECTURE``) → ``PATCH``² mask logits per cell,
-put back to one logit per pixel, and a class head on the pooled encoder features. The same
-``preprocess`` (``xp`` = numpy or jax.numpy) feeds training.
+put back to one logit per pixel, and a class head on the pooled encoder features; then, in
+a file of schema 2 that has it, the pixel refinement (``REFINE``): three 3×3 convolutions at
+full resolution that correct each logit from the pixels around it. The same ``preprocess``
+(``xp`` = numpy or jax.numpy) feeds training.
 """
 from __future__ import annotations
 
@@ -23,7 +25,10 @@ import numpy as np
 from mjxdoor.onboard import npzfile
 
 FORMAT = "mjxdoor-handle-seg"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""Written by this code: the cell network, and the pixel refinement when the model has one."""
+READABLE_SCHEMA_VERSIONS = (1, 2)
+"""1: the cell network alone (files before the refinement); 2: refinement optional."""
 CLASSES = ("none", "lever", "knob", "bar")
 """Class head outputs, in order; ``none`` = no usable handle in view."""
 IMAGE_SHAPE = (240, 320)
@@ -67,6 +72,24 @@ CLASS_HEAD = ("cls_hidden", "cls_out")
 training crop and in the whole frame, and a small one is not averaged away."""
 LAYERS = tuple(a[0] for a in ARCHITECTURE) + CLASS_HEAD
 
+# The pixel refinement (optional; schema 2): (name, input), each a 3×3 convolution at full
+# resolution, ReLU except ``refine_out``, whose one channel is added to the cell network's
+# mask logit. The cell network decides a pixel from its own 4×4 cell; at the edge of a far
+# handle a few dozen pixels across that is most of the mask, and the refinement lets each
+# pixel see its neighbours in the next cells.
+REFINE = (("refine1", "refine_input"), ("refine2", "refine1"), ("refine_out", "refine2"))
+REFINE_KERNEL = 3
+REFINE_LOGIT_CLIP = 8.0
+"""The cell network's logit enters the refinement clipped to ±this, ..."""
+REFINE_LOGIT_SCALE = 0.25
+"""... and times this (about the input channels' range)."""
+REFINE_MARGIN = 8
+"""The robot refines only the box of the cell network's handle blob grown by this many
+pixels (plus the ``REFINE_CONTEXT`` its convolutions read): the handle is looked for there."""
+REFINE_CONTEXT = len(REFINE) * (REFINE_KERNEL // 2)
+"""Pixels each side a refined logit depends on."""
+REFINE_LAYERS = tuple(name for name, _ in REFINE)
+
 
 class SegmentationFileError(ValueError):
   """The segmentation file cannot be used as it is."""
@@ -104,18 +127,39 @@ def depth_to_space(x, patch: int, xp):
   return x.reshape(*lead, h * patch, w * patch)
 
 
+def cells_to_pixels(x, patch: int, xp):
+  """(..., h, w, p·p·C) → (..., h·p, w·p, C): the inverse of ``space_to_depth``."""
+  *lead, h, w, pc = x.shape
+  c = pc // (patch * patch)
+  x = x.reshape(*lead, h, w, patch, patch, c)
+  x = xp.moveaxis(x, -3, -4)  # (..., h, p, w, p, C)
+  return x.reshape(*lead, h * patch, w * patch, c)
+
+
 def preprocess(rgb, depth, xp=np):
   """Network input (..., H/PATCH, W/PATCH, PATCH²·6) float32 from RGB (..., H, W, 3) in
-  0..255 and depth (..., H, W) in m. Non-finite RGB reads 0, missing depth ``DEPTH_MAX``."""
+  0..255 and depth (..., H, W) in m: ``pixel_features`` by cells."""
+  return space_to_depth(pixel_features(rgb, depth, xp), PATCH, xp)
+
+
+def refine_input(pixels, coarse, xp):
+  """The refinement's input (..., H, W, 7): the 6 pixel features and the cell network's
+  mask logit (clipped and scaled)."""
+  c = xp.clip(coarse, -REFINE_LOGIT_CLIP, REFINE_LOGIT_CLIP) * REFINE_LOGIT_SCALE
+  return xp.concatenate([pixels, c[..., None]], axis=-1)
+
+
+def pixel_features(rgb, depth, xp=np):
+  """The 6 input channels (..., H, W, 6) float32 from RGB (..., H, W, 3) in 0..255 and depth
+  (..., H, W) in m. Non-finite RGB reads 0, missing depth ``DEPTH_MAX``."""
   rgb = xp.asarray(rgb).astype(xp.float32)
   rgb = xp.where(xp.isfinite(rgb), rgb, 0.0) / 255.0 - 0.5
   depth = xp.asarray(depth).astype(xp.float32)
   valid = xp.isfinite(depth) & (depth > 0)
   d = xp.where(valid, xp.clip(depth, 0.0, DEPTH_MAX), DEPTH_MAX)
   relief = xp.clip(RELIEF_GAIN * (_box_mean(d, RELIEF_RADIUS, xp) - d), -1.0, 1.0)
-  x = xp.concatenate([rgb, (d / DEPTH_MAX - 0.5)[..., None], relief[..., None],
-                      valid.astype(xp.float32)[..., None] - 0.5], axis=-1)
-  return space_to_depth(x, PATCH, xp)
+  return xp.concatenate([rgb, (d / DEPTH_MAX - 0.5)[..., None], relief[..., None],
+                         valid.astype(xp.float32)[..., None] - 0.5], axis=-1)
 
 
 def unusable(rgb, depth) -> str:
@@ -181,6 +225,19 @@ def forward(layers: dict, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   return depth_to_space(out["head"], PATCH, np), h @ w + b
 
 
+def refine(layers: dict, pixels: np.ndarray, coarse: np.ndarray) -> np.ndarray:
+  """Refined mask logits (h, w) of a window: its pixel features (h, w, 6) and cell-network
+  logits (h, w). Zero padding at the window's edge, as at the image's: a window that stops
+  ``REFINE_CONTEXT`` pixels short of the image edge is exact only that far inside."""
+  y = refine_input(pixels, coarse, np)
+  for name, _ in REFINE:
+    w, b = layers[name]
+    y = _conv(y, w, b, 1)
+    if name != "refine_out":
+      y = np.maximum(y, 0.0)
+  return coarse + y[..., 0]
+
+
 def mask_pool(features, head, xp):
   """Mean of the cell features (..., h, w, C) weighted by each cell's mask probability (the
   sigmoid of its largest sub-pixel logit): (..., C)."""
@@ -238,7 +295,8 @@ class HandleSegmenter:
 
   @classmethod
   def load(cls, path) -> "HandleSegmenter":
-    arrays, meta = npzfile.read(path, FORMAT, SCHEMA_VERSION, SegmentationFileError, "segmentation")
+    arrays, meta = npzfile.read(path, FORMAT, READABLE_SCHEMA_VERSIONS, SegmentationFileError,
+                                "segmentation")
     inp = meta.get("input", {})
     expected = {"height": IMAGE_SHAPE[0], "width": IMAGE_SHAPE[1], "patch": PATCH,
                 "channels": INPUT_CHANNELS, "depth_max": DEPTH_MAX,
@@ -248,19 +306,55 @@ class HandleSegmenter:
       raise SegmentationFileError(f"{path}: input {wrong} does not match this runtime's {expected}")
     if tuple(meta.get("classes", ())) != CLASSES:
       raise SegmentationFileError(f"{path}: classes {meta.get('classes')}, expected {list(CLASSES)}")
-    missing = [f"{n}_{p}" for n in LAYERS for p in ("kernel", "bias") if f"{n}_{p}" not in arrays]
+    refine_meta = meta.get("refine") if meta.get("schema_version") >= 2 else None
+    if refine_meta is not None and not isinstance(refine_meta, dict):
+      raise SegmentationFileError(f"{path}: metadata 'refine' must be an object or null")
+    refined = refine_meta is not None
+    if refined:
+      expected = {"kernel": REFINE_KERNEL, "logit_clip": REFINE_LOGIT_CLIP,
+                  "logit_scale": REFINE_LOGIT_SCALE}
+      wrong = {k: refine_meta.get(k) for k, v in expected.items() if refine_meta.get(k) != v}
+      if wrong:
+        raise SegmentationFileError(f"{path}: refine {wrong} does not match this runtime's {expected}")
+    names = LAYERS + (REFINE_LAYERS if refined else ())
+    missing = [f"{n}_{p}" for n in names for p in ("kernel", "bias") if f"{n}_{p}" not in arrays]
     if missing:
       raise SegmentationFileError(f"{path}: missing arrays {missing}")
     for name, a in arrays.items():
       if a.dtype != np.float32 or not np.all(np.isfinite(a)):
         raise SegmentationFileError(f"{path}: array {name!r} must be finite float32")
-    layers = {n: (arrays[f"{n}_kernel"], arrays[f"{n}_bias"]) for n in LAYERS}
+    layers = {n: (arrays[f"{n}_kernel"], arrays[f"{n}_bias"]) for n in names}
     _check_shapes(path, layers)
     return cls(layers, meta)
 
+  @property
+  def refined(self) -> bool:
+    """Whether the file has the pixel refinement (``REFINE``)."""
+    return "refine_out" in self.layers
+
   def logits(self, rgb, depth) -> tuple[np.ndarray, np.ndarray]:
-    """Raw network outputs: mask logits (H, W) and class logits (4,)."""
-    return forward(self.layers, preprocess(rgb, depth, np))
+    """Raw network outputs over the whole frame: mask logits (H, W), refined where the file
+    has the refinement, and class logits (4,)."""
+    pixels = pixel_features(rgb, depth, np)
+    coarse, class_logits = forward(self.layers, space_to_depth(pixels, PATCH, np))
+    if self.refined:
+      return refine(self.layers, pixels, coarse), class_logits
+    return coarse, class_logits
+
+  def _refined_mask(self, pixels, coarse, blob) -> np.ndarray:
+    """The refined mask near the cell network's handle blob: its box grown by
+    ``REFINE_MARGIN``, computed on that box plus ``REFINE_CONTEXT`` (so equal there to
+    refining the whole frame); nothing outside the box."""
+    h, w = blob.shape
+    rows, cols = np.nonzero(blob)
+    r0, r1 = max(rows.min() - REFINE_MARGIN, 0), min(rows.max() + 1 + REFINE_MARGIN, h)
+    c0, c1 = max(cols.min() - REFINE_MARGIN, 0), min(cols.max() + 1 + REFINE_MARGIN, w)
+    a0, a1 = max(r0 - REFINE_CONTEXT, 0), min(r1 + REFINE_CONTEXT, h)
+    b0, b1 = max(c0 - REFINE_CONTEXT, 0), min(c1 + REFINE_CONTEXT, w)
+    window = refine(self.layers, pixels[a0:a1, b0:b1], coarse[a0:a1, b0:b1])
+    mask = np.zeros_like(blob)
+    mask[r0:r1, c0:c1] = window[r0 - a0:r1 - a0, c0 - b0:c1 - b0] > 0
+    return mask
 
   def predict(self, rgb, depth) -> Segmentation:
     """The handle's mask, class and confidence in one RGB (H, W, 3) + depth (H, W) frame."""
@@ -272,7 +366,8 @@ class HandleSegmenter:
     why = unusable(rgb, depth)
     if why:
       return Segmentation(empty, "none", 0.0, why)
-    mask_logits, class_logits = self.logits(rgb, depth)
+    pixels = pixel_features(rgb, depth, np)
+    mask_logits, class_logits = forward(self.layers, space_to_depth(pixels, PATCH, np))
     p = np.exp(class_logits - class_logits.max())
     p /= p.sum()
     k = int(np.argmax(p))
@@ -282,6 +377,8 @@ class HandleSegmenter:
     if conf < MIN_CONFIDENCE:
       return Segmentation(empty, "none", conf, f"class confidence {conf:.2f} < {MIN_CONFIDENCE}")
     mask = largest_blob(mask_logits > 0)
+    if self.refined and mask.any():
+      mask = largest_blob(self._refined_mask(pixels, mask_logits, mask))
     if mask.sum() < MIN_MASK_PIXELS:
       return Segmentation(empty, "none", conf, f"handle mask of {int(mask.sum())} pixels")
     return Segmentation(mask, CLASSES[k], conf)
@@ -309,6 +406,16 @@ def _check_shapes(path, layers: dict):
       raise SegmentationFileError(f"{path}: layer {name!r} has shape {w.shape}/{b.shape}, "
                                   f"expected ({cin}, {cout or 'n'})")
     cin = w.shape[1]
+  if "refine_out" in layers:
+    cin = INPUT_CHANNELS + 1
+    for name, _ in REFINE:
+      w, b = layers[name]
+      if w.ndim != 4 or w.shape[:3] != (REFINE_KERNEL, REFINE_KERNEL, cin) or b.shape != (w.shape[3],):
+        raise SegmentationFileError(f"{path}: layer {name!r} has shape {w.shape}/{b.shape}, "
+                                    f"expected ({REFINE_KERNEL}, {REFINE_KERNEL}, {cin}, n)/(n,)")
+      cin = w.shape[3]
+    if cin != 1:
+      raise SegmentationFileError(f"{path}: the refinement gives {cin} logits per pixel, not 1")
 
 
 # ------------------------------------------------------------------ masks for ST1

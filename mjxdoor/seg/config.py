@@ -51,6 +51,10 @@ class SegDataConfig:
     return self.render_workers or os.cpu_count() or 1
 
 
+TRAINABLE = ("all", "refine")
+"""``train.trainable``: every layer, or the pixel refinement alone."""
+
+
 @dataclass(frozen=True)
 class SegTrainConfig:
   """Optimisation (optax AdamW, warm-up then cosine decay) and bookkeeping."""
@@ -87,7 +91,12 @@ class SegTrainConfig:
   """A segmentation run directory (the weights of its latest checkpoint) or an exported
   ``handle_seg.npz``: start from those weights, with a fresh optimiser and schedule, rather
   than random ones — a shipped model trained on for longer. Its [model] must be this one's.
-  Empty: random weights."""
+  Empty: random weights. An exported file without the pixel refinement starts a model that
+  has one from the file's cell network (the refinement then begins as the identity)."""
+  trainable: str = "all"
+  """Which weights learn: ``all``, or ``refine`` (the pixel refinement alone, the cell network
+  and class head held as ``init_from`` gives them: a refinement trained onto a shipped model
+  in a fraction of the time, which leaves its classes as they were)."""
   seed: int = 0
 
   def __post_init__(self):
@@ -97,6 +106,10 @@ class SegTrainConfig:
       raise ValueError(f"train.crop {self.crop} must be two multiples of 16 (height, width)")
     if self.learning_rate <= 0 or self.warmup_steps < 0 or self.eval_every < 0:
       raise ValueError("train.learning_rate must be > 0, warmup_steps and eval_every >= 0")
+    if self.trainable not in TRAINABLE:
+      raise ValueError(f"train.trainable {self.trainable!r} unknown; choose one of {list(TRAINABLE)}")
+    if self.trainable == "refine" and not self.init_from:
+      raise ValueError("train.trainable = 'refine' needs train.init_from (the cell network to refine)")
     if not self.time_budget_s >= 0:  # also NaN: it would end the cosine at once
       raise ValueError(f"train.time_budget_s must be >= 0 (0: no limit), got {self.time_budget_s}")
 
@@ -138,10 +151,13 @@ def load(experiment: str | dict, sets: list[str] = ()) -> SegExperimentConfig:
   unknown = sorted(set(meta) - {"name"})
   if unknown:
     raise ValueError(f"unknown key(s) {unknown} in [experiment]; valid: ['name']")
-  return SegExperimentConfig(name=str(meta.get("name", default_name)),
-                             data=exp.build(SegDataConfig, data.get("data", {}), "data"),
-                             model=exp.build(SegNetConfig, data.get("model", {}), "model"),
-                             train=exp.build(SegTrainConfig, data.get("train", {}), "train"))
+  cfg = SegExperimentConfig(name=str(meta.get("name", default_name)),
+                            data=exp.build(SegDataConfig, data.get("data", {}), "data"),
+                            model=exp.build(SegNetConfig, data.get("model", {}), "model"),
+                            train=exp.build(SegTrainConfig, data.get("train", {}), "train"))
+  if cfg.train.trainable == "refine" and not cfg.model.refine_width:
+    raise ValueError("train.trainable = 'refine' needs a refinement: model.refine_width > 0")
+  return cfg
 
 
 def dumps(cfg: SegExperimentConfig) -> str:

@@ -20,7 +20,7 @@ from mjxdoor.onboard.npzfile import checksum
 def layer_arrays(params) -> dict:
   p = params["params"]
   arrays = {}
-  for name in seg.LAYERS:
+  for name in seg.LAYERS + tuple(n for n in seg.REFINE_LAYERS if n in p):
     arrays[f"{name}_kernel"] = np.asarray(p[name]["kernel"], np.float32)
     arrays[f"{name}_bias"] = np.asarray(p[name]["bias"], np.float32)
   return arrays
@@ -39,6 +39,11 @@ def metadata(arrays: dict, cfg, provenance: dict) -> dict:
                        for n, k, s, st, i in seg.ARCHITECTURE],
       "class_head": {"layers": list(seg.CLASS_HEAD),
                      "input": "concat(max(enc3), max(dec2), mask_pool(fuse, head)) over the cells"},
+      "refine": ({"layers": [{"name": n, "input": i} for n, i in seg.REFINE],
+                  "kernel": seg.REFINE_KERNEL, "logit_clip": seg.REFINE_LOGIT_CLIP,
+                  "logit_scale": seg.REFINE_LOGIT_SCALE, "margin": seg.REFINE_MARGIN,
+                  "input": "concat(pixel features (H, W, 6), clip(mask logit, ±logit_clip) · logit_scale)",
+                  "output": "mask logit + refine_out"} if "refine_out_kernel" in arrays else None),
       "activation": "relu",
       "outputs": {"mask": "logit per pixel, > 0 is handle", "class": "logits over classes"},
       "decision": {"min_mask_pixels": seg.MIN_MASK_PIXELS, "min_confidence": seg.MIN_CONFIDENCE},

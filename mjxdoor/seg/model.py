@@ -29,10 +29,19 @@ class SegNetConfig:
   """Channels of the 1×1 layer that joins the decoder with each cell's raw pixels."""
   class_hidden: int = 32
   """Hidden units of the class head."""
+  refine_width: int = 16
+  """Channels of the pixel refinement's two hidden layers (``segmentation.REFINE``); 0: none
+  (the cell network's mask as it is, as in schema-1 files)."""
 
   def __post_init__(self):
     if min(self.width1, self.width2, self.width3, self.fuse_width, self.class_hidden) < 1:
       raise ValueError("network widths must be positive")
+    if self.refine_width < 0:
+      raise ValueError(f"model.refine_width must be >= 0 (0: no refinement), got {self.refine_width}")
+
+  def layer_names(self) -> tuple[str, ...]:
+    """The network's layers, as the export names them."""
+    return seg.LAYERS + (seg.REFINE_LAYERS if self.refine_width else ())
 
   def widths(self) -> dict:
     w1, w2, w3 = self.width1, self.width2, self.width3
@@ -45,7 +54,9 @@ def _up2(x):
 
 
 class SegNet(nn.Module):
-  """Preprocessed cells (N, h, w, PATCH²·6) → mask logits (N, H, W), class logits (N, 4)."""
+  """Preprocessed cells (N, h, w, PATCH²·6) → mask logits (N, H, W), class logits (N, 4);
+  the mask refined at full resolution when ``refine_width`` > 0 (over the whole frame; the
+  robot refines near the handle only, which gives the same logits there)."""
 
   config: SegNetConfig = SegNetConfig()
 
@@ -64,7 +75,20 @@ class SegNet(nn.Module):
                              axis=-1)
     h = nn.relu(nn.Dense(self.config.class_hidden, name="cls_hidden")(pooled))
     cls = nn.Dense(len(seg.CLASSES), name="cls_out")(h)
-    return seg.depth_to_space(out["head"], seg.PATCH, jnp), cls
+    mask = seg.depth_to_space(out["head"], seg.PATCH, jnp)
+    if self.config.refine_width:
+      y = seg.refine_input(seg.cells_to_pixels(x, seg.PATCH, jnp), mask, jnp)
+      k, pad = seg.REFINE_KERNEL, seg.REFINE_KERNEL // 2
+      for name, _ in seg.REFINE:
+        last = name == "refine_out"
+        # The last layer starts at zero: a refinement added to a trained cell network
+        # begins as the identity.
+        y = nn.Conv(1 if last else self.config.refine_width, (k, k), padding=((pad, pad), (pad, pad)),
+                    kernel_init=nn.initializers.zeros if last else nn.initializers.lecun_normal(),
+                    name=name)(y)
+        y = y if last else nn.relu(y)
+      mask = mask + y[..., 0]
+    return mask, cls
 
 
 def apply_images(net: SegNet, params, rgb, depth):

@@ -135,14 +135,40 @@ def warm_start(source, params, opt_state=None):
 
 
 def _params_from_export(path, params):
+  """The file's layers in ``params``; refinement layers the file lacks keep their (identity)
+  initialisation."""
   model = seg.HandleSegmenter.load(path)
   p = params["params"]
-  wrong = {name: (model.layers[name][0].shape, p[name]["kernel"].shape) for name in seg.LAYERS
+  extra = sorted(set(model.layers) - set(p))
+  if extra:
+    raise ValueError(f"train.init_from {path}: the file has layers {extra} this [model] has not "
+                     "(model.refine_width = 0?)")
+  wrong = {name: (model.layers[name][0].shape, p[name]["kernel"].shape) for name in model.layers
            if model.layers[name][0].shape != p[name]["kernel"].shape}
   if wrong:
     raise ValueError(f"train.init_from {path}: its layers (file, this [model]) differ: {wrong}")
-  return {"params": {name: {"kernel": jnp.asarray(model.layers[name][0]),
-                            "bias": jnp.asarray(model.layers[name][1])} for name in seg.LAYERS}}
+  loaded = {name: {"kernel": jnp.asarray(k), "bias": jnp.asarray(b)}
+            for name, (k, b) in model.layers.items()}
+  return {"params": {name: loaded.get(name, p[name]) for name in p}}
+
+
+def trainable_layers(cfg: seg_config.SegExperimentConfig) -> tuple[str, ...]:
+  """The layers ``train.trainable`` lets learn."""
+  if cfg.train.trainable == "refine":
+    return seg.REFINE_LAYERS
+  return cfg.model.layer_names()
+
+
+def _part(params, names):
+  return {"params": {n: params["params"][n] for n in names}}
+
+
+def _rest(params, names):
+  return {"params": {n: v for n, v in params["params"].items() if n not in names}}
+
+
+def _join(a, b):
+  return {"params": {**a["params"], **b["params"]}}
 
 
 def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dict:
@@ -160,23 +186,28 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   # The rate is set from the host each step (learning_rate below): it follows the clock
   # as well as the step count, which a step-indexed optax schedule cannot.
   opt = optax.inject_hyperparams(optax.adamw)(learning_rate=0.0, weight_decay=t.weight_decay)
-  opt_state = opt.init(params)
+  learns = trainable_layers(cfg)
+  opt_state = opt.init(_part(params, learns))
   if t.init_from:  # trained weights, a fresh optimiser and schedule (checked before rendering)
     params = warm_start(t.init_from, params, opt_state)
-    opt_state = opt.init(params)
+    opt_state = opt.init(_part(params, learns))
   if data is None:
     data = (dataset.load_split(dataset.TRAIN, d.train_images, d.seed, d.cache_dir, log, d.workers),
             dataset.load_split(dataset.HELDOUT, d.heldout_images,
                                d.seed + dataset.HELDOUT_SEED_OFFSET, d.cache_dir, log, d.workers))
   train_data, heldout = data
-  grad_fn = jax.value_and_grad(make_loss(net, t), has_aux=True)
+  loss_fn = make_loss(net, t)
+  # Only the learning layers are differentiated and updated; the rest enter as constants.
+  grad_fn = jax.value_and_grad(
+      lambda learning, held, *batch: loss_fn(_join(learning, held), *batch), has_aux=True)
 
   @jax.jit
   def step_fn(params, opt_state, lr, rgb, depth, mask, label):
     opt_state.hyperparams["learning_rate"] = lr
-    (_, aux), grads = grad_fn(params, rgb, depth, mask, label)
-    updates, opt_state = opt.update(grads, opt_state, params)
-    return optax.apply_updates(params, updates), opt_state, aux
+    learning, held = _part(params, learns), _rest(params, learns)
+    (_, aux), grads = grad_fn(learning, held, rgb, depth, mask, label)
+    updates, opt_state = opt.update(grads, opt_state, learning)
+    return _join(optax.apply_updates(learning, updates), held), opt_state, aux
 
   ckpt = Checkpointer(out / "checkpoints", max_to_keep=2)
   rng = np.random.default_rng(t.seed)
