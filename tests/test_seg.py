@@ -247,6 +247,32 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
       np.testing.assert_array_equal(a, b)
   assert after.refined and np.abs(after.layers["refine_out"][0]).max() > 0  # it learned ...
   assert refined["loss_last"] < refined["loss_first"]  # ... and the loss fell
+  # The class head refitted alone on whole frames: its input is what the network pools,
+  # every other layer stays, and the step kept is the best on the held-back views.
+  from mjxdoor.seg import class_head
+  frames = _synthetic_split(6, 2)
+  trained = train.warm_start(result["export"], _params(cfg.model)[1])
+  net = SegNet(cfg.model)
+  _, cls_logits = net.apply(trained, seg.preprocess(frames["rgb"], frames["depth"], jnp))
+  feats = class_head.pooled_features(net, trained, frames["rgb"], frames["depth"], batch=4)
+  head = {k: trained["params"][k] for k in seg.CLASS_HEAD}
+  np.testing.assert_allclose(np.asarray(class_head.head_logits(head, feats)), np.asarray(cls_logits),
+                             atol=1e-5)
+  refit_cfg = dataclasses.replace(cfg, train=dataclasses.replace(
+      cfg.train, steps=30, eval_every=5, batch_size=8, init_from=result["export"],
+      trainable="class_head"))
+  refit = train.train(refit_cfg, tmp_path / "refit", log=lambda *_: None,
+                      data=(_synthetic_split(20, 0), _synthetic_split(4, 1)))
+  source, refitted = seg.HandleSegmenter.load(result["export"]), seg.HandleSegmenter.load(refit["export"])
+  for name in cfg.model.layer_names():
+    same = all(np.array_equal(a, b) for a, b in zip(source.layers[name], refitted.layers[name]))
+    assert same == (name not in seg.CLASS_HEAD or refit["class_head_step_kept"] == 0), name
+  checks = [r for r in _read_csv(tmp_path / "refit" / "metrics.csv") if r.get("val_class_accuracy")]
+  assert [int(r["step"]) for r in checks] == [0, 5, 10, 15, 20, 25, 30]
+  accs = [float(r["val_class_accuracy"]) for r in checks]
+  kept = refit["class_head_step_kept"]
+  assert kept > 0  # on these views the refit does better than the crop-trained head
+  assert accs[kept // 5] == max(accs) and all(a < max(accs) for a in accs[:kept // 5])
   narrow = seg_config.load("seg_handles", ["model.width1=6"])
   with pytest.raises(ValueError, match="layers .* differ"):
     train.train(dataclasses.replace(narrow, train=from_file.train), tmp_path / "narrow",
@@ -292,6 +318,12 @@ def test_experiment_files_are_typed_and_checked():
   round_trip = tmp = seg_config.dumps(cfg)
   import tomllib
   assert seg_config.load(tomllib.loads(tmp)) == cfg and "[model]" in round_trip
+
+
+def _read_csv(path):
+  import csv
+  with open(path, encoding="utf-8") as f:
+    return list(csv.DictReader(f))
 
 
 def _schema_1(a):

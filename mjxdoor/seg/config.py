@@ -51,8 +51,9 @@ class SegDataConfig:
     return self.render_workers or os.cpu_count() or 1
 
 
-TRAINABLE = ("all", "refine")
-"""``train.trainable``: every layer, or the pixel refinement alone."""
+TRAINABLE = ("all", "refine", "class_head")
+"""``train.trainable``: every layer, the pixel refinement alone, or the class head alone
+(refitted on whole frames, ``mjxdoor/seg/class_head.py``)."""
 
 
 @dataclass(frozen=True)
@@ -94,9 +95,12 @@ class SegTrainConfig:
   Empty: random weights. An exported file without the pixel refinement starts a model that
   has one from the file's cell network (the refinement then begins as the identity)."""
   trainable: str = "all"
-  """Which weights learn: ``all``, or ``refine`` (the pixel refinement alone, the cell network
+  """Which weights learn: ``all``; ``refine`` (the pixel refinement alone, the cell network
   and class head held as ``init_from`` gives them: a refinement trained onto a shipped model
-  in a fraction of the time, which leaves its classes as they were)."""
+  in a fraction of the time, which leaves its classes as they were); or ``class_head`` (the
+  two dense layers of the class head alone, refitted on the pooled features of whole frames
+  and their mirror images; ``eval_every`` steps between checks on held-back training views,
+  the best kept)."""
   seed: int = 0
 
   def __post_init__(self):
@@ -108,8 +112,9 @@ class SegTrainConfig:
       raise ValueError("train.learning_rate must be > 0, warmup_steps and eval_every >= 0")
     if self.trainable not in TRAINABLE:
       raise ValueError(f"train.trainable {self.trainable!r} unknown; choose one of {list(TRAINABLE)}")
-    if self.trainable == "refine" and not self.init_from:
-      raise ValueError("train.trainable = 'refine' needs train.init_from (the cell network to refine)")
+    if self.trainable != "all" and not self.init_from:
+      raise ValueError(f"train.trainable = {self.trainable!r} needs train.init_from (the trained "
+                       "network whose other layers it keeps)")
     if not self.time_budget_s >= 0:  # also NaN: it would end the cosine at once
       raise ValueError(f"train.time_budget_s must be >= 0 (0: no limit), got {self.time_budget_s}")
 

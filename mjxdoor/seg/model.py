@@ -73,6 +73,7 @@ class SegNet(nn.Module):
     pooled = jnp.concatenate([out["enc3"].max((1, 2)), out["dec2"].max((1, 2)),
                               seg.mask_pool(out["fuse"], jax.lax.stop_gradient(out["head"]), jnp)],
                              axis=-1)
+    self.sow("intermediates", "pooled", pooled)  # the class head's input (seg/class_head.py)
     h = nn.relu(nn.Dense(self.config.class_hidden, name="cls_hidden")(pooled))
     cls = nn.Dense(len(seg.CLASSES), name="cls_out")(h)
     mask = seg.depth_to_space(out["head"], seg.PATCH, jnp)

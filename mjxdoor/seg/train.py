@@ -1,5 +1,6 @@
 """``mjxdoor train-seg EXPERIMENT``: render (or reuse) the splits, train, checkpoint, export.
 
+(``train.trainable = "class_head"`` refits the class head alone instead: ``class_head.py``.)
 One jitted step: a batch of raw images → ``segmentation.preprocess`` (jax) → ``SegNet`` →
 weighted per-pixel cross-entropy + per-image soft Dice on the mask, cross-entropy on the class;
 AdamW. The run directory gets ``config.toml``, ``metrics.csv`` (loss per 25 steps, held-out
@@ -19,6 +20,7 @@ import numpy as np
 import optax
 
 from mjxdoor.onboard import segmentation as seg
+from mjxdoor.seg import class_head
 from mjxdoor.seg import config as seg_config
 from mjxdoor.seg import dataset
 from mjxdoor.seg.model import SegNet
@@ -156,6 +158,8 @@ def trainable_layers(cfg: seg_config.SegExperimentConfig) -> tuple[str, ...]:
   """The layers ``train.trainable`` lets learn."""
   if cfg.train.trainable == "refine":
     return seg.REFINE_LAYERS
+  if cfg.train.trainable == "class_head":
+    return seg.CLASS_HEAD
   return cfg.model.layer_names()
 
 
@@ -213,34 +217,39 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   rng = np.random.default_rng(t.seed)
   rows, start, step = [], time.perf_counter(), 0
   n = len(train_data["rgb"])
-  for step in range(1, t.steps + 1):
-    idx = rng.choice(n, t.batch_size, replace=False)
-    rgb, depth, mask, label = crops(train_data, idx, t.crop, t.crop_on_handle, rng)
-    if t.flip:
-      flip = rng.uniform(size=t.batch_size) < 0.5
-      rgb = np.where(flip[:, None, None, None], rgb[:, :, ::-1], rgb)
-      depth = np.where(flip[:, None, None], depth[:, :, ::-1], depth)
-      mask = np.where(flip[:, None, None], mask[:, :, ::-1], mask)
-    lr = learning_rate(t, step, time.perf_counter() - start)
-    params, opt_state, aux = step_fn(params, opt_state, np.float32(lr), rgb, depth, mask, label)
-    if step % 25 == 0 or step in (1, t.steps):
-      values = {k: float(v) for k, v in aux.items()}  # waits for the step: then the clock
-      row = {"step": step, "wall_s": round(time.perf_counter() - start, 1), "lr": lr, **values}
-      rows.append(row)
-      log(f"step {step:5d}  {row['wall_s']:6.0f} s  loss {row['loss']:.4f}  dice {row['dice']:.3f}"
-          f"  class {row['class_ce']:.3f}")
-    over = t.time_budget_s and time.perf_counter() - start >= t.time_budget_s
-    if (t.eval_every and step % t.eval_every == 0) and step < t.steps and not over:
-      ev = evaluate_flax(net, params, heldout, t.eval_images)
-      rows.append({"step": step, "wall_s": round(time.perf_counter() - start, 1),
-                   **{f"heldout_{k}": v for k, v in ev.items()}})
-      log(f"held-out ({ev['views']} with a handle): IoU {ev['iou_mean']:.3f} "
-          f"(pooled {ev['iou_pooled']:.3f}), class accuracy {ev['class_accuracy']:.3f}")
-    if step % t.checkpoint_every == 0 or over:
-      ckpt.save(step, {"params": params, "opt_state": opt_state, "step": step})
-    if over:
-      log(f"time budget of {t.time_budget_s:.0f} s reached at step {step}")
-      break
+  kept = None
+  if t.trainable == "class_head":  # its own loop, on pooled features (seg/class_head.py)
+    params, rows, kept = class_head.fit(net, params, train_data, t, log)
+    step = t.steps
+  else:
+    for step in range(1, t.steps + 1):
+      idx = rng.choice(n, t.batch_size, replace=False)
+      rgb, depth, mask, label = crops(train_data, idx, t.crop, t.crop_on_handle, rng)
+      if t.flip:
+        flip = rng.uniform(size=t.batch_size) < 0.5
+        rgb = np.where(flip[:, None, None, None], rgb[:, :, ::-1], rgb)
+        depth = np.where(flip[:, None, None], depth[:, :, ::-1], depth)
+        mask = np.where(flip[:, None, None], mask[:, :, ::-1], mask)
+      lr = learning_rate(t, step, time.perf_counter() - start)
+      params, opt_state, aux = step_fn(params, opt_state, np.float32(lr), rgb, depth, mask, label)
+      if step % 25 == 0 or step in (1, t.steps):
+        values = {k: float(v) for k, v in aux.items()}  # waits for the step: then the clock
+        row = {"step": step, "wall_s": round(time.perf_counter() - start, 1), "lr": lr, **values}
+        rows.append(row)
+        log(f"step {step:5d}  {row['wall_s']:6.0f} s  loss {row['loss']:.4f}  dice {row['dice']:.3f}"
+            f"  class {row['class_ce']:.3f}")
+      over = t.time_budget_s and time.perf_counter() - start >= t.time_budget_s
+      if (t.eval_every and step % t.eval_every == 0) and step < t.steps and not over:
+        ev = evaluate_flax(net, params, heldout, t.eval_images)
+        rows.append({"step": step, "wall_s": round(time.perf_counter() - start, 1),
+                     **{f"heldout_{k}": v for k, v in ev.items()}})
+        log(f"held-out ({ev['views']} with a handle): IoU {ev['iou_mean']:.3f} "
+            f"(pooled {ev['iou_pooled']:.3f}), class accuracy {ev['class_accuracy']:.3f}")
+      if step % t.checkpoint_every == 0 or over:
+        ckpt.save(step, {"params": params, "opt_state": opt_state, "step": step})
+      if over:
+        log(f"time budget of {t.time_budget_s:.0f} s reached at step {step}")
+        break
   train_s = time.perf_counter() - start
   if ckpt.latest_step() != step:
     ckpt.save(step, {"params": params, "opt_state": opt_state, "step": step})
@@ -251,6 +260,8 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
   result = {"steps": step, "train_s": round(train_s, 1), "heldout": final,
             "loss_first": losses[0], "loss_last": losses[-1],
             "train_images": n, "heldout_images": len(heldout["rgb"])}
+  if kept is not None:
+    result["class_head_step_kept"] = kept
   (out / "eval.json").write_text(json.dumps(result, indent=1))
   path = seg_export.write(out / "handle_seg.npz", params, cfg,
                           {"experiment": cfg.name, "run_dir": str(out), "step": step,
