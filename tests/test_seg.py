@@ -528,3 +528,11 @@ def test_with_masks_defaults_to_the_learned_model_when_one_is_shipped(tmp_path, 
   monkeypatch.setattr(seg, "SHIPPED_MODEL", tmp_path / "absent.npz")
   assert seg.with_masks(robot) is robot
   assert seg.with_masks(robot, None, path).source == "learned"
+
+
+def test_the_class_head_refit_refuses_a_split_too_small_to_hold_views_back():
+  from mjxdoor.seg import class_head
+  net, params = _params()
+  with pytest.raises(ValueError, match="needs at least 2 training views"):
+    class_head.fit(net, params, _synthetic_split(1, 0), seg_config.SegTrainConfig(
+        init_from="x.npz", trainable="class_head"), log=lambda *_: None)

@@ -24,10 +24,20 @@ HEAD = seg.CLASS_HEAD
 
 def pooled_features(net, params, rgb, depth, batch: int = 32) -> np.ndarray:
   """The class head's input (N, F) for whole frames (N, H, W, 3) / (N, H, W)."""
-  fn = jax.jit(lambda p, r, d: net.apply(p, seg.preprocess(r, d, jnp),
-                                         mutable=["intermediates"])[1]["intermediates"]["pooled"][0])
+  fn = _pooled_fn(net)
   return np.concatenate([np.asarray(fn(params, rgb[i:i + batch], depth[i:i + batch]))
                          for i in range(0, len(rgb), batch)])
+
+
+_POOLED_FNS: dict = {}
+
+
+def _pooled_fn(net):
+  """One jitted feature pass per network (the frames and their mirrors share it)."""
+  if net not in _POOLED_FNS:
+    _POOLED_FNS[net] = jax.jit(lambda p, r, d: net.apply(
+        p, seg.preprocess(r, d, jnp), mutable=["intermediates"])[1]["intermediates"]["pooled"][0])
+  return _POOLED_FNS[net]
 
 
 def head_logits(head, features):
@@ -41,6 +51,9 @@ def fit(net, params, data: dict, t, log=print) -> tuple[dict, list[dict], int]:
   of ``t.batch_size`` features (learning rate ``t.learning_rate``, constant)."""
   n = len(data["rgb"])
   n_val = max(int(round(VALIDATION_SHARE * n)), 1)
+  if n - n_val < 1:
+    raise ValueError(f"train.trainable = 'class_head' needs at least 2 training views (one to "
+                     f"fit, one held back); data.train_images gives {n}")
   fit_idx = np.arange(n - n_val)
   log(f"class head: pooled features of {n} views and their mirror images")
   feats = pooled_features(net, params, data["rgb"], data["depth"])
