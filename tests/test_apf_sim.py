@@ -58,6 +58,26 @@ def test_a_short_full_sequence_succeeds():
   assert r.final_base_x > 0.5 and r.max_clear_width >= 0.66 and not r.collided
 
 
+def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
+  # A push-CCW knob door: where ST4 takes over, the IK asks joints 1 and 3 for ±0.8 rad/s at
+  # once; sent unramped, that step saturated both joints against each other (74 N).
+  sent = []
+  command = SimRobot.command
+
+  def recording(self, joint_vel, v, omega):
+    sent.append(np.array(joint_vel, float))
+    return command(self, joint_vel, v, omega)
+
+  monkeypatch.setattr(SimRobot, "command", recording)
+  cfg = APFConfig()
+  r = run_full("push_ccw", "knob", 0.9, seed=0, masks="renderer", cfg=cfg)
+  assert r.success, r.task.reason
+  assert r.metrics["peak_force"] < 45.0
+  step = np.abs(np.diff(np.array(sent), axis=0)).max(1)
+  moving = np.abs(np.array(sent[1:])).max(1) > 0  # the final stops are not ramped
+  assert step[moving].max() <= cfg.joint_acceleration_limit * cfg.control_dt + 1e-9
+
+
 def test_the_full_sequence_runs_on_the_shipped_segmentation_by_default():
   # ST1 sees only the RGB-D image and the network's mask and class (a knob: the learned
   # masks open every knob and bar door of the APF grid, docs/BENCHMARKS.md).

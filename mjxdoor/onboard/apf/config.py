@@ -75,8 +75,10 @@ class APFConfig:
   # ------------------------------------------------------------------ ST4 position controller
   open_speed: float = 0.15
   """Speed of the hand along the door's arc (m/s)."""
-  st4_timeout: float = 30.0
-  """ST4 fails if the door is not open after this long (s); the RL episode has 20 s."""
+  st4_timeout: float = 40.0
+  """ST4 fails if the door is not open after this long (s). A 1.5 m leaf's handle travels
+  about 2.3 m at ``open_speed``: the longest such door took 28.6 s (a push-CCW knob), so
+  30 s left too little margin. The RL episode has 20 s."""
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
   pull_release_angle: float = 0.9
@@ -148,6 +150,12 @@ class APFConfig:
   """Joints stay this far inside their position limits (rad)."""
   joint_velocity_scale: float = 0.7
   """Fraction of each joint's velocity limit the IK may use."""
+  joint_acceleration_limit: float = 0.75
+  """Largest change of a joint's commanded velocity per second (rad/s²), period to period.
+  Without it, the velocity step the IK asked for where ST4 took over from ST3 on push-CCW
+  knob doors (joints 1 and 3 from rest to ±0.8 rad/s, the wrist nearly straight) saturated
+  both joints' torques and set them fighting each other through the grasp: 63–74 N on the
+  wrist for two seconds, on every such door."""
   joint_move_scale: float = 0.3
   """Fraction of the velocity limits for joint-space moves (the arm back to q_init)."""
   posture_gain: float = 0.3

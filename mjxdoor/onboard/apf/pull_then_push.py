@@ -38,6 +38,10 @@ STALL_ANGLE = 0.02
 WAYPOINT_TIME = 6.0
 PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
+PUSH_TOE_IN = 0.07
+"""Pushing, the fingertips turn this far (rad) toward the leaf: the wrist behind the gripper
+is as wide as it, and held parallel it grazed the leaf's face at 84° (0.1 mm, two knob
+doors); turned, it stays a centimetre off while the gripper's side pushes."""
 
 
 def _rot2(a: float) -> np.ndarray:
@@ -82,9 +86,10 @@ class PullThenPush:
     p = self.hinge + along * self._u(angle) + off * self._a(angle)
     return np.array([p[0], p[1], self.z])
 
-  def _hand_rot(self, angle) -> np.ndarray:
-    """Hand axes (door frame) pointing along the leaf toward the hinge, z up."""
-    x = -self._u(angle)
+  def _hand_rot(self, angle, toe_in: float = 0.0) -> np.ndarray:
+    """Hand axes (door frame) pointing along the leaf toward the hinge, z up; ``toe_in``
+    (rad) turns the fingertips toward the leaf's inner face (the wrist away from it)."""
+    x = -(np.cos(toe_in) * self._u(angle) + np.sin(toe_in) * self._a(angle))
     return np.array([[x[0], -x[1], 0.0], [x[1], x[0], 0.0], [0.0, 0.0, 1.0]])
 
   def _go(self, r, h, target_door, rot_door, max_linear=None):
@@ -145,7 +150,7 @@ class PullThenPush:
         self.waypoints = [
             (self._point(a1, self.edge + 0.15, -0.10), self._hand_rot(a1)),
             (self._point(a1, self.edge + 0.15, t_leaf + SIDE + 0.04), self._hand_rot(a1)),
-            (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02), self._hand_rot(a1))]
+            (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02), self._hand_rot(a1, PUSH_TOE_IN))]
         self._next("around")
       return Step(cmd, gripper=GRIPPER_OPEN)
     if self.phase == "around":
@@ -174,7 +179,8 @@ class PullThenPush:
     step = cfg.open_speed * cfg.control_dt / self.along
     self.push_angle = min(self.push_angle + step, self.angle + LEAD, cfg.open_target_angle + 0.05)
     target = self._point(self.push_angle, self.along, off - PUSH_DEPTH)
-    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle), max_linear=cfg.open_speed)
+    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle, PUSH_TOE_IN),
+                      max_linear=cfg.open_speed)
     hist = self.history[-10:]
     stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE
     wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.pass_clearance

@@ -122,6 +122,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
   m.enter("ST1", t)
   opener = st3 = None
   st4_t = 0.0
+  sent = np.zeros(7)  # the joint velocities last commanded (the arm starts at rest)
   while True:
     r = rd.Readings.from_robot(robot)
     why = rd.fault(r, cfg)
@@ -156,7 +157,11 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     if step.gripper is not None:
       robot.gripper(step.gripper)
     c = step.command
-    robot.command(c.joint_velocity, c.v, c.omega)
+    qd = c.joint_velocity
+    if not (name == "ST4" and policy is not None):  # the policy was trained on its raw actions
+      qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt)
+    robot.command(qd, c.v, c.omega)
+    sent = qd
     robot.step()
     t += cfg.control_dt
     if name == "ST4":
@@ -212,6 +217,12 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       robot.command(np.zeros(7), 0.0, 0.0)
       return result
     m.enter(following, t)
+
+
+def limit_acceleration(previous: np.ndarray, wanted: np.ndarray, max_change: float) -> np.ndarray:
+  """``wanted`` joint velocities (7,), each moved at most ``max_change`` (rad/s) from the
+  ``previous`` command."""
+  return previous + np.clip(np.asarray(wanted, float) - previous, -max_change, max_change)
 
 
 def _horizontal(v) -> np.ndarray:
