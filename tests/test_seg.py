@@ -295,6 +295,29 @@ def test_the_learning_rate_decays_to_the_end_of_steps_or_of_the_time_budget():
   assert train.learning_rate(timed, 550, 1.0) == pytest.approx(train.learning_rate(t, 550, 1.0))
 
 
+def test_colour_jitter_greys_and_scales_without_making_a_hue():
+  rng = np.random.default_rng(0)
+  rgb = rng.integers(20, 120, size=(64, 8, 8, 3)).astype(np.uint8)
+  out = train.jitter_colours(rgb, np.random.default_rng(1), grey_fraction=0.5, brightness=0.3)
+  assert out.dtype == np.float32 and out.shape == rgb.shape
+  grey = np.ptp(out, axis=-1).max((1, 2)) < 1e-3
+  assert 16 < grey.sum() < 48  # about half, and the rest keep their colour
+  luma = rgb[grey].astype(np.float32) @ train.LUMA  # grey = an affine map of the luminance
+  assert all(np.corrcoef(o[..., 0].ravel(), l.ravel())[0, 1] > 0.9999 for o, l in zip(out[grey], luma))
+  # A colour crop's pixels keep their hue: the channel differences only scale together.
+  x, y = rgb[~grey].astype(np.float32), out[~grey]
+  inside = ((y > 0) & (y < 255)).all(-1)
+  dx, dy = x[..., 0] - x[..., 1], y[..., 0] - y[..., 1]
+  ex, ey = x[..., 2] - x[..., 1], y[..., 2] - y[..., 1]
+  np.testing.assert_allclose((dx * ey - dy * ex)[inside], 0.0, atol=1e-2)
+  assert not np.allclose(y, x)  # and they did change
+  plain = train.jitter_colours(rgb, np.random.default_rng(1), 0.0, 0.0)
+  np.testing.assert_array_equal(plain, rgb.astype(np.float32))
+  for bad in ('train.grey_fraction=1.5', 'train.brightness_jitter=1.0'):
+    with pytest.raises(ValueError, match=bad.split("=")[0]):
+      seg_config.load("seg_handles", [bad])
+
+
 def test_experiment_files_are_typed_and_checked():
   cfg = seg_config.load("seg_handles")
   assert cfg.name == "seg_handles" and cfg.train.crop == (128, 160)

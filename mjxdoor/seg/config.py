@@ -79,6 +79,13 @@ class SegTrainConfig:
   """Share of crops placed around the handle (the rest anywhere)."""
   flip: bool = True
   """Mirror half the training images left–right (a mirrored door is a door)."""
+  grey_fraction: float = 0.0
+  """Share of training crops shown in grey (each pixel's luminance in all three channels):
+  the network must find handles by shape, relief and brightness, not by the leaf's hue. No
+  augmentation here makes a hue, so the held-out hues stay unseen."""
+  brightness_jitter: float = 0.0
+  """Half-range of a per-crop brightness gain and contrast factor, each uniform in
+  [1 − j, 1 + j] (colours scaled alike: hue unchanged)."""
   eval_every: int = 250
   """Steps between held-out evaluations (0: only at the end)."""
   eval_images: int = 160
@@ -115,6 +122,10 @@ class SegTrainConfig:
     if self.trainable != "all" and not self.init_from:
       raise ValueError(f"train.trainable = {self.trainable!r} needs train.init_from (the trained "
                        "network whose other layers it keeps)")
+    if not 0.0 <= self.grey_fraction <= 1.0:
+      raise ValueError(f"train.grey_fraction must lie in [0, 1], got {self.grey_fraction}")
+    if not 0.0 <= self.brightness_jitter < 1.0:
+      raise ValueError(f"train.brightness_jitter must lie in [0, 1), got {self.brightness_jitter}")
     if not self.time_budget_s >= 0:  # also NaN: it would end the cosine at once
       raise ValueError(f"train.time_budget_s must be >= 0 (0: no limit), got {self.time_budget_s}")
 

@@ -71,6 +71,25 @@ def crops(data: dict, idx, size, on_handle: float, rng):
           np.array(out["label"], np.int32))
 
 
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+"""Rec. 601 luminance weights of R, G, B (``grey_fraction``)."""
+
+
+def jitter_colours(rgb: np.ndarray, rng, grey_fraction: float, brightness: float) -> np.ndarray:
+  """Training crops (B, H, W, 3) uint8 → float32 0..255: a ``grey_fraction`` share turned
+  grey, then each scaled in brightness and contrast by factors in [1 − b, 1 + b]. Every
+  change scales the three channels alike, so no crop takes a hue it did not have."""
+  x = rgb.astype(np.float32)
+  b = len(x)
+  grey = rng.uniform(size=b) < grey_fraction
+  luma = (x @ LUMA)[..., None]
+  x = np.where(grey[:, None, None, None], luma, x)
+  gain = rng.uniform(1 - brightness, 1 + brightness, size=(b, 1, 1, 1)).astype(np.float32)
+  contrast = rng.uniform(1 - brightness, 1 + brightness, size=(b, 1, 1, 1)).astype(np.float32)
+  mean = x.mean((1, 2, 3), keepdims=True)
+  return np.clip((mean + contrast * (x - mean)) * gain, 0.0, 255.0)
+
+
 def mask_metrics(pred: np.ndarray, true: np.ndarray) -> dict:
   """IoU over the views where the handle is labelled: per view, and pooled over pixels."""
   sel = true.reshape(len(true), -1).any(1)
@@ -230,6 +249,8 @@ def train(cfg: seg_config.SegExperimentConfig, out, log=print, data=None) -> dic
         rgb = np.where(flip[:, None, None, None], rgb[:, :, ::-1], rgb)
         depth = np.where(flip[:, None, None], depth[:, :, ::-1], depth)
         mask = np.where(flip[:, None, None], mask[:, :, ::-1], mask)
+      if t.grey_fraction or t.brightness_jitter:
+        rgb = jitter_colours(rgb, rng, t.grey_fraction, t.brightness_jitter)
       lr = learning_rate(t, step, time.perf_counter() - start)
       params, opt_state, aux = step_fn(params, opt_state, np.float32(lr), rgb, depth, mask, label)
       if step % 25 == 0 or step in (1, t.steps):
