@@ -150,12 +150,13 @@ class APFConfig:
   """Joints stay this far inside their position limits (rad)."""
   joint_velocity_scale: float = 0.7
   """Fraction of each joint's velocity limit the IK may use."""
-  joint_acceleration_limit: float = 0.75
+  joint_acceleration_limit: float = 1.5
   """Largest change of a joint's commanded velocity per second (rad/s²), period to period.
   Without it, the velocity step the IK asked for where ST4 took over from ST3 on push-CCW
   knob doors (joints 1 and 3 from rest to ±0.8 rad/s, the wrist nearly straight) saturated
   both joints' torques and set them fighting each other through the grasp: 63–74 N on the
-  wrist for two seconds, on every such door."""
+  wrist for two seconds, on every such door (26 N with it). Half as much (0.75) made the arm
+  too slow to get round a 1.5 m pull door's leaf in time."""
   joint_move_scale: float = 0.3
   """Fraction of the velocity limits for joint-space moves (the arm back to q_init)."""
   posture_gain: float = 0.3
