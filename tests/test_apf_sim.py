@@ -78,6 +78,15 @@ def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
   assert step[moving].max() <= cfg.joint_acceleration_limit * cfg.control_dt + 1e-9
 
 
+def test_a_pulled_leaf_that_swings_ahead_of_the_pushing_hand_is_caught_up_with():
+  # 1.5 m pull bar door: the push from inside sent the leaf coasting to 73° while the hand,
+  # out of contact, held its estimate at 56° and its target within LEAD of it — 40 s stuck.
+  r = run_full("pull_cw", "bar", 1.5, seed=0)
+  assert r.success, r.task.reason
+  st4 = next(rec for rec in r.task.records if rec.name == "ST4")
+  assert st4.duration_s < 35.0
+
+
 def test_the_full_sequence_runs_on_the_shipped_segmentation_by_default():
   # ST1 sees only the RGB-D image and the network's mask and class (a knob: the learned
   # masks open every knob and bar door of the APF grid, docs/BENCHMARKS.md).

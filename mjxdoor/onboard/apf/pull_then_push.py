@@ -172,9 +172,15 @@ class PullThenPush:
     v = h.pos_door[:2] - self.hinge
     leaf = self.along * self.u0 + off * self.a0
     rel = np.arctan2(v[1], v[0]) - np.arctan2(leaf[1], leaf[0])
-    # Only a hand that feels the leaf knows where it is: out of contact the angle is held.
+    # Only a hand that feels the leaf knows where it is. Out of contact the leaf is no nearer
+    # than the hand, which pushes from its inner side: a leaf that a push sent swinging ahead
+    # of the hand (a 1.5 m bar door coasting to 73° while the estimate held 56°) would
+    # otherwise stay out of the reach of the target, which runs at most LEAD ahead.
+    hand_angle = float(self.rotation * np.angle(np.exp(1j * rel)))
     if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
-      self.angle = float(self.rotation * np.angle(np.exp(1j * rel)))
+      self.angle = hand_angle
+    else:
+      self.angle = max(self.angle, hand_angle)
     self.history.append(self.angle)
     step = cfg.open_speed * cfg.control_dt / self.along
     self.push_angle = min(self.push_angle + step, self.angle + LEAD, cfg.open_target_angle + 0.05)
