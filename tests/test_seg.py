@@ -559,3 +559,24 @@ def test_the_class_head_refit_refuses_a_split_too_small_to_hold_views_back():
   with pytest.raises(ValueError, match="needs at least 2 training views"):
     class_head.fit(net, params, _synthetic_split(1, 0), seg_config.SegTrainConfig(
         init_from="x.npz", trainable="class_head"), log=lambda *_: None)
+
+
+def test_timing_against_measures_files_in_turns_and_gives_ratios():
+  import time as _time
+  from mjxdoor.seg import benchmark
+
+  class Sleeper:
+    def __init__(self, seconds):
+      self.seconds, self.calls = seconds, 0
+
+    def predict(self, rgb, depth):
+      self.calls += 1
+      _time.sleep(self.seconds)
+
+  data = {"rgb": np.zeros((4, 2, 2, 3), np.uint8), "depth": np.zeros((4, 2, 2), np.float32)}
+  fast, slow = Sleeper(0.002), Sleeper(0.008)
+  out = benchmark.timing_against({"fast": fast, "slow": slow}, data, frames=4, rounds=3)
+  assert fast.calls == slow.calls == 12  # every round times each file on every frame
+  m = out["models"]
+  assert m["fast"]["ratio_to_first"] == 1.0 and 2.5 < m["slow"]["ratio_to_first"] < 6
+  assert m["slow"]["median_ms"] > m["fast"]["median_ms"] >= 2.0

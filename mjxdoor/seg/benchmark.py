@@ -147,6 +147,20 @@ def timing(segmenter, data: dict, frames: int = 40, repeats: int = 3) -> dict:
           "python": platform.python_version()}
 
 
+def timing_against(models: dict, data: dict, frames: int = 40, rounds: int = 5) -> dict:
+  """``timing`` of several files ({name: HandleSegmenter}) taken in turns, one pass each per
+  round, so a change in the machine's load falls on all of them alike: each one's median,
+  and every one's ratio to the first."""
+  results = {name: [] for name in models}
+  for _ in range(rounds):
+    for name, segmenter in models.items():
+      results[name].append(timing(segmenter, data, frames, repeats=1)["median_ms"])
+  first = min(next(iter(results.values())))
+  return {"frames": min(frames, len(data["rgb"])), "rounds": rounds, "cpu": _cpu(),
+          "models": {name: {"median_ms": min(t), "ratio_to_first": min(t) / first}
+                     for name, t in results.items()}}
+
+
 APF_DOORS = (("push_ccw", "lever", 0.9, 0), ("push_cw", "knob", 1.0, 1), ("pull_ccw", "bar", 0.9, 2),
              ("pull_cw", "lever", 1.25, 3), ("push_ccw", "knob", 0.75, 4), ("push_cw", "bar", 1.25, 5))
 """(opening, handle, width, seed) of the small full-sequence comparison: every opening and
@@ -207,9 +221,25 @@ def main(argv=None) -> int:
                   help="instead of APF_DOORS, the APF benchmark's grid with SEEDS seeds per door")
   ap.add_argument("--apf-only", action="store_true", help="only the APF comparison")
   ap.add_argument("--workers", type=int, default=1, help="processes for --apf")
+  ap.add_argument("--timing-against", nargs="+", metavar="MODEL",
+                  help="only the inference time: --model and these files, measured in turns")
   ap.add_argument("--json", help="write every number here")
   args = ap.parse_args(argv)
   segmenter = seg.HandleSegmenter.load(args.model)
+  if args.timing_against:
+    from mjxdoor.seg import dataset
+    data = dataset.load_split(dataset.HELDOUT, args.heldout_images,
+                              args.seed + dataset.HELDOUT_SEED_OFFSET, args.cache_dir,
+                              workers=args.workers)
+    models = {args.model: segmenter,
+              **{m: seg.HandleSegmenter.load(m) for m in args.timing_against}}
+    out = {"timing_against": timing_against(models, data)}
+    for name, t in out["timing_against"]["models"].items():
+      print(f"{name}: median {t['median_ms']:.1f} ms per frame, {t['ratio_to_first']:.2f}× the first")
+    if args.json:
+      with open(args.json, "w", encoding="utf-8") as f:
+        json.dump(out, f, indent=1)
+    return 0
   if args.apf_only:
     doors = apf_grid(args.apf_grid) if args.apf_grid else APF_DOORS[:args.apf_doors]
     out = {"model": args.model, "apf": apf_compare(args.model, doors, workers=args.workers)}
