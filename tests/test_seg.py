@@ -205,7 +205,8 @@ def test_a_tiny_training_run_lowers_the_loss_checkpoints_and_exports(tmp_path):
   cfg = seg_config.load("seg_handles", [
       "model.width1=4", "model.width2=6", "model.width3=8", "model.fuse_width=8", "model.class_hidden=8",
       "train.steps=40", "train.batch_size=4", "train.eval_every=0", "train.eval_images=4",
-      "train.checkpoint_every=20", "train.learning_rate=0.01", "train.warmup_steps=2"])
+      "train.checkpoint_every=20", "train.learning_rate=0.01", "train.warmup_steps=2",
+      "train.grey_fraction=0", "train.brightness_jitter=0"])
   result = train.train(cfg, tmp_path / "run", log=lambda *_: None,
                        data=(_synthetic_split(16, 0), _synthetic_split(4, 1)))
   # Untrained, the loss stays at ~2.37 (±0.02 from batch to batch); 40 steps take it below 2.1.
@@ -316,6 +317,25 @@ def test_colour_jitter_greys_and_scales_without_making_a_hue():
   for bad in ('train.grey_fraction=1.5', 'train.brightness_jitter=1.0'):
     with pytest.raises(ValueError, match=bad.split("=")[0]):
       seg_config.load("seg_handles", [bad])
+
+
+def test_training_applies_the_colour_augmentation_to_every_batch(tmp_path, monkeypatch):
+  seen = []
+  jitter = train.jitter_colours
+
+  def counting(rgb, rng, grey_fraction, brightness):
+    seen.append((rgb.shape, grey_fraction, brightness))
+    return jitter(rgb, rng, grey_fraction, brightness)
+
+  monkeypatch.setattr(train, "jitter_colours", counting)
+  cfg = seg_config.load("seg_handles", [
+      "model.width1=4", "model.width2=6", "model.width3=8", "model.fuse_width=8", "model.class_hidden=8",
+      "model.refine_width=0", "train.steps=3", "train.batch_size=2", "train.eval_every=0",
+      "train.eval_images=4", "train.checkpoint_every=3", "train.crop=[64, 64]",
+      "train.grey_fraction=0.5", "train.brightness_jitter=0.2"])
+  train.train(cfg, tmp_path / "run", log=lambda *_: None,
+              data=(_synthetic_split(8, 0), _synthetic_split(4, 1)))
+  assert seen == [((2, 64, 64, 3), 0.5, 0.2)] * 3
 
 
 def test_experiment_files_are_typed_and_checked():
