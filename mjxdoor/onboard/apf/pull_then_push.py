@@ -38,10 +38,11 @@ STALL_ANGLE = 0.02
 WAYPOINT_TIME = 6.0
 PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
-PUSH_TOE_IN = 0.07
+PUSH_TOE_IN = 0.2
 """Pushing, the fingertips turn this far (rad) toward the leaf: the wrist behind the gripper
-is as wide as it, and held parallel it grazed the leaf's face at 84° (0.1 mm, two knob
-doors); turned, it stays a centimetre off while the gripper's side pushes."""
+is as wide as it, and held parallel it grazed the leaf's face near 84° (two knob doors).
+On the closest door (pull-CW knob, 0.9 m, start 2) its smallest gap was 0.1 mm at 0.07 rad,
+2.9 mm at 0.14 and 5.2 mm at 0.2, while the gripper's side pushes as before."""
 
 
 def _rot2(a: float) -> np.ndarray:
