@@ -323,3 +323,20 @@ def test_drive_to_caps_the_turn_rate_it_is_given():
   far_aside = (np.array([-1.0, 0.4, 0.0]), (0.5, 0.0))
   assert base_planner.drive_to(*far_aside, cfg)[1] == pytest.approx(-cfg.base_max_omega)
   assert base_planner.drive_to(*far_aside, cfg, max_omega=0.1)[1] == pytest.approx(-0.1)
+
+
+def test_the_command_ramp_yields_to_the_joint_position_limits():
+  from mjxdoor.onboard.apf import arm_model
+  from mjxdoor.onboard.apf.task import _limit_velocities, limit_acceleration
+  cfg = APFConfig()
+  prev = np.array([0.0, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0])
+  wanted = np.array([1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0])
+  free = limit_acceleration(prev, wanted, 0.3)
+  np.testing.assert_allclose(free, [0.3, 0.5, -0.3, 0, 0, 0, 0])
+  # Joint 2 two hundredths of a radian inside its margin, still moving toward the limit at
+  # 0.5 rad/s after the ramp: it is stopped at what one period leaves it.
+  q = np.zeros(7)
+  q[1] = arm_model.UPPER[1] - cfg.joint_limit_margin - 0.02
+  out = limit_acceleration(prev, wanted, 0.3, *_limit_velocities(q, cfg))
+  assert out[1] == pytest.approx(0.02 / cfg.control_dt) and out[1] < free[1]
+  np.testing.assert_allclose(np.delete(out, 1), np.delete(free, 1))  # continuous joints: no bound

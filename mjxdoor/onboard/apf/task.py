@@ -159,7 +159,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     c = step.command
     qd = c.joint_velocity
     if not (name == "ST4" and policy is not None):  # the policy was trained on its raw actions
-      qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt)
+      qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt,
+                              *_limit_velocities(r.q, cfg))
     robot.command(qd, c.v, c.omega)
     sent = qd
     robot.step()
@@ -219,10 +220,21 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     m.enter(following, t)
 
 
-def limit_acceleration(previous: np.ndarray, wanted: np.ndarray, max_change: float) -> np.ndarray:
+def limit_acceleration(previous: np.ndarray, wanted: np.ndarray, max_change: float,
+                       lowest=-np.inf, highest=np.inf) -> np.ndarray:
   """``wanted`` joint velocities (7,), each moved at most ``max_change`` (rad/s) from the
-  ``previous`` command."""
-  return previous + np.clip(np.asarray(wanted, float) - previous, -max_change, max_change)
+  ``previous`` command, then kept within [``lowest``, ``highest``]: a joint that must stop
+  at its position limit stops, however fast it was going (the limit wins over the ramp)."""
+  ramped = previous + np.clip(np.asarray(wanted, float) - previous, -max_change, max_change)
+  return np.clip(ramped, lowest, highest)
+
+
+def _limit_velocities(q, cfg: APFConfig) -> tuple[np.ndarray, np.ndarray]:
+  """Per joint, the velocities (rad/s) that stay, for one period, within the position limits
+  less ``joint_limit_margin`` (as ``ik.solve`` bounds them)."""
+  lo = arm_model.LOWER + cfg.joint_limit_margin
+  hi = arm_model.UPPER - cfg.joint_limit_margin
+  return (lo - q) / cfg.control_dt, (hi - q) / cfg.control_dt
 
 
 def _horizontal(v) -> np.ndarray:
