@@ -8,7 +8,8 @@
 # resumes OUT_DIR/any if there, so a budget longer than one call is reached over several);
 # specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison);
 # specialists_shared: the four at once, sharing the GPU for BUDGET_S of wall clock (the same
-# total GPU time as one run of BUDGET_S, without four compilations eating a quarter each);
+# total GPU time as one run of BUDGET_S, without four compilations eating a quarter each;
+# SPEC_STOP: each ends once every cell of its grid reaches it; SPEC_EVAL: steps between grids);
 # onboard: the generalist for the onboard pipeline (EXPERIMENT, default door_any_onboard;
 # door_any_all_handles for every handle type) for BUDGET_S; resumes OUT_DIR/onboard if there
 # (its checkpoint holds no replay buffer, so it travels between machines);
@@ -60,7 +61,8 @@ if [[ $what == specialists_shared ]]; then
       --out "$out/spec_$opening" --quiet \
       --set experiment.env="\"door_$opening\"" --set experiment.name="\"spec_$opening\"" \
       --set train.max_wall_s="$budget" --set train.checkpoint_every=0 \
-      --set train.eval_every=153600 > "$out/spec_$opening.log" 2>&1 &
+      --set train.eval_every="${SPEC_EVAL:-153600}" --set train.stop_at_success="${SPEC_STOP:-0}" \
+      > "$out/spec_$opening.log" 2>&1 &
   done
   wait
   tail -n 3 "$out"/spec_*.log

@@ -162,9 +162,7 @@ def load(experiment: str | dict, sets: list[str] = ()) -> ExperimentConfig:
                          train=build(TrainConfig, data.get("train", {}), "train"))
   import envs  # validate the environment name and overrides without building anything
   env_cfg = envs.registry.config(cfg.env, **_flatten(cfg.env_overrides))
-  if cfg.train.eval_from_start_postures and not getattr(env_cfg, "start_postures", ""):
-    raise ValueError("train.eval_from_start_postures needs env.start_postures (a file of "
-                     "hand-over postures, `python -m mjxdoor.sim.handover`)")
+  cfg.train.check_against(env_cfg)
   return cfg
 
 

@@ -108,3 +108,9 @@ class TrainConfig:
       raise ValueError("train.eval_widths and train.eval_yaws must not be empty")
     if self.min_replay > self.replay_capacity:
       raise ValueError("train.min_replay cannot exceed train.replay_capacity")
+
+  def check_against(self, env_config) -> None:
+    """What this training config asks of the environment's config."""
+    if self.eval_from_start_postures and not getattr(env_config, "start_postures", ""):
+      raise ValueError("train.eval_from_start_postures needs env.start_postures (a file of "
+                       "hand-over postures, `python -m mjxdoor.sim.handover`)")

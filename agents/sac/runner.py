@@ -103,9 +103,7 @@ def _grid_evaluator(env, act, tc):
   openings = _eval_openings(env)
   if not openings:
     return None
-  if tc.eval_from_start_postures and not getattr(env.config, "start_postures", ""):
-    raise ValueError("train.eval_from_start_postures needs env.start_postures (a file of "
-                     "hand-over postures, `python -m mjxdoor.sim.handover`)")
+  tc.check_against(env.config)
   return make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes,
                              psis=[(o.psi_x, o.psi_y) for o in openings],
                              start_postures=tc.eval_from_start_postures)
