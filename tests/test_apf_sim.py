@@ -178,22 +178,32 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
   from mjxdoor.onboard import Policy, PolicyFileError
   from mjxdoor.sim import apf_benchmark, apf_full
 
-  seen = []
+  seen, seen_cfg = [], []
 
-  def fake_run_full(*args, policy=None, **kwargs):
+  def fake_run_full(*args, policy=None, cfg=None, **kwargs):
     seen.append(policy)
+    seen_cfg.append(cfg)
     raise RuntimeError("the simulator broke")
 
   monkeypatch.setattr(apf_full, "run_full", fake_run_full)
-  row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz"))  # pylint: disable=protected-access
+  row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz",  # pylint: disable=protected-access
+                            {"rl_guard_force": 30.0}))
   assert isinstance(seen[-1], Policy) and seen[-1].door_signs
   # One door's error is recorded as that door's failure, named; the grid goes on.
   assert row["success"] is False and row["state"] == "ERROR"
   assert row["reason"] == "error: RuntimeError: the simulator broke" and row["width"] == 0.9
   assert "error: RuntimeError: the simulator broke" in apf_benchmark.summary([row])
-  apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None))  # pylint: disable=protected-access
-  assert seen[-1] is None  # no policy: APF's own ST4
+  assert seen_cfg[-1].rl_guard_force == 30.0  # --apf-set reaches every run's config
+  apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None, {}))  # pylint: disable=protected-access
+  assert seen[-1] is None and seen_cfg[-1] == APFConfig()  # no policy: APF's own ST4
   bad = tmp_path / "bad.npz"
   bad.write_bytes(b"not a policy")
   with pytest.raises(PolicyFileError):
     apf_benchmark.main(["--policy", str(bad), "--timing-only"])
+  # APFConfig changes are checked, by name, before any run starts.
+  assert apf_benchmark.apf_changes(["rl_guard_force=0", "detection_retries=5"]) == {
+      "rl_guard_force": 0.0, "detection_retries": 5}
+  for bad_change, message in (("rl_gaurd_force=0", "FIELD one of"), ("open_speed=fast", "not a number"),
+                              ("rl_guard_stop=2", "rl_guard_stop")):
+    with pytest.raises(SystemExit, match=message):
+      apf_benchmark.main(["--apf-set", bad_change, "--timing-only"])

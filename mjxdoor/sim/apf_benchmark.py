@@ -31,9 +31,10 @@ def _one(cell) -> dict:
   os.environ.setdefault("MUJOCO_GL", "egl")
   from mjxdoor.onboard import Policy
   from mjxdoor.sim.apf_full import run_full
-  opening, handle, width, seed, masks, policy = cell
+  from mjxdoor.onboard.apf.config import APFConfig
+  opening, handle, width, seed, masks, policy, changes = cell
   try:
-    r = run_full(opening, handle, width, seed, masks=masks,
+    r = run_full(opening, handle, width, seed, masks=masks, cfg=APFConfig(**changes),
                  policy=Policy.load(policy) if policy else None)
   except Exception as e:  # one door's error is that door's failure, not the grid's end
     return dict(opening=opening, handle=handle, width=width, seed=seed, masks=masks,
@@ -52,12 +53,15 @@ def _one(cell) -> dict:
 
 
 def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers: int = 2,
-             progress: bool = True, masks: str | None = None, policy=None) -> list[dict]:
+             progress: bool = True, masks: str | None = None, policy=None,
+             apf_changes: dict | None = None) -> list[dict]:
   """Every door of the grid; ST1's masks from ``masks`` (``run_full``; default the shipped
-  segmentation network); ST4 by the exported policy file ``policy`` if given, else APF."""
+  segmentation network); ST4 by the exported policy file ``policy`` if given, else APF;
+  ``apf_changes``: ``APFConfig`` fields to change from their defaults."""
   policy = str(policy) if policy else None
-  cells = [(o, h, w, s, masks, policy) for o in openings for h in handles for w in widths
-           for s in range(seeds)]
+  changes = dict(apf_changes or {})
+  cells = [(o, h, w, s, masks, policy, changes) for o in openings for h in handles
+           for w in widths for s in range(seeds)]
   rows = []
   bar = _progress(len(cells), progress)
   with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -69,6 +73,28 @@ def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers
   bar.close()
   order = {c[:4]: i for i, c in enumerate(cells)}
   return sorted(rows, key=lambda r: order[(r["opening"], r["handle"], r["width"], r["seed"])])
+
+
+def apf_changes(items) -> dict:
+  """``["FIELD=VALUE", ...]`` as APFConfig changes, checked by building the config."""
+  import dataclasses
+  from mjxdoor.onboard.apf.config import APFConfig
+  fields = {f.name: f.type for f in dataclasses.fields(APFConfig)}
+  changes = {}
+  for item in items:
+    name, sep, value = item.partition("=")
+    if not sep or name not in fields:
+      raise SystemExit(f"--apf-set {item!r}: expected FIELD=VALUE with FIELD one of APFConfig's "
+                       f"fields (e.g. rl_guard_force=0)")
+    try:
+      changes[name] = int(value) if fields[name] in ("int", int) else float(value)
+    except ValueError:
+      raise SystemExit(f"--apf-set {item!r}: {value!r} is not a number") from None
+  try:
+    APFConfig(**changes)
+  except ValueError as e:
+    raise SystemExit(f"--apf-set: {e}") from None
+  return changes
 
 
 def _progress(total: int, enabled: bool):
@@ -170,7 +196,10 @@ def main(argv=None) -> int:
   p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
                  help="ST1's handle mask (default: the shipped segmentation network)")
   p.add_argument("--policy", help="an exported policy (.npz) that runs ST4 instead of APF")
+  p.add_argument("--apf-set", action="append", default=[], metavar="FIELD=VALUE",
+                 help="change an APFConfig number, e.g. rl_guard_force=0 (repeatable)")
   a = p.parse_args(argv)
+  changes = apf_changes(a.apf_set)  # a bad name or value is refused before any run starts
   if a.policy:
     from mjxdoor.onboard import Policy
     Policy.load(a.policy)  # a bad file is refused here, by name, before any run starts
@@ -178,13 +207,13 @@ def main(argv=None) -> int:
   print(f"controller period (FK + APF + IK), {t['calls']} calls: wall p50 {t['p50_ms']:.3f} ms, "
         f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms; thread CPU time p50 "
         f"{t['cpu_p50_ms']:.3f} ms, p99 {t['cpu_p99_ms']:.3f} ms (load average {t['load_avg']:.1f})")
-  record = dict(cpu=_cpu(), timing=t,
+  record = dict(cpu=_cpu(), timing=t, apf_changes=changes,
                 commit=subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                       text=True).stdout.strip())
   if not a.timing_only:
     start = time.perf_counter()
     rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet, a.masks,
-                    a.policy)
+                    a.policy, changes)
     record.update(rows=rows, wall_s=time.perf_counter() - start)
     print(summary(rows))
   if a.json:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-MAY_BE_ZERO = ("ki_force", "ki_torque")
+MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force")
 """Fields that may be 0 (a P-only feedback); every other number must be positive."""
 
 
@@ -171,6 +171,20 @@ class APFConfig:
   home_tolerance: float = 0.05
   """Largest joint error that counts as the arm at q_init (rad)."""
 
+  # ------------------------------------------------------------------ RL ST4 guard (rl_guard)
+  rl_guard_force: float = 25.0
+  """Wrist force above which an RL ST4's command is slowed and the hand complies (N);
+  0 turns the guard off. On the 24 doors of the pipeline check (4 types × 3 handles ×
+  {0.75, 1.25} m) the lever-trained onboard policy went 1/24 unguarded, 2/24 at 40 N /
+  8 N·m / 3 rad/s², 4/24 at these values with the base's hold caps (docs/BENCHMARKS.md)."""
+  rl_guard_torque: float = 5.0
+  """Wrist torque above which an RL ST4's command is slowed and the hand complies (N·m)."""
+  rl_guard_stop: float = 0.85
+  """Fraction of the hard limits at which the guard lets none of the policy's command through."""
+  rl_guard_acceleration: float = 1.5
+  """Largest change of an RL ST4's joint velocity command per second (rad/s²), as APF's own
+  ``joint_acceleration_limit``."""
+
   # ------------------------------------------------------------------ safety
   hard_force_limit: float = 90.0
   """Wrist force that stops the robot at once (N)."""
@@ -197,6 +211,12 @@ class APFConfig:
       raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
     if self.hold_max_omega > self.base_max_omega:
       raise ValueError("hold_max_omega must not exceed base_max_omega")
+    if self.rl_guard_stop > 1:
+      raise ValueError("rl_guard_stop is a fraction of the hard limits: (0, 1]")
+    if self.rl_guard_force and (self.rl_guard_force >= self.rl_guard_stop * self.hard_force_limit
+                                or self.rl_guard_torque >= self.rl_guard_stop * self.hard_torque_limit):
+      raise ValueError("rl_guard_force and rl_guard_torque must lie below rl_guard_stop of the "
+                       "hard limits (where the guard has slowed the policy to a stop)")
     if self.hard_force_limit >= self.sensor_force_range:
       raise ValueError("hard_force_limit must lie inside the sensor's range")
     if self.hard_torque_limit >= self.sensor_torque_range:

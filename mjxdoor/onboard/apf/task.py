@@ -20,6 +20,7 @@ from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
 from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
 from mjxdoor.onboard.apf.pull_then_push import PullThenPush
+from mjxdoor.onboard.apf.rl_guard import PolicyGuard
 from mjxdoor.onboard.apf.st1_approach import Approach
 from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
 from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
@@ -123,6 +124,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
   opener = st3 = None
   st4_t = 0.0
   sent = np.zeros(7)  # the joint velocities last commanded (the arm starts at rest)
+  guard = PolicyGuard(cfg)
   while True:
     r = rd.Readings.from_robot(robot)
     why = rd.fault(r, cfg)
@@ -139,7 +141,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       st1.vote_class(_handle_class(robot), r.base_pose)
       step = current(r, view)
     elif name == "ST4" and policy is not None:
-      qd, v, w = _rl_st4(policy, robot, r, (result.psi_x, result.psi_y))
+      qd, v, w = guard(r, *_rl_st4(policy, robot, r, (result.psi_x, result.psi_y)))
       h = rd.hand_state(r)
       opener.angle = opener.arc.angle(h.rot_door)
       # The policy's training episodes ended at its open angle: past it, it would go on
@@ -158,9 +160,11 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       robot.gripper(step.gripper)
     c = step.command
     qd = c.joint_velocity
-    if not (name == "ST4" and policy is not None):  # the policy was trained on its raw actions
+    if not (name == "ST4" and policy is not None):
       qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt,
                               *_limit_velocities(r.q, cfg))
+    elif guard.enabled:  # off, the policy's raw actions go out, as in its training
+      qd = limit_acceleration(sent, qd, cfg.rl_guard_acceleration * cfg.control_dt)
     robot.command(qd, c.v, c.omega)
     sent = qd
     robot.step()

@@ -1,0 +1,72 @@
+"""The wrist guard around an RL ST4 policy on the robot — numpy only.
+
+An RL policy trained with the hand welded to the handle meets, on the robot, a grasp held by
+the fingers' contacts, a door already ajar and an arm moving as ST3 left it. Where it pushes
+harder than the monitor allows, the monitor stops the robot (a door half open, a task
+failed). The guard sits between the policy and the robot and keeps the wrist inside the
+monitor's limits the way APF's own ST4 does:
+
+* **slow down**: above ``rl_guard_force`` (``rl_guard_torque``) the policy's command is
+  scaled down, linearly to nothing at ``rl_guard_stop`` of the hard limit, so a door that
+  resists is not driven into harder;
+* **comply**: the wrench beyond the same soft limits moves the hand with it, through the
+  same PI counter velocity and damped-least-squares IK as APF's force feedback;
+* **hold caps**: the base moves no faster than APF's while the hand holds the door
+  (``base_max_v``, ``hold_max_omega``): the policy's full-speed base step on taking over
+  loaded a bar handle past the sensor's range within one period;
+* **ramp**: the task ramps the guarded joint velocities by at most ``rl_guard_acceleration``
+  (rad/s²), so taking over from ST3's last command is not a step.
+
+``rl_guard_force = 0`` turns the guard off (the policy's raw commands go to the robot).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mjxdoor.onboard.apf import ik
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.force_feedback import ForcePI
+from mjxdoor.onboard.apf.readings import Readings, hand_state
+
+
+def slow_down(force: float, torque: float, cfg: APFConfig) -> float:
+  """The share (0–1) of the policy's command to send at wrist ``force`` (N) and
+  ``torque`` (N·m): 1 below the soft limits, 0 at ``rl_guard_stop`` of the hard ones."""
+  def share(value, soft, hard):
+    stop = max(cfg.rl_guard_stop * hard, soft + 1e-9)
+    return float(np.clip((stop - value) / (stop - soft), 0.0, 1.0))
+  return min(share(force, cfg.rl_guard_force, cfg.hard_force_limit),
+             share(torque, cfg.rl_guard_torque, cfg.hard_torque_limit))
+
+
+class PolicyGuard:
+  """Call once per ST4 period with the readings and the policy's command."""
+
+  def __init__(self, cfg: APFConfig):
+    self.cfg = cfg
+    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    f, t = cfg.rl_guard_force, cfg.rl_guard_torque
+    self.limits = np.array([f, f, f, t, t, t])
+    self.last = dict(share=1.0, comply=0.0)  # what the guard did in the last period
+
+  @property
+  def enabled(self) -> bool:
+    return self.cfg.rl_guard_force > 0
+
+  def __call__(self, r: Readings, qd: np.ndarray, v: float,
+               omega: float) -> tuple[np.ndarray, float, float]:
+    """The guarded (joint velocities (7,), base speed, turn rate)."""
+    cfg = self.cfg
+    if not self.enabled:
+      return np.asarray(qd, float), float(v), float(omega)
+    share = slow_down(float(np.linalg.norm(r.force)), float(np.linalg.norm(r.torque)), cfg)
+    h = hand_state(r)
+    twist = self.pi(h.wrench, self.limits, cfg.control_dt)
+    comply = ik.solve(h.frames.jacobian, twist, r.q, cfg.control_dt, damping=cfg.ik_damping,
+                      limit_margin=cfg.joint_limit_margin,
+                      velocity_scale=cfg.joint_velocity_scale)
+    self.last = dict(share=share, comply=float(np.linalg.norm(twist[:3])))
+    # The base holds the door as APF's does: no faster than its hold caps.
+    v = np.clip(share * float(v), -cfg.base_max_v, cfg.base_max_v)
+    omega = np.clip(share * float(omega), -cfg.hold_max_omega, cfg.hold_max_omega)
+    return share * np.asarray(qd, float) + comply, float(v), float(omega)
