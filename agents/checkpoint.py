@@ -58,3 +58,25 @@ class Checkpointer:
 
   def close(self):
     self._mgr.close()
+
+
+def saved_leaves(directory, step: int | None = None) -> tuple[dict, int]:
+  """Every array a ``Checkpointer`` saved in ``directory`` at ``step`` (default: the
+  latest), by flat index, without a template: for taking part of another run's state."""
+  directory = pathlib.Path(directory).resolve()
+  if not directory.is_dir():
+    raise FileNotFoundError(f"no checkpoints directory {directory}")
+  mgr = ocp.CheckpointManager(directory, item_handlers=ocp.StandardCheckpointHandler())
+  try:
+    step = mgr.latest_step() if step is None else step
+    if step is None:
+      raise FileNotFoundError(f"no checkpoint in {directory}")
+    try:
+      meta = mgr.item_metadata(step)
+      abstract = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in meta.items()}
+      return dict(mgr.restore(step, args=ocp.args.StandardRestore(abstract))), step
+    except Exception as e:  # orbax raises many kinds; name the file and the cause
+      raise ValueError(f"checkpoint {directory / str(step)} could not be read "
+                       f"(corrupted?): {e}") from e
+  finally:
+    mgr.close()

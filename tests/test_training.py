@@ -104,6 +104,25 @@ def test_interrupted_and_resumed_run_reproduces_the_uninterrupted_one(tmp_path):
   _leaves_equal(resumed["state"].buffer.data, full["state"].buffer.data)
 
 
+def test_init_from_starts_the_learner_from_another_run_and_everything_else_afresh(tmp_path):
+  first = runner.train(_cfg(total_env_steps=1280), tmp_path / "first", progress=False)
+  tuned = runner.train(_cfg(total_env_steps=640, init_from=str(tmp_path / "first")),
+                       tmp_path / "tuned", progress=False, max_chunks=0)
+  ts, before = tuned["state"], first["state"]
+  for field in runner.LEARNER_FIELDS:
+    _leaves_equal(getattr(ts, field), getattr(before, field))
+  assert int(ts.env_steps) == 0 and int(ts.grad_steps) == 0  # a new run: its own counts
+  assert float(ts.normalizer.count) == float(before.normalizer.count) > 0
+  # Networks of other sizes do not fit: refused by name, before any training.
+  with pytest.raises(ValueError, match="does not fit this run"):
+    runner.train(experiment.load({**REACH, "sac": {**REACH["sac"], "policy_hidden": [16, 16]},
+                                  "train": {**REACH["train"], "init_from": str(tmp_path / "first")}}),
+                 tmp_path / "other", progress=False, max_chunks=0)
+  with pytest.raises(FileNotFoundError, match="no checkpoints directory"):
+    runner.train(_cfg(init_from=str(tmp_path / "nowhere")), tmp_path / "none", progress=False,
+                 max_chunks=0)
+
+
 def test_existing_run_is_never_overwritten(tmp_path):
   runner.train(_cfg(total_env_steps=1000), tmp_path / "run", progress=False)
   with pytest.raises(ValueError, match="already holds a run"):

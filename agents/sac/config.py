@@ -92,6 +92,11 @@ class TrainConfig:
   stop_at_success: float = 0.0
   """End the run at the first evaluation whose mean grid success reaches this for every
   opening type the environment draws (0: never); the time it took is the run's time to target."""
+  init_from: str = ""
+  """A run directory whose latest checkpoint starts this run's networks, their optimisers,
+  α and observation normaliser (a fine-tune: environments, replay buffer and step counts
+  start afresh, so the environment may differ, e.g. stops or handle types added); the
+  network sizes and the observation must be the same. Empty: a fresh start."""
   seed: int = 0
 
   def __post_init__(self):

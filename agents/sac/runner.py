@@ -7,6 +7,7 @@ directory holds ``config.toml``, ``metrics.csv``, ``eval.csv``, ``eval_grid.json
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import pathlib
 import time
@@ -18,7 +19,7 @@ from tqdm import tqdm
 
 from agents import plots
 from agents.background_compile import BackgroundCompiled
-from agents.checkpoint import Checkpointer
+from agents.checkpoint import Checkpointer, saved_leaves
 from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac.train import Trainer
 from mjxdoor import distributed
@@ -92,6 +93,37 @@ def _eval_openings(env) -> tuple:
   return tuple(env.config.openings) if hasattr(env, "reset_to") else ()
 
 
+LEARNER_FIELDS = ("policy_params", "q_params", "target_q_params", "log_alpha",
+                  "policy_opt_state", "q_opt_state", "alpha_opt_state", "normalizer")
+"""What ``train.init_from`` carries over: the TrainState's first fields (checkpoints store
+the state's leaves in field order, so these are the first leaves saved)."""
+
+
+def warm_start(ts, run_dir):
+  """``ts`` with the learner (``LEARNER_FIELDS``) of the latest checkpoint in ``run_dir``."""
+  from agents.sac.train import TrainState  # pylint: disable=import-outside-toplevel
+  names = [f.name for f in dataclasses.fields(TrainState)]
+  if tuple(names[:len(LEARNER_FIELDS)]) != LEARNER_FIELDS:
+    raise AssertionError("TrainState's field order changed: update LEARNER_FIELDS")
+  saved, step = saved_leaves(pathlib.Path(run_dir) / "checkpoints")
+  learner = {k: getattr(ts, k) for k in LEARNER_FIELDS}
+  leaves, treedef = jax.tree.flatten([learner[k] for k in LEARNER_FIELDS])
+  new = []
+  for i, x in enumerate(leaves):
+    old = saved.get(f"{i:05d}")
+    if getattr(x, "size", 1) == 0:  # never saved (orbax refuses empty arrays): nothing to carry
+      new.append(x)
+      continue
+    if old is None or old.shape != x.shape or old.dtype != x.dtype:
+      raise ValueError(
+          f"train.init_from {run_dir} (step {step}) does not fit this run: its learner array "
+          f"{i} is {None if old is None else (old.shape, str(old.dtype))}, this run's "
+          f"{(x.shape, str(x.dtype))} (network sizes and the observation must match)")
+    new.append(jax.device_put(old, x.sharding))
+  restored = jax.tree.unflatten(treedef, new)
+  return ts.replace(**dict(zip(LEARNER_FIELDS, restored)))
+
+
 def _eval_handles(env) -> tuple:
   """The handle types the grid's episodes cycle through (door environments only)."""
   return tuple(env.config.handles) if hasattr(env, "reset_to") else ()
@@ -149,6 +181,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   resume_step = None
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
+  elif tc.init_from:
+    ts = warm_start(ts, tc.init_from)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
