@@ -106,6 +106,11 @@ class DoorEnvConfig:
   """Peak wrist torque (N·m) within a control period that ends the episode unopened, as the
   monitor stops the robot at its hard torque limit (``APFConfig``: 15 N·m): the grasp
   weld's torque plus its force's moment about the wrist sensor. 0: never."""
+  action_speed: float = 1.0
+  """Fraction of the joint and base velocity limits an action of ±1 commands (the exported
+  policy's ``scale_to_physical`` carries it to the robot). Full speed through a welded grasp
+  passes the force and torque stops within a period or two; a slower arm and base leave the
+  policy room to feel the door before it pulls hard."""
   initial_angle_range: tuple[float, float] = (0.0, 0.0)
   """Door angle (rad) drawn at every reset, the hand at the handle of the ajar leaf: the
   paper starts ST4 from a closed door; the onboard pipeline hands ST4 a door that ST3 has
@@ -147,6 +152,9 @@ class DoorEnvConfig:
       raise ValueError(f"yaw_range {self.yaw_range}: need min <= max")
     if max(abs(ylo), abs(yhi)) > math.pi:
       raise ValueError(f"yaw_range {self.yaw_range}: |yaw| must be <= pi")
+    if not 0.0 < self.action_speed <= 1.0:
+      raise ValueError(f"action_speed {self.action_speed} must lie in (0, 1] (a fraction of "
+                       "the velocity limits)")
     if self.episode_steps < 1:
       raise ValueError(f"episode_steps {self.episode_steps} must be >= 1")
     n = self.control_dt / self.physics.timestep

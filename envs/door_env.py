@@ -103,7 +103,7 @@ class DoorEnv(Env):
     self._limited_idx = jnp.asarray([rs.GEN3_JOINTS.index(j) for j in limited])
     self._limits = jnp.asarray([j.limit for j in limited])
     self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
-    self._action_scale = jnp.asarray(layout.ACTION_SCALE)
+    self._action_scale = jnp.asarray(layout.ACTION_SCALE) * config.action_speed
     self._data0 = mjx.make_data(self._mjx_model)
 
   # ------------------------------------------------------------------ brax Env API

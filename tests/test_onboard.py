@@ -212,3 +212,40 @@ def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
     arrays["metadata"] = np.asarray(json.dumps(meta))
   bare = _rewrite(path, tmp_path / "bare.npz", drop_env)
   assert Policy.load(bare).trained_open_angle is None
+
+
+def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path):
+  """``env.action_speed`` scales what an action of ±1 commands, in training and, through
+  the file's ``scale_to_physical``, on the robot; a file that asks for more than the
+  robot's velocity limits is refused by name."""
+  from mjxdoor import export as ex
+  from envs.config import DoorEnvConfig
+  env = experiment.load("smoke_cpu", ["env.action_speed=0.4"]).make_env()
+  np.testing.assert_allclose(np.asarray(env._action_scale), 0.4 * np.asarray(layout.ACTION_SCALE),  # pylint: disable=protected-access
+                             rtol=1e-6)
+  record = ex._layout_record(False, 0.4)["action"]["scale_to_physical"]  # pylint: disable=protected-access
+  np.testing.assert_allclose(record, 0.4 * np.asarray(layout.ACTION_SCALE))
+  path = exported[0]
+  assert np.allclose(Policy.load(path).to_physical(np.ones(9)), layout.ACTION_SCALE)
+
+  def scaled(factor):
+    def edit(arrays):
+      meta = json.loads(str(arrays["metadata"]))
+      meta["action"]["scale_to_physical"] = [factor * s for s in layout.ACTION_SCALE]
+      arrays["metadata"] = np.asarray(json.dumps(meta))
+    return edit
+  slow = Policy.load(_rewrite(path, tmp_path / "slow.npz", scaled(0.4)))
+  np.testing.assert_allclose(slow.to_physical(-np.ones(9)), -0.4 * np.asarray(layout.ACTION_SCALE))
+  assert slow.action_speed == pytest.approx(0.4) and Policy.load(path).action_speed == 1.0
+
+  def uneven(arrays):
+    scaled(0.4)(arrays)
+    meta = json.loads(str(arrays["metadata"]))
+    meta["action"]["scale_to_physical"][0] *= 2
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  with pytest.raises(PolicyFileError, match="times one factor"):
+    Policy.load(_rewrite(path, tmp_path / "uneven.npz", uneven))
+  with pytest.raises(PolicyFileError, match="scale_to_physical"):
+    Policy.load(_rewrite(path, tmp_path / "fast.npz", scaled(1.5)))
+  with pytest.raises(ValueError, match="action_speed"):
+    DoorEnvConfig(action_speed=0.0)

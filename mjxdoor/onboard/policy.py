@@ -33,10 +33,14 @@ class Policy:
   """Deterministic policy: ``tanh(μ(normalise(obs)))``."""
 
   def __init__(self, hidden: list[tuple[np.ndarray, np.ndarray]], head: tuple[np.ndarray, np.ndarray],
-               obs_mean: np.ndarray, obs_std: np.ndarray, metadata: dict):
+               obs_mean: np.ndarray, obs_std: np.ndarray, metadata: dict,
+               action_scale=layout.ACTION_SCALE):
     self.hidden, self.head = hidden, head
     self.obs_mean, self.obs_std = obs_mean, obs_std
     self.metadata = metadata
+    self.action_scale = np.asarray(action_scale, np.float64)
+    """Physical units per unit of action (the file's ``scale_to_physical``: a policy trained
+    at a fraction of the velocity limits commands that fraction)."""
 
   @classmethod
   def load(cls, path) -> "Policy":
@@ -71,7 +75,15 @@ class Policy:
     if mean.shape != (obs_size,) or std.shape != (obs_size,) or np.any(std <= 0):
       raise PolicyFileError(f"{path}: observation normaliser must be two ({obs_size},) "
                             "arrays with positive std")
-    return cls(layers[:-1], layers[-1], mean, std, meta)
+    scale = np.asarray(meta["action"].get("scale_to_physical", layout.ACTION_SCALE), np.float64)
+    top = np.asarray(layout.ACTION_SCALE)
+    ratio = scale / top if scale.shape == top.shape else np.array([np.nan])
+    if not np.all(np.isfinite(ratio)) or np.any(ratio <= 0) or np.any(ratio > 1 + 1e-6) \
+        or np.ptp(ratio) > 1e-6:
+      raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's velocity "
+                            f"limits {top.tolist()} times one factor in (0, 1], got "
+                            f"{scale.tolist()}")
+    return cls(layers[:-1], layers[-1], mean, std, meta, scale)
 
   @property
   def door_signs(self) -> bool:
@@ -113,6 +125,13 @@ class Policy:
     angle = self.metadata.get("env", {}).get("config", {}).get("open_angle")
     return float(angle) if isinstance(angle, (int, float)) else None
 
+  @property
+  def action_speed(self) -> float:
+    """The fraction of the velocity limits an action of ±1 commands (the training
+    environment's ``action_speed``): MJX evaluations of this policy build their environment
+    with it."""
+    return float(self.action_scale[0] / layout.ACTION_SCALE[0])
+
   def to_physical(self, action) -> np.ndarray:
     """Joint velocities (rad/s), base v (m/s) and ω (rad/s) for an action in [−1, 1]."""
-    return np.asarray(action) * np.asarray(layout.ACTION_SCALE)
+    return np.asarray(action) * self.action_scale
