@@ -64,8 +64,8 @@ def test_the_guard_slows_the_policy_and_moves_the_hand_with_the_force_beyond_its
   np.testing.assert_allclose(qd_hard, qd_only_comply)
 
 
-def test_a_guard_that_could_never_let_the_policy_through_is_refused():
-  with pytest.raises(ValueError, match="rl_guard_force"):
-    APFConfig(rl_guard_force=80.0)  # at 0.85 × 90 N the guard has already stopped the policy
+def test_a_soft_limit_beyond_the_stop_is_a_plain_cut_off_and_the_stop_a_fraction():
+  cfg = APFConfig(rl_guard_force=80.0)  # above 0.85 × 90 N, where the ramp would end
+  assert slow_down(79.9, 0.0, cfg) == 1.0 and slow_down(80.1, 0.0, cfg) == 0.0
   with pytest.raises(ValueError, match="rl_guard_stop"):
     APFConfig(rl_guard_stop=1.5)

@@ -213,10 +213,6 @@ class APFConfig:
       raise ValueError("hold_max_omega must not exceed base_max_omega")
     if self.rl_guard_stop > 1:
       raise ValueError("rl_guard_stop is a fraction of the hard limits: (0, 1]")
-    if self.rl_guard_force and (self.rl_guard_force >= self.rl_guard_stop * self.hard_force_limit
-                                or self.rl_guard_torque >= self.rl_guard_stop * self.hard_torque_limit):
-      raise ValueError("rl_guard_force and rl_guard_torque must lie below rl_guard_stop of the "
-                       "hard limits (where the guard has slowed the policy to a stop)")
     if self.hard_force_limit >= self.sensor_force_range:
       raise ValueError("hard_force_limit must lie inside the sensor's range")
     if self.hard_torque_limit >= self.sensor_torque_range:

@@ -31,7 +31,8 @@ from mjxdoor.onboard.apf.readings import Readings, hand_state
 
 def slow_down(force: float, torque: float, cfg: APFConfig) -> float:
   """The share (0–1) of the policy's command to send at wrist ``force`` (N) and
-  ``torque`` (N·m): 1 below the soft limits, 0 at ``rl_guard_stop`` of the hard ones."""
+  ``torque`` (N·m): 1 below the soft limits, 0 at ``rl_guard_stop`` of the hard ones (a
+  soft limit at or above that stop, as under a test's low hard limit, is a plain cut-off)."""
   def share(value, soft, hard):
     stop = max(cfg.rl_guard_stop * hard, soft + 1e-9)
     return float(np.clip((stop - value) / (stop - soft), 0.0, 1.0))
