@@ -191,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
       return 2
   try:
     return args.func(args)
-  except ValueError as e:
+  except (ValueError, FileNotFoundError) as e:  # bad config, missing run or checkpoint
     print(f"mjxdoor: error: {e}", file=sys.stderr)
     return 2
 

@@ -32,7 +32,7 @@ def test_the_guard_passes_a_gentle_policy_unchanged_and_off_passes_anything():
   guard = PolicyGuard(APFConfig())
   qd, v, w = guard(_readings(), QD, 0.2, -0.1)
   np.testing.assert_allclose(qd, QD)
-  assert (v, w) == (0.2, -0.1) and guard.last["share"] == 1.0
+  assert (v, w) == (0.2, -0.1)
   # The base holds the door no faster than APF's own hold caps, however gentle the wrist.
   cfg = APFConfig()
   _, v, w = guard(_readings(), QD, 1.0, -1.5)

@@ -121,6 +121,11 @@ def test_init_from_starts_the_learner_from_another_run_and_everything_else_afres
   with pytest.raises(FileNotFoundError, match="no checkpoints directory"):
     runner.train(_cfg(init_from=str(tmp_path / "nowhere")), tmp_path / "none", progress=False,
                  max_chunks=0)
+  assert not (tmp_path / "none").exists()  # refused before anything was written
+  from mjxdoor import cli
+  exp_file = _write_experiment(tmp_path / "reach.toml", init_from=str(tmp_path / "nowhere"))
+  assert cli.main(["train", str(exp_file), "--out", str(tmp_path / "cli"), "--quiet"]) == 2
+  assert not (tmp_path / "cli").exists()
 
 
 def test_existing_run_is_never_overwritten(tmp_path):

@@ -99,13 +99,13 @@ LEARNER_FIELDS = ("policy_params", "q_params", "target_q_params", "log_alpha",
 the state's leaves in field order, so these are the first leaves saved)."""
 
 
-def warm_start(ts, run_dir):
-  """``ts`` with the learner (``LEARNER_FIELDS``) of the latest checkpoint in ``run_dir``."""
+def warm_start(ts, run_dir, saved: dict, step: int):
+  """``ts`` with the learner (``LEARNER_FIELDS``) of ``saved`` (``saved_leaves`` of the
+  checkpoint at ``step`` in ``run_dir``)."""
   from agents.sac.train import TrainState  # pylint: disable=import-outside-toplevel
   names = [f.name for f in dataclasses.fields(TrainState)]
   if tuple(names[:len(LEARNER_FIELDS)]) != LEARNER_FIELDS:
     raise AssertionError("TrainState's field order changed: update LEARNER_FIELDS")
-  saved, step = saved_leaves(pathlib.Path(run_dir) / "checkpoints")
   learner = {k: getattr(ts, k) for k in LEARNER_FIELDS}
   leaves, treedef = jax.tree.flatten([learner[k] for k in LEARNER_FIELDS])
   new = []
@@ -164,9 +164,12 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     if not config_path.exists():
       raise ValueError(f"nothing to resume in {run_dir}: no config.toml")
     cfg = exp.load(str(config_path))
-  else:
-    if cfg is None:
-      raise ValueError("train() needs a config unless resuming")
+  elif cfg is None:
+    raise ValueError("train() needs a config unless resuming")
+  # A missing or unreadable init_from is refused before anything is built, compiled or written.
+  warm = (saved_leaves(pathlib.Path(cfg.train.init_from) / "checkpoints")
+          if cfg.train.init_from and not resume else None)
+  if not resume:
     if ckpt_dir.exists() and any(ckpt_dir.iterdir()):
       raise ValueError(f"{run_dir} already holds a run; resume it (--resume) or choose "
                        "another --out, so nothing saved is overwritten")
@@ -181,8 +184,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   resume_step = None
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
-  elif tc.init_from:
-    ts = warm_start(ts, tc.init_from)
+  elif warm is not None:
+    ts = warm_start(ts, tc.init_from, *warm)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []

@@ -48,7 +48,6 @@ class PolicyGuard:
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     f, t = cfg.rl_guard_force, cfg.rl_guard_torque
     self.limits = np.array([f, f, f, t, t, t])
-    self.last = dict(share=1.0, comply=0.0)  # what the guard did in the last period
 
   @property
   def enabled(self) -> bool:
@@ -66,7 +65,6 @@ class PolicyGuard:
     comply = ik.solve(h.frames.jacobian, twist, r.q, cfg.control_dt, damping=cfg.ik_damping,
                       limit_margin=cfg.joint_limit_margin,
                       velocity_scale=cfg.joint_velocity_scale)
-    self.last = dict(share=share, comply=float(np.linalg.norm(twist[:3])))
     # The base holds the door as APF's does: no faster than its hold caps.
     v = np.clip(share * float(v), -cfg.base_max_v, cfg.base_max_v)
     omega = np.clip(share * float(omega), -cfg.hold_max_omega, cfg.hold_max_omega)
