@@ -46,11 +46,16 @@ def test_deep_chain_kinematics_is_fast_on_cpu():
   d = mjx.make_data(m)
   kin = jax.jit(mjx.kinematics)
   jax.block_until_ready(kin(m, d).xpos)
-  t = time.perf_counter()
-  for _ in range(5):
-    out = kin(m, d.replace(qpos=d.qpos + 0.01))
-  jax.block_until_ready(out.xpos)
-  per_call = (time.perf_counter() - t) / 5
+  # The fastest of five calls: another process on the CPU can slow some calls (one full
+  # suite measured 0.37 s on average), but not all five; the regression slows every call by
+  # orders of magnitude (seconds).
+  times = []
+  for i in range(5):
+    moved = d.replace(qpos=d.qpos + 0.01 * (i + 1))
+    t = time.perf_counter()
+    jax.block_until_ready(kin(m, moved).xpos)
+    times.append(time.perf_counter() - t)
+  per_call = min(times)
   assert per_call < MAX_SECONDS_PER_CALL, (
       f"{DEEP_CHAIN_BODIES}-body chain kinematics took {per_call:.3f} s per call: the XLA CPU "
       f"regression is back ({xla_flags.CPU_FUSION_FLAG} lost?)")

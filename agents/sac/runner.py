@@ -179,13 +179,13 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   tc = cfg.train
   env = cfg.make_env()
   trainer = Trainer(env, cfg.sac, tc)
-  ckpt = Checkpointer(ckpt_dir, tc.max_checkpoints, tc.checkpoint_replay_buffer)
   ts = trainer.init(jax.random.PRNGKey(tc.seed))
+  if warm is not None:  # before the checkpointer opens: a learner that does not fit leaves nothing open
+    ts = warm_start(ts, tc.init_from, *warm)
+  ckpt = Checkpointer(ckpt_dir, tc.max_checkpoints, tc.checkpoint_replay_buffer)
   resume_step = None
   if resume and ckpt.latest_step() is not None:
     ts, resume_step = ckpt.restore(ts)
-  elif warm is not None:
-    ts = warm_start(ts, tc.init_from, *warm)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
