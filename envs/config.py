@@ -41,6 +41,12 @@ class RewardConfig:
   """Force budget (N) through the grasp: the penalty is 0 up to it and −(F/budget − 1)²
   beyond (−1 at twice it). The paper's RL policy averaged 5.75 N at the wrist on its real
   robot; APF's hard limit is 90 N."""
+  interaction_torque: float = 0.0
+  """Wrist-torque budget (N·m) of the same penalty: with it, the term follows whichever of
+  grasp force and wrist torque is further beyond its budget. 0: the force alone. Pull doors
+  end at the wrist-torque stop while the force stays within its budget (the torque rises
+  steadily as the door swings towards the hand), so without it the policy has no warning
+  before the stop."""
   interaction_cap: float = 4.0
   """Largest interaction penalty per step (reached at 3× the budget with the default)."""
   safety_stop: float = 10.0
@@ -64,6 +70,9 @@ class RewardConfig:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
       raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
+    if self.interaction_torque < 0:
+      raise ValueError(f"interaction_torque={self.interaction_torque} N·m must be >= 0 "
+                       "(0: the grasp force alone)")
     if self.interaction_force <= 0 or self.interaction_cap <= 0:
       raise ValueError(f"interaction_force={self.interaction_force} N and interaction_cap="
                        f"{self.interaction_cap} must be > 0")

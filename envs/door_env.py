@@ -241,7 +241,8 @@ class DoorEnv(Env):
           prev_potential=info["prev_potential"], lidar=lidar_clean, footprint=self._footprint,
           collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
-          joint_limit=self._limits, action=action, grasp_force=grasp_force, stopped=stopped,
+          joint_limit=self._limits, action=action, grasp_force=grasp_force,
+          wrist_torque=wrist_torque, stopped=stopped,
           cfg=cfg.reward)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1

@@ -5,7 +5,7 @@ r = r_mss + r_ctl
   r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_int·interaction
            + w_stop·safety_stop
 The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
-transmits beyond a budget, in [−interaction_cap, 0]) is this project's addition to the paper's
+transmits beyond a budget, or the wrist torque beyond its own, in [−interaction_cap, 0]) is this project's addition to the paper's
 reward; its weight is 0 in the paper's setup. So is ``safety_stop`` (−1 on the step the grasp
 force passes the environment's ``force_stop`` or the wrist torque its ``torque_stop``), which
 is 0 unless a stop is set.
@@ -29,8 +29,8 @@ def pass_potential(base_pose, cfg: RewardConfig):
 
 
 def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
-          effort_limit, joint_pos, joint_limit, action, grasp_force, stopped=False,
-          cfg: RewardConfig):
+          effort_limit, joint_pos, joint_limit, action, grasp_force, wrist_torque=0.0,
+          stopped=False, cfg: RewardConfig):
   """Raw reward terms (unweighted), each named as in ``TERMS``."""
   # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
   # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
@@ -40,6 +40,9 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
   # Polynomial penalties that rise steeply near the limit, each in [−1, 0].
   effort_ratio = jnp.clip(jnp.abs(effort) / effort_limit, 0.0, 1.0)
   limit_ratio = jnp.clip(jnp.abs(joint_pos) / joint_limit, 0.0, 1.0)
+  load = grasp_force / cfg.interaction_force
+  if cfg.interaction_torque > 0:
+    load = jnp.maximum(load, wrist_torque / cfg.interaction_torque)
   return {
       "opening": angle - prev_angle,
       "passing": potential - prev_potential,
@@ -51,8 +54,7 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       # A hand that yanks the door loads the wrist and the door. Free within the force budget,
       # quadratic beyond it and capped high: a penalty that saturated at the budget would make
       # slamming the door open in a few steps the cheapest way, as it did.
-      "interaction": -jnp.minimum(
-          jnp.maximum(grasp_force / cfg.interaction_force - 1.0, 0.0) ** 2, cfg.interaction_cap),
+      "interaction": -jnp.minimum(jnp.maximum(load - 1.0, 0.0) ** 2, cfg.interaction_cap),
       "safety_stop": -jnp.asarray(stopped, jnp.float32),
   }
 

@@ -186,6 +186,17 @@ def test_reward_terms_have_the_right_sign():
   twice = rewards.terms(**{**kw, "grasp_force": 2.0 * cfg.interaction_force})["interaction"]
   huge = rewards.terms(**{**kw, "grasp_force": 50.0 * cfg.interaction_force})["interaction"]
   assert within == 0 and twice == pytest.approx(-1.0) and huge == -cfg.interaction_cap
+  # A torque budget: the term follows whichever load is further beyond its budget; without
+  # one, the wrist torque is not looked at.
+  assert rewards.terms(**{**kw, "wrist_torque": 100.0})["interaction"] == 0
+  tcfg = RewardConfig(interaction_torque=6.0)
+  light = {**kw, "cfg": tcfg, "grasp_force": 0.5 * cfg.interaction_force}
+  assert rewards.terms(**{**light, "wrist_torque": 5.0})["interaction"] == 0
+  assert rewards.terms(**{**light, "wrist_torque": 12.0})["interaction"] == pytest.approx(-1.0)
+  heavy = rewards.terms(**{**light, "grasp_force": 3.0 * cfg.interaction_force, "wrist_torque": 12.0})
+  assert heavy["interaction"] == pytest.approx(-4.0)  # the force, 3× its budget, dominates
+  with pytest.raises(ValueError, match="interaction_torque"):
+    RewardConfig(interaction_torque=-1.0)
   # Penalties rise steeply near the limit: half-way costs far less than the last tenth.
   half = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.0)})["joint_limit"]
   near = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.8)})["joint_limit"]
@@ -334,7 +345,10 @@ def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
 def test_torque_stop_ends_the_episode_unopened(pushed):
   rest, s = pushed
   limit = 0.5 * (float(rest.metrics["wrist_torque"].max()) + float(s.metrics["wrist_torque"].min()))
-  stop_env = envs.make("door_push_ccw", torque_stop=limit)
+  # The same environment gives the interaction penalty a torque budget well below the stop.
+  budget = 0.4 * limit
+  stop_env = envs.make("door_push_ccw", torque_stop=limit,
+                       **{"reward.interaction_torque": budget})
   reset, step = jax.jit(jax.vmap(stop_env.reset)), jax.jit(jax.vmap(stop_env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))
   assert not step(s0, jnp.zeros((N, 9))).done.any()
@@ -344,6 +358,12 @@ def test_torque_stop_ends_the_episode_unopened(pushed):
     if x.done.all():
       break
   assert x.done.all() and x.metrics["force_stop"].all() and not x.info["success"].any()
+  rc = stop_env.config.reward
+  load = np.maximum(np.asarray(x.metrics["grasp_force"]) / rc.interaction_force,
+                    np.asarray(x.metrics["wrist_torque"]) / budget)
+  expected = -np.minimum(np.maximum(load - 1.0, 0.0) ** 2, rc.interaction_cap)
+  assert (expected < 0).all()  # past the stop, the torque is beyond its budget
+  np.testing.assert_allclose(np.asarray(x.metrics["reward/interaction"]), expected, rtol=1e-5)
   with pytest.raises(ValueError, match="torque_stop"):
     envs.make("door_push_ccw", torque_stop=-1.0)
 
