@@ -136,6 +136,11 @@ class DoorEnvConfig:
   start_postures_share: float = 0.75
   """Share of training episodes that start from ``start_postures`` (the rest from the grasp
   posture, so the paper's start stays in the training distribution)."""
+  opening_weights: tuple[float, ...] = ()
+  """Relative weights of the opening types drawn per training episode, in the order of
+  ``openings`` (push_ccw, push_cw, pull_ccw, pull_cw for ``"any"``); empty: uniform. Pull
+  doors are learned far more slowly under the stops than push doors, so a generalist may
+  meet them more often. Evaluation grids are not affected."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
@@ -145,6 +150,12 @@ class DoorEnvConfig:
     valid = [t.value for t in OpeningType] + [ANY_OPENING]
     if self.opening not in valid:
       raise ValueError(f"unknown opening {self.opening!r}; choose one of {valid}")
+    if self.opening_weights:
+      names = [o.value for o in self.openings]
+      w = self.opening_weights
+      if len(w) != len(names) or min(w) < 0 or sum(w) <= 0:
+        raise ValueError(f"opening_weights {list(w)}: need one weight >= 0 per opening type "
+                         f"{names}, not all 0")
     if self.handle != ANY_HANDLE:
       try:
         HandleType.parse(self.handle)

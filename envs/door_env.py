@@ -33,6 +33,15 @@ tiny inertia, that the arm's load would turn. Integrated implicitly, so stable; 
 it by 3 mrad/s."""
 
 
+def draw_opening(key, n: int, weights=()):
+  """Index of the opening type of one episode: uniform over ``n``, or by relative
+  ``weights`` (the uniform draw keeps its random stream when no weights are given)."""
+  if not weights:
+    return jax.random.randint(key, (), 0, n)
+  p = jnp.asarray(weights, jnp.float32)
+  return jax.random.choice(key, n, p=p / p.sum())
+
+
 def _start_posture_tables(config: DoorEnvConfig):
   """``config.start_postures`` as tables over (opening, handle) in the order of
   ``config.openings`` × ``config.handles``: joint angles (…, K, 7), grasp points in the base
@@ -137,7 +146,7 @@ class DoorEnv(Env):
     width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
     yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
     k_o, k_h = jax.random.split(k_o)
-    psi = self._psi_table[jax.random.randint(k_o, (), 0, self._psi_table.shape[0])]
+    psi = self._psi_table[draw_opening(k_o, self._psi_table.shape[0], cfg.opening_weights)]
     handle = jax.random.randint(k_h, (), 0, len(self._handles))
     lo, hi = cfg.initial_angle_range
     angle = jax.random.uniform(k_a, (), minval=lo, maxval=hi)

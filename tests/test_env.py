@@ -471,3 +471,22 @@ def test_force_stop_ends_the_episode_unopened(pushed):
 def test_force_stop_must_not_be_negative():
   with pytest.raises(ValueError, match="force_stop"):
     envs.make("door_push_ccw", force_stop=-1.0)
+
+
+def test_opening_weights_set_how_often_each_type_is_drawn():
+  from envs.door_env import draw_opening
+  keys = jax.random.split(jax.random.PRNGKey(0), 20000)
+  draw = jax.jit(jax.vmap(lambda k, w=(1.0, 1.0, 2.0, 2.0): draw_opening(k, 4, w)))
+  share = np.bincount(np.asarray(draw(keys)), minlength=4) / len(keys)
+  np.testing.assert_allclose(share, [1 / 6, 1 / 6, 1 / 3, 1 / 3], atol=0.015)
+  never = jax.vmap(lambda k: draw_opening(k, 4, (1.0, 0.0, 0.0, 1.0)))(keys[:2000])
+  assert set(np.unique(np.asarray(never))) == {0, 3}
+  uniform = np.bincount(np.asarray(jax.vmap(lambda k: draw_opening(k, 4))(keys)), minlength=4)
+  np.testing.assert_allclose(uniform / len(keys), 0.25, atol=0.015)
+  cfg = envs.registry.config("door_any", opening_weights=[1, 1, 2, 2])
+  assert cfg.opening_weights == (1, 1, 2, 2)
+  for bad in ([1, 1, 2], [1, -1, 1, 1], [0, 0, 0, 0]):
+    with pytest.raises(ValueError, match="opening_weights"):
+      envs.registry.config("door_any", opening_weights=bad)
+  with pytest.raises(ValueError, match="opening_weights"):
+    envs.registry.config("door_pull_cw", opening_weights=[1, 1])
