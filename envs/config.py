@@ -141,6 +141,12 @@ class DoorEnvConfig:
   ``openings`` (push_ccw, push_cw, pull_ccw, pull_cw for ``"any"``); empty: uniform. Pull
   doors are learned far more slowly under the stops than push doors, so a generalist may
   meet them more often. Evaluation grids are not affected."""
+  wrist_guard: bool = False
+  """Pass the policy's commands through the onboard wrist guard (``envs.wrist_guard``, the
+  numbers of ``APFConfig``'s ``rl_guard_*``), as the robot does in ST4: slowed above the soft
+  force/torque limits, the hand complying with the wrench beyond them, the base at APF's
+  hold speeds, the joint commands ramped. Off: the policy's commands go straight to the
+  actuators (the paper's setup)."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 

@@ -18,7 +18,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-from envs import rewards
+from envs import rewards, wrist_guard
 from envs.config import DoorEnvConfig
 from mjxdoor import kinematics, scene
 from mjxdoor import robot_spec as rs
@@ -114,6 +114,7 @@ class DoorEnv(Env):
     self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
     self._action_scale = jnp.asarray(layout.ACTION_SCALE) * config.action_speed
     self._data0 = mjx.make_data(self._mjx_model)
+    self._guard = wrist_guard.GuardParams.of() if config.wrist_guard else None
 
   # ------------------------------------------------------------------ brax Env API
   @property
@@ -207,6 +208,9 @@ class DoorEnv(Env):
         "truncation": jnp.zeros(()),
         "nonfinite": jnp.zeros(()),
     }
+    if self._guard is not None:  # the guard's memory: its PI integral and the last command
+      info["guard_integral"] = jnp.zeros(6)
+      info["arm_sent"] = jnp.zeros(rs.ARM_DOF)
     obs_key = jax.random.fold_in(rng, 1) if obs_key is None else obs_key
     obs, _ = self._observation(m, d, obs_key)
     obs = self._with_door_signs(obs, psi)
@@ -224,6 +228,10 @@ class DoorEnv(Env):
     m = self._world_model(info["width"], info["psi"], info["relpose"], info["handle"])
     action = jnp.clip(action, -1.0, 1.0)
     cmd = action * self._action_scale
+    guard_info = {}
+    if self._guard is not None:
+      with jax.named_scope("wrist_guard"):
+        cmd, guard_info = self._guarded(m, state.pipeline_state, cmd, info)
     with jax.named_scope("physics"):
       d, base_cmd, collided, grasp_force, wrist_torque = self._simulate(
           m, state.pipeline_state, cmd, info["base_cmd"])
@@ -272,6 +280,7 @@ class DoorEnv(Env):
         "time_to_open": jnp.where(opened_now, step * cfg.control_dt, info["time_to_open"]),
         "truncation": truncated.astype(jnp.float32),
         "nonfinite": (~finite).astype(jnp.float32),
+        **guard_info,
     }
     # Keep keys that wrappers put in (brax's own training adds some); ours overwrite.
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
@@ -400,6 +409,22 @@ class DoorEnv(Env):
         substep, (d, base_cmd, jnp.zeros((), bool), zero, zero), None, length=cfg.substeps)
     return d, base_cmd, collided, peak, peak_torque
 
+  def _guarded(self, m, d, cmd, info):
+    """The command (9,) after the onboard wrist guard, from the wrist reading and posture at
+    the start of the period (as the robot reads them), and the guard's new memory."""
+    ids = self._ids
+    force, torque = self._grasp_wrench(d)
+    ee = d.site_xpos[ids.ee_site]
+    rb = d.xmat[ids.base_body]
+    wrench = wrist_guard.external_wrench(force, torque, ee - d.site_xpos[ids.ft_site], rb)
+    jacp, jacr = mjx.jac(m, d, ee, ids.ee_body)
+    jac = jnp.concatenate([rb.T @ jacp[ids.arm_dof].T, rb.T @ jacr[ids.arm_dof].T])
+    arm, base, integral = wrist_guard.guard(
+        wrench, jnp.linalg.norm(force), jnp.linalg.norm(torque), jac, d.qpos[ids.arm_qpos],
+        cmd[:rs.ARM_DOF], cmd[rs.ARM_DOF:], info["guard_integral"], info["arm_sent"],
+        self._guard)
+    return jnp.concatenate([arm, base]), {"guard_integral": integral, "arm_sent": arm}
+
   def _grasp_wrench(self, d):
     """Force (N) the grasp weld transmits and the torque (N·m) it puts on the wrist sensor,
     in the world frame, from the weld's constraint rows of the step ``d`` came from.
@@ -481,6 +506,7 @@ class _Ids:
     self.wall_right_geom = m.geom("wall_right").id
     self.grasp_site = m.site("grasp_target").id
     self.ee_site = m.site("ee").id
+    self.ee_body = int(m.site_bodyid[self.ee_site])
     self.lidar_site = m.site("lidar").id
     self.grasp_eq = m.eq("grasp").id
     self.grasp_force_rows = grasp_force_rows(m, self.grasp_eq)

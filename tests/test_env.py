@@ -342,6 +342,52 @@ def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
   assert float(one.metrics["wrist_torque"]) >= 0.9 * float(np.linalg.norm(mjx_torque))
 
 
+def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
+  """The training environment's wrist guard, from MJX's state, commands what the robot's
+  numpy guard commands from MuJoCo C's sensor readings of that state (soft limits lowered
+  so that the pushed door's load is beyond them on every axis the guard acts on)."""
+  import mujoco
+  from envs import wrist_guard
+  from mjxdoor.onboard.apf.config import APFConfig
+  from mjxdoor.onboard.apf.readings import Readings
+  from mjxdoor.onboard.apf.rl_guard import PolicyGuard
+  from mjxdoor.onboard.apf.task import limit_acceleration
+  cfg = APFConfig(rl_guard_force=2.0, rl_guard_torque=0.3)
+  guarded = envs.make("door_push_ccw", wrist_guard=True)
+  guarded._guard = wrist_guard.GuardParams.of(cfg)  # pylint: disable=protected-access
+  one, world, m = _first_world_in_c(env, pushed[1])
+  ps = one.pipeline_state
+  ids = env._ids  # pylint: disable=protected-access
+  flags = m.opt.disableflags
+  m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+  try:
+    d = _c_data(m, ps)
+    ft = m.site("ft").id
+    rot = d.site_xmat[ft].reshape(3, 3)
+    gripper = m.body("gripper").id
+    g = rot.T @ (m.opt.gravity * m.body_subtreemass[gripper])
+    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[ft])
+    sensor = lambda name: d.sensordata[m.sensor_adr[m.sensor(name).id]:][:3].copy()
+    force, torque = sensor("wrist_force") + g, sensor("wrist_torque") + np.cross(com, g)
+  finally:
+    m.opt.disableflags = flags
+  assert np.linalg.norm(force) > 5.0 and np.linalg.norm(torque) > 2.0
+  r = Readings(q=d.qpos[ids.arm_qpos], qd=d.qvel[ids.arm_dof], effort=np.zeros(7),
+               force=force, torque=torque, base_pose=d.qpos[ids.base_qpos],
+               base_vel=d.qvel[ids.base_dof])
+  cmd = np.array([0.3, -0.2, 0.1, 0.25, -0.1, 0.2, 0.05, 0.8, 0.6])
+  want_qd, want_v, want_w = PolicyGuard(cfg)(r, cmd[:7], cmd[7], cmd[8])
+  want_qd = limit_acceleration(np.zeros(7), want_qd, cfg.rl_guard_acceleration * cfg.control_dt)
+  info = {"guard_integral": jnp.zeros(6), "arm_sent": jnp.zeros(7)}
+  got, memory = jax.jit(lambda ps, c: guarded._guarded(world, ps, c, info))(  # pylint: disable=protected-access
+      ps, jnp.asarray(cmd, jnp.float32))
+  np.testing.assert_allclose(np.asarray(got[:7]), want_qd, rtol=0.05,
+                             atol=0.05 * np.abs(want_qd).max())
+  np.testing.assert_allclose(np.asarray(got[7:]), [want_v, want_w], rtol=0.05, atol=1e-3)
+  assert np.abs(np.asarray(memory["guard_integral"])).max() > 0  # the excess was integrated
+  np.testing.assert_allclose(np.asarray(memory["arm_sent"]), np.asarray(got[:7]))
+
+
 def test_torque_stop_ends_the_episode_unopened(pushed):
   rest, s = pushed
   limit = 0.5 * (float(rest.metrics["wrist_torque"].max()) + float(s.metrics["wrist_torque"].min()))

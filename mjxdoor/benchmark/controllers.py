@@ -90,7 +90,7 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   from mjxdoor.sim.sim2sim import jax_act
   env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
                   observe_door_signs=policy.door_signs, start_postures=cfg.start_postures,
-                  action_speed=policy.action_speed)
+                  action_speed=policy.action_speed, wrist_guard=policy.wrist_guard)
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))

@@ -126,6 +126,13 @@ class Policy:
     return float(angle) if isinstance(angle, (int, float)) else None
 
   @property
+  def wrist_guard(self) -> bool:
+    """Whether the policy was trained behind the wrist guard (its environment's
+    ``wrist_guard``): its commands are then meant to pass through ``apf.rl_guard`` on the
+    robot, and simulations of it put the guard in too."""
+    return bool(self.metadata.get("env", {}).get("config", {}).get("wrist_guard", False))
+
+  @property
   def action_speed(self) -> float:
     """The fraction of the velocity limits an action of ±1 commands (the training
     environment's ``action_speed``): MJX evaluations of this policy build their environment

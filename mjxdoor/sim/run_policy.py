@@ -13,6 +13,10 @@ import numpy as np
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard import Policy, build_observation
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.readings import Readings
+from mjxdoor.onboard.apf.rl_guard import PolicyGuard
+from mjxdoor.onboard.apf.task import limit_acceleration
 from mjxdoor.sim.robot import SimRobot
 
 
@@ -66,9 +70,16 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   qd_prev = robot.joint_states()[1]
   n = 0
   door = OpeningType.parse(opening)
+  # A policy trained behind the wrist guard runs behind it here too, as in the task.
+  guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
+  sent = np.zeros(7)
   for n in range(1, steps + 1):
     action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y)))
-    robot.command(action[:7], action[7], action[8])
+    qd, v, omega = action[:7], action[7], action[8]
+    if guard is not None:
+      qd, v, omega = guard(Readings.from_robot(robot), qd, v, omega)
+      qd = sent = limit_acceleration(sent, qd, guard.cfg.rl_guard_acceleration * robot.control_dt)
+    robot.command(qd, v, omega)
     robot.step()
     f, tau = robot.wrist_wrench()
     _, qd, effort = robot.joint_states()

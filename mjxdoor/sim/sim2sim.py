@@ -32,7 +32,7 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
   overrides = {"episode_steps": episode_steps, "observe_door_signs": policy.door_signs,
-               "action_speed": policy.action_speed}
+               "action_speed": policy.action_speed, "wrist_guard": policy.wrist_guard}
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)
