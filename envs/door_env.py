@@ -24,6 +24,7 @@ from mjxdoor import kinematics, scene
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType
 from mjxdoor.onboard import layout, lidar, spatial
+from mjxdoor.onboard.apf.config import APFConfig
 
 
 BAR_LOCK_DAMPING = 1.0e4
@@ -114,7 +115,10 @@ class DoorEnv(Env):
     self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
     self._action_scale = jnp.asarray(layout.ACTION_SCALE) * config.action_speed
     self._data0 = mjx.make_data(self._mjx_model)
-    self._guard = wrist_guard.GuardParams.of() if config.wrist_guard else None
+    # The guard acts once per control period, as on the robot: its integral, IK horizon and
+    # command ramp run on this environment's period.
+    self._guard = (wrist_guard.GuardParams.of(APFConfig().replace(control_dt=config.control_dt))
+                   if config.wrist_guard else None)
 
   # ------------------------------------------------------------------ brax Env API
   @property

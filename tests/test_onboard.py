@@ -249,3 +249,45 @@ def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path
     Policy.load(_rewrite(path, tmp_path / "fast.npz", scaled(1.5)))
   with pytest.raises(ValueError, match="action_speed"):
     DoorEnvConfig(action_speed=0.0)
+
+
+def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(exported, tmp_path,
+                                                                             monkeypatch):
+  """The file says whether its environment had ``wrist_guard``; the C robot's episode runner
+  then puts the robot's guard between policy and robot, as the task does (here: the base
+  held to APF's hold speeds against a policy that always asks for full speed)."""
+  from mjxdoor.onboard.apf.config import APFConfig
+  from mjxdoor.onboard.npzfile import checksum
+  from mjxdoor.sim import run_policy
+
+  def full_speed(guarded):
+    def edit(arrays):
+      arrays["mean_kernel"] = np.zeros_like(arrays["mean_kernel"])
+      arrays["mean_bias"] = np.full_like(arrays["mean_bias"], 5.0)  # tanh(5): every action ~1
+      meta = json.loads(str(arrays["metadata"]))
+      meta["env"]["config"]["wrist_guard"] = guarded
+      meta["checksum"] = checksum({k: v for k, v in arrays.items() if k != "metadata"})
+      arrays["metadata"] = np.asarray(json.dumps(meta))
+    return edit
+
+  assert Policy.load(exported[0]).wrist_guard is False
+  sent = []
+  original = run_policy.SimRobot.command
+  monkeypatch.setattr(run_policy.SimRobot, "command",
+                      lambda self, qd, v, w: (sent.append((np.array(qd), v, w)),
+                                              original(self, qd, v, w))[1])
+  runs = {}
+  for guarded in (False, True):
+    policy = Policy.load(_rewrite(exported[0], tmp_path / f"fast_{guarded}.npz", full_speed(guarded)))
+    assert policy.wrist_guard is guarded
+    sent.clear()
+    run_policy.run_episode(policy, 0.9, 0.0, steps=3)
+    runs[guarded] = [s for s in sent]
+  cfg = APFConfig()
+  raw_v = np.array([v for _, v, _ in runs[False]])
+  assert np.all(raw_v > 0.9 * layout.ACTION_SCALE[7])
+  for qd, v, w in runs[True]:
+    assert abs(v) <= cfg.base_max_v + 1e-9 and abs(w) <= cfg.hold_max_omega + 1e-9
+  # ...and the joint commands ramped from rest: at most one period's change each period.
+  step = cfg.rl_guard_acceleration * cfg.control_dt
+  assert np.abs(runs[True][0][0]).max() <= step + 1e-9
