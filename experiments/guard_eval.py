@@ -30,8 +30,8 @@ def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0) -> dict:
   cfg = experiment.load(exp, [f"env.wrist_guard={'true' if guard else 'false'}"])
   env = cfg.make_env()
   policy = Policy.load(policy_path)
-  if policy.action_speed != env.config.action_speed:
-    raise ValueError(f"{policy_path} was trained at action_speed {policy.action_speed}, the "
+  if abs(policy.action_speed - env.config.action_speed) > 1e-6:
+    raise ValueError(f"{policy_path} was trained at action_speed {policy.action_speed:g}, the "
                      f"experiment's environment runs {env.config.action_speed}")
   openings = env.config.openings
   start = time.perf_counter()
