@@ -1,0 +1,51 @@
+"""One full-pipeline run with an RL ST4, traced period by period from the hand-over on.
+
+``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED]`` runs
+``run_task`` on the full-scene robot (renderer masks, the shipped APF config with its wrist
+guard) and prints, for every control period from just before ST4: the door angle, the wrist
+force and torque (norms, and the torque in the sensor frame), the base pose and the joint
+velocities. It shows how an ST4 ends where the grid benchmark only says that it did.
+"""
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from mjxdoor.onboard import Policy, segmentation as seg  # noqa: E402
+from mjxdoor.onboard.apf.config import APFConfig  # noqa: E402
+from mjxdoor.onboard.apf.task import run_task  # noqa: E402
+from mjxdoor.sim import full_scene  # noqa: E402
+
+
+def main(opening, handle, width, policy, seed=0):
+  cfg = APFConfig()
+  robot = seg.with_masks(full_scene.make_robot(opening, handle, float(width), int(seed),
+                                               control_dt=cfg.control_dt), "renderer", None)
+  rows, t = [], [0.0]
+
+  def on_step():
+    t[0] += cfg.control_dt
+    force, torque = robot.wrist_wrench()
+    _, qd, _ = robot.joint_states()
+    rows.append((t[0], robot.door_angle(), np.linalg.norm(force), np.linalg.norm(torque),
+                 torque, robot.odometry()[0], qd))
+
+  task = run_task(robot, cfg, policy=Policy.load(policy), on_step=on_step, seed=int(seed))
+  print(task.state, task.reason)
+  before_st4 = 0.0
+  for rec in task.records:
+    print(f"{rec.name} {rec.outcome} {rec.duration_s:.1f} s")
+    if rec.name == "ST4":
+      break
+    before_st4 += rec.duration_s
+  np.set_printoptions(precision=2, suppress=True)
+  for time_s, angle, f, tau, tau_s, base, qd in rows:
+    if time_s >= before_st4 - 0.6:
+      print(f"t={time_s:5.1f} s  angle={angle:.2f}  F={f:5.1f} N  T={tau:5.1f} N·m  "
+            f"torque(sensor)={tau_s}  base={base}  qd={qd}")
+
+
+if __name__ == "__main__":
+  main(*sys.argv[1:])
