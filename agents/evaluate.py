@@ -23,7 +23,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   Cells are ordered width-major: cell = i_width·len(yaws) + i_yaw. With ``per_episode``
   the result also holds (cells, episodes) arrays ``episode_*``: success, time to open,
   collision, and, as ``mjxdoor.sim.run_policy`` measures them on the robot, the mean |joint
-  effort| and mean |joint acceleration| (all joints and joint 7) over the steps taken.
+  effort| and mean |joint acceleration| (all joints and joint 7) over the steps taken; for a
+  ``DoorEnv``, also the peak grasp force and wrist torque (over every physics substep, where
+  the robot's sensor is read once a period).
 
   The door's opening type is ``psi`` = (ψx, ψy) (default: the environment's first). With
   ``psis``, a list of such pairs, the grid is repeated for each type in the same program
@@ -61,6 +63,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
   dt = env.config.control_dt
 
+  probe = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+  has_wrench = {"grasp_force", "wrist_torque"} <= set(probe.metrics)
+
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
     if n_handles > 1 or start_postures:
@@ -69,18 +74,22 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
     else:  # environments without handle types (probes, wrappers) keep the plain signature
       state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
     sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|
+    peaks = jnp.zeros((w.shape[0], 2))  # grasp force (N), wrist torque (N·m)
 
     def body(carry, _):
-      s, acc = carry
+      s, acc, peak = carry
       nxt = jax.vmap(env.step)(s, act(params, s.obs))
       done = s.done > 0
       keep = lambda old, new: jnp.where(done.reshape(done.shape + (1,) * (new.ndim - 1)), old, new)
       qdd = jnp.abs(nxt.obs[:, qd_sl] - s.obs[:, qd_sl]) / dt
       step = jnp.stack([jnp.ones_like(nxt.reward), jnp.abs(nxt.obs[:, eff_sl]).mean(1),
                         qdd.mean(1), qdd[:, 6]], 1)
-      return (jax.tree.map(keep, s, nxt), acc + jnp.where(done[:, None], 0.0, step)), None
+      if has_wrench:
+        wrench = jnp.stack([nxt.metrics["grasp_force"], nxt.metrics["wrist_torque"]], 1)
+        peak = jnp.where(done[:, None], peak, jnp.maximum(peak, wrench))
+      return (jax.tree.map(keep, s, nxt), acc + jnp.where(done[:, None], 0.0, step), peak), None
 
-    (final, sums), _ = jax.lax.scan(body, (state, sums), None, length=steps)
+    (final, sums, peaks), _ = jax.lax.scan(body, (state, sums, peaks), None, length=steps)
     success = final.info["success"].astype(jnp.float32).reshape(n_cells, episodes)
     time = final.info["time_to_open"].reshape(n_cells, episodes)
     collided = final.metrics["collision"].reshape(n_cells, episodes)
@@ -103,6 +112,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
               "episode_door_angle": final.metrics["door_angle"].reshape(n_cells, episodes),
               "episode_joint_effort": per_step[..., 0], "episode_joint_acc": per_step[..., 1],
               "episode_joint7_acc": per_step[..., 2]}
+      if has_wrench:  # the peak over every physics substep of the episode (DoorEnv's metrics)
+        out |= {"episode_peak_force": peaks[:, 0].reshape(n_cells, episodes),
+                "episode_peak_torque": peaks[:, 1].reshape(n_cells, episodes)}
     return out
 
   return jax.jit(evaluate)

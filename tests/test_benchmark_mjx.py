@@ -20,8 +20,11 @@ def test_mjx_and_c_records_agree_for_a_policy_that_holds_still(tmp_path):
   for cell in (mjx, c):
     assert cell["success_rate"] == 0.0 and cell["mean_time_s"] is None
     assert [e["steps"] for e in cell["per_episode"]] == [3, 3]
-  assert mjx["mean_force"] is None and mjx["peak_torque"] is None  # no wrist F/T in MJX
-  assert c["mean_force"] is not None
+  # MJX gives the wrist's peaks (over every substep), the C robot its per-period readings too.
+  assert mjx["mean_force"] is None and c["mean_force"] is not None
+  # Holding still, both feel almost nothing (measured: 0.51 / 0.17 N, 0.083 / 0.082 N·m).
+  assert 0.0 < mjx["peak_force"] < 2.0 and 0.0 < c["peak_force"] < 2.0
+  np.testing.assert_allclose(mjx["peak_torque"], c["peak_torque"], atol=0.02)
   # Same definitions on both simulators (measured: agreement to ~1e-5 relative).
   np.testing.assert_allclose(mjx["mean_joint_effort"], c["mean_joint_effort"], rtol=1e-3)
   for m in ("mean_joint_acc", "mean_joint7_acc"):

@@ -75,3 +75,6 @@ def test_grid_evaluator_meets_every_handle_type_in_every_cell():
   np.testing.assert_array_equal(res["handle_success_rate"], res["episode_success"])
   np.testing.assert_allclose(res["handle_success_rate"].mean(1), res["success_rate"])
   assert res["success_rate"].max() > 0  # driving into a push door opens it
+  # Driving the base into the door loads the grasp: the episode's peaks say how much.
+  assert res["episode_peak_force"].shape == res["episode_peak_torque"].shape == (2, 3)
+  assert res["episode_peak_force"].min() > 5.0 and res["episode_peak_torque"].min() > 0.5

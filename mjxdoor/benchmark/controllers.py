@@ -94,7 +94,8 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))
-  empty = {f.name: None for f in dataclasses.fields(EpisodeResult)}  # no wrist F/T in MJX here
+  # MJX gives the peaks of the wrist's load (over every substep), not the robot's per-period means.
+  empty = {f.name: None for f in dataclasses.fields(EpisodeResult)}
   cells = []
   for c in range(r["width"].size):
     eps = []
@@ -108,6 +109,8 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
           "mean_joint_effort": float(r["episode_joint_effort"][c, e]),
           "mean_joint_acc": float(r["episode_joint_acc"][c, e]),
           "mean_joint7_acc": float(r["episode_joint7_acc"][c, e]),
+          "peak_force": float(r["episode_peak_force"][c, e]),
+          "peak_torque": float(r["episode_peak_torque"][c, e]),
           # one key for the batch: PRNGKey(seed) split over every world of the grid
           "seed": cfg.seed, "episode": e})
     cells.append(eps)

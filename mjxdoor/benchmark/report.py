@@ -169,7 +169,7 @@ def markdown(result: dict) -> str:
     if comp is None:
       continue
     where = ("on the MuJoCo C robot" if comp["rl"] == "rl-c"
-             else "(APF on the MuJoCo C robot, RL in MJX: no wrist force/torque there)")
+             else "(APF on the MuJoCo C robot, RL in MJX: peaks over every substep there, no means)")
     out += ["", f"## APF versus RL {where}, {opening}", "",
             f"Over the {len(comp['doors'])} door(s) both ran, all episodes pooled; a peak is the "
             "mean of each episode's peak; time over the successful episodes. The paper's "

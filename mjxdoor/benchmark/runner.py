@@ -4,7 +4,8 @@ A cell record holds the controller, opening, handle, width, yaw, episodes, succe
 collision_rate, mean_time_s / std_time_s (mean and population standard deviation over the
 successful episodes; None if none), the
 interaction metrics (mean over the cell's episodes of each episode's value; None where the
-simulator does not measure them: MJX has no wrist force/torque here) and the episodes.
+simulator does not measure them: MJX gives the wrist's peaks over every substep, not its
+per-period means) and the episodes.
 """
 from __future__ import annotations
 
