@@ -298,6 +298,25 @@ def _c_data(m, ps):
   return d
 
 
+def _c_wrist_reading(m, ps):
+  """MuJoCo C's data for MJX state ``ps``, and its wrist force and torque sensors' reading
+  in the sensor frame less the gripper's weight, as the robot interface reports them."""
+  import mujoco
+  flags = m.opt.disableflags
+  m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+  try:
+    d = _c_data(m, ps)
+  finally:
+    m.opt.disableflags = flags
+  ft = m.site("ft").id
+  rot = d.site_xmat[ft].reshape(3, 3)
+  gripper = m.body("gripper").id
+  g = rot.T @ (m.opt.gravity * m.body_subtreemass[gripper])
+  com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[ft])
+  sensor = lambda name: d.sensordata[m.sensor_adr[m.sensor(name).id]:][:3].copy()
+  return d, sensor("wrist_force") + g, sensor("wrist_torque") + np.cross(com, g)
+
+
 def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
   from mujoco import mjx
   import mujoco
@@ -318,22 +337,10 @@ def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
   """The weld's wrench moved to the wrist sensor equals MuJoCo C's own torque sensor there
   (less the gripper's weight, as the robot interface reports it)."""
   from mujoco import mjx
-  import mujoco
   one, world, m = _first_world_in_c(env, pushed[1])
   ps = one.pipeline_state
-  flags = m.opt.disableflags
-  m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-  try:
-    d = _c_data(m, ps)
-    ft = m.site("ft").id
-    rot = d.site_xmat[ft].reshape(3, 3)
-    gripper = m.body("gripper").id
-    g = rot.T @ (m.opt.gravity * m.body_subtreemass[gripper])
-    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[ft])
-    adr = m.sensor_adr[m.sensor("wrist_torque").id]
-    c_torque = rot @ (d.sensordata[adr:adr + 3] + np.cross(com, g))
-  finally:
-    m.opt.disableflags = flags
+  d, _, torque = _c_wrist_reading(m, ps)
+  c_torque = d.site_xmat[m.site("ft").id].reshape(3, 3) @ torque
   _, mjx_torque = env._grasp_wrench(jax.jit(mjx.forward)(world, ps))  # pylint: disable=protected-access
   assert np.linalg.norm(c_torque) > 2.0  # pushing the door loads the wrist
   np.testing.assert_allclose(np.asarray(mjx_torque), c_torque,
@@ -346,7 +353,6 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   """The training environment's wrist guard, from MJX's state, commands what the robot's
   numpy guard commands from MuJoCo C's sensor readings of that state (soft limits lowered
   so that the pushed door's load is beyond them on every axis the guard acts on)."""
-  import mujoco
   from envs import wrist_guard
   from mjxdoor.onboard.apf.config import APFConfig
   from mjxdoor.onboard.apf.readings import Readings
@@ -358,19 +364,7 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   one, world, m = _first_world_in_c(env, pushed[1])
   ps = one.pipeline_state
   ids = env._ids  # pylint: disable=protected-access
-  flags = m.opt.disableflags
-  m.opt.disableflags = flags & ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-  try:
-    d = _c_data(m, ps)
-    ft = m.site("ft").id
-    rot = d.site_xmat[ft].reshape(3, 3)
-    gripper = m.body("gripper").id
-    g = rot.T @ (m.opt.gravity * m.body_subtreemass[gripper])
-    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[ft])
-    sensor = lambda name: d.sensordata[m.sensor_adr[m.sensor(name).id]:][:3].copy()
-    force, torque = sensor("wrist_force") + g, sensor("wrist_torque") + np.cross(com, g)
-  finally:
-    m.opt.disableflags = flags
+  d, force, torque = _c_wrist_reading(m, ps)
   assert np.linalg.norm(force) > 5.0 and np.linalg.norm(torque) > 2.0
   r = Readings(q=d.qpos[ids.arm_qpos], qd=d.qvel[ids.arm_dof], effort=np.zeros(7),
                force=force, torque=torque, base_pose=d.qpos[ids.base_qpos],
