@@ -63,9 +63,6 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
   dt = env.config.control_dt
 
-  probe = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
-  has_wrench = {"grasp_force", "wrist_torque"} <= set(probe.metrics)
-
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
     if n_handles > 1 or start_postures:
@@ -74,6 +71,8 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
     else:  # environments without handle types (probes, wrappers) keep the plain signature
       state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
     sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|
+    # Known while tracing: a DoorEnv's metrics carry the wrist's load, a probe's need not.
+    has_wrench = {"grasp_force", "wrist_torque"} <= set(state.metrics)
     peaks = jnp.zeros((w.shape[0], 2))  # grasp force (N), wrist torque (N·m)
 
     def body(carry, _):
