@@ -1,10 +1,11 @@
 """Exported policies on their training environment's grid, with and without the wrist guard.
 
-``python experiments/guard_eval.py EXPERIMENT POLICY.npz [POLICY.npz ...] [--guard off on]``
+``python experiments/guard_eval.py EXPERIMENT POLICY.npz [POLICY.npz ...] [--guard off on]
+[--widths W ...] [--yaws Y ...]``
 
 Each policy runs the grid of the experiment's own environment (its stops, its ajar and
 hand-over starts, every opening type of the env, one episode per handle type per cell,
-width × yaw of the paper), all in one batched MJX program per policy and guard setting, with
+width × yaw of the paper unless given), all in one batched MJX program per policy and guard setting, with
 the same random key, so the rows compare like with like. ``--guard on`` builds the
 environment with ``env.wrist_guard``: the commands pass through the robot's guard, as they do
 in the onboard pipeline, whatever the policy was trained with.
@@ -20,13 +21,14 @@ import mjxdoor  # noqa: F401  (the XLA CPU flag, before jax starts)
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from agents.evaluate import make_grid_evaluator  # noqa: E402
+from agents.evaluate import PAPER_WIDTHS, PAPER_YAWS, make_grid_evaluator  # noqa: E402
 from mjxdoor import experiment  # noqa: E402
 from mjxdoor.onboard import Policy  # noqa: E402
 from mjxdoor.sim.sim2sim import jax_act  # noqa: E402
 
 
-def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0) -> dict:
+def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPER_WIDTHS,
+             yaws=PAPER_YAWS) -> dict:
   cfg = experiment.load(exp, [f"env.wrist_guard={'true' if guard else 'false'}"])
   env = cfg.make_env()
   policy = Policy.load(policy_path)
@@ -35,12 +37,13 @@ def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0) -> dict:
                      f"experiment's environment runs {env.config.action_speed}")
   openings = env.config.openings
   start = time.perf_counter()
-  run = make_grid_evaluator(env, jax_act(policy), episodes=len(env.config.handles),
+  run = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes=len(env.config.handles),
                             psis=[(o.psi_x, o.psi_y) for o in openings],
                             start_postures=bool(env.config.start_postures))
   r = jax.tree.map(np.asarray, run(None, jax.random.PRNGKey(seed)))
   per_type = r["success_rate"].reshape(len(openings), -1).mean(1)
-  return {"policy": policy_path, "guard": guard, "grid": float(per_type.mean()),
+  return {"policy": policy_path, "guard": guard, "widths": list(widths), "yaws": list(yaws),
+          "grid": float(per_type.mean()),
           **{o.value: float(s) for o, s in zip(openings, per_type)},
           "wall_s": round(time.perf_counter() - start, 1)}
 
@@ -50,12 +53,14 @@ def main(argv=None) -> int:
   p.add_argument("experiment", help="the experiment whose environment the grid runs in")
   p.add_argument("policies", nargs="+", help="exported policies (.npz)")
   p.add_argument("--guard", nargs="+", choices=["off", "on"], default=["off", "on"])
+  p.add_argument("--widths", type=float, nargs="+", default=list(PAPER_WIDTHS))
+  p.add_argument("--yaws", type=float, nargs="+", default=list(PAPER_YAWS))
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--json", help="append one JSON line per row here")
   a = p.parse_args(argv)
   for path in a.policies:
     for g in a.guard:
-      row = evaluate(a.experiment, path, g == "on", a.seed)
+      row = evaluate(a.experiment, path, g == "on", a.seed, a.widths, a.yaws)
       print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in row.items()), flush=True)
       if a.json:

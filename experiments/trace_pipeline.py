@@ -3,11 +3,11 @@
 ``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED]`` runs
 ``run_task`` on the full-scene robot (renderer masks, the shipped APF config with its wrist
 guard) and prints, for every control period from just before ST4: the door angle, the wrist
-force and torque (norms, and the torque in the sensor frame), the base pose and the joint
-velocities. It shows how an ST4 ends where the grid benchmark only says that it did.
+force and torque (norms, and the torque in the sensor frame), the base pose, the joint
+velocities, and in ST4 the policy's own action and the command the guard let through. It shows how an ST4 ends where the grid benchmark only says that it did.
 """
+import argparse
 import os
-import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -24,6 +24,20 @@ def main(opening, handle, width, policy, seed=0):
   robot = seg.with_masks(full_scene.make_robot(opening, handle, float(width), int(seed),
                                                control_dt=cfg.control_dt), "renderer", None)
   rows, t = [], [0.0]
+  policy = Policy.load(policy)
+  actions, commands = {}, {}
+  act, command = policy.act, robot.command
+
+  def logged_act(obs, door_signs=None):
+    a = act(obs, door_signs)
+    actions[len(rows)] = a
+    return a
+
+  def logged_command(qd, v, omega):
+    commands[len(rows)] = np.r_[qd, v, omega]
+    return command(qd, v, omega)
+
+  policy.act, robot.command = logged_act, logged_command
 
   def on_step():
     t[0] += cfg.control_dt
@@ -32,7 +46,7 @@ def main(opening, handle, width, policy, seed=0):
     rows.append((t[0], robot.door_angle(), np.linalg.norm(force), np.linalg.norm(torque),
                  torque, robot.odometry()[0], qd))
 
-  task = run_task(robot, cfg, policy=Policy.load(policy), on_step=on_step, seed=int(seed))
+  task = run_task(robot, cfg, policy=policy, on_step=on_step, seed=int(seed))
   print(task.state, task.reason)
   before_st4 = 0.0
   for rec in task.records:
@@ -41,11 +55,20 @@ def main(opening, handle, width, policy, seed=0):
       break
     before_st4 += rec.duration_s
   np.set_printoptions(precision=2, suppress=True)
-  for time_s, angle, f, tau, tau_s, base, qd in rows:
+  for i, (time_s, angle, f, tau, tau_s, base, qd) in enumerate(rows):
     if time_s >= before_st4 - 0.6:
       print(f"t={time_s:5.1f} s  angle={angle:.2f}  F={f:5.1f} N  T={tau:5.1f} N·m  "
             f"torque(sensor)={tau_s}  base={base}  qd={qd}")
+      if i in actions:  # this period's command came from the policy (ST4)
+        print(f"    action={actions[i]}  sent={commands[i]}")
 
 
 if __name__ == "__main__":
-  main(*sys.argv[1:])
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("opening", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
+  p.add_argument("handle", choices=["lever", "knob", "bar"])
+  p.add_argument("width", type=float, help="door width (m)")
+  p.add_argument("policy", help="an exported policy (.npz)")
+  p.add_argument("seed", type=int, nargs="?", default=0, help="start pose")
+  a = p.parse_args()
+  main(a.opening, a.handle, a.width, a.policy, a.seed)
