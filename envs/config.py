@@ -3,8 +3,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Mapping
+
+import numpy as np
 
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
@@ -227,6 +231,18 @@ def _field_types(cls) -> dict[str, dataclasses.Field]:
   return {f.name: f for f in dataclasses.fields(cls)}
 
 
+def _checked(cls, name: str, value: Any) -> Any:
+  """``value`` for field ``name`` of ``cls``, refused by name where a flag is not a bool or a
+  number is not a number (a TOML string would otherwise pass as a truthy flag)."""
+  kind = typing.get_type_hints(cls)[name]
+  if kind is bool and not isinstance(value, (bool, np.bool_)):
+    raise ValueError(f"{cls.__name__}.{name} must be true or false, got {value!r}")
+  if kind in (int, float) and (isinstance(value, (bool, np.bool_))
+                               or not isinstance(value, numbers.Real)):
+    raise ValueError(f"{cls.__name__}.{name} must be a number, got {value!r}")
+  return value
+
+
 def apply_overrides(cfg: Any, overrides: Mapping[str, Any]) -> Any:
   """Return ``cfg`` with overrides applied; nested fields as ``"reward.opening"`` or dicts.
 
@@ -250,7 +266,7 @@ def apply_overrides(cfg: Any, overrides: Mapping[str, Any]) -> Any:
     else:
       if isinstance(value, list):
         value = tuple(value)
-      changes[head] = value
+      changes[head] = _checked(type(cfg), head, value)
   for head, items in nested.items():
     changes[head] = apply_overrides(getattr(cfg, head), items)
   return dataclasses.replace(cfg, **changes)

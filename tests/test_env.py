@@ -241,6 +241,10 @@ def test_time_limit_is_truncation_not_termination():
     ({"reward.bogus": 1.0}, "unknown config key"),
     ({"control_dt": 0.015}, "control_dt"),
     ({"opening": "sideways"}, "unknown opening"),
+    ({"wrist_guard": "yes"}, "wrist_guard must be true or false"),
+    ({"observe_door_signs": 1}, "observe_door_signs must be true or false"),
+    ({"action_speed": "fast"}, "action_speed must be a number"),
+    ({"reward.interaction": "a"}, "interaction must be a number"),
 ])
 def test_bad_overrides_raise_before_compiling(overrides, match):
   with pytest.raises(ValueError, match=match):
