@@ -131,6 +131,10 @@ class DoorEnvConfig:
   observe_door_signs: bool = False
   """Append the door's (ψx, ψy) to the observation (``layout.DOOR_SIGNS_FIELD``): the policy
   is told the opening type ST3 found instead of inferring it from what it feels and sees."""
+  observe_wrench: bool = False
+  """Append the wrist's wrench to the observation (``layout.WRENCH_FIELD``: force and torque
+  on the hand, base frame): what the force and torque stops and the wrist guard act on,
+  read from the F/T sensor on the robot."""
   start_postures: str = ""
   """A hand-over postures file (``mjxdoor.sim.handover``: the arm where APF's ST1–ST3 left
   it, per opening and handle type) that training episodes start from, a recorded posture of

@@ -127,7 +127,7 @@ class DoorEnv(Env):
 
   @property
   def observation_size(self) -> int:
-    return layout.observation_size(self._cfg.observe_door_signs)
+    return layout.observation_size(self._cfg.observe_door_signs, self._cfg.observe_wrench)
 
   @property
   def action_size(self) -> int:
@@ -217,7 +217,7 @@ class DoorEnv(Env):
       info["arm_sent"] = jnp.zeros(rs.ARM_DOF)
     obs_key = jax.random.fold_in(rng, 1) if obs_key is None else obs_key
     obs, _ = self._observation(m, d, obs_key)
-    obs = self._with_door_signs(obs, psi)
+    obs = self._with_extras(obs, d, psi)
     zero = jnp.zeros(())
     metrics = {f"reward/{k}": zero for k in rewards.TERMS}
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
@@ -246,7 +246,7 @@ class DoorEnv(Env):
     rng, k_obs = jax.random.split(info["rng"])
     with jax.named_scope("observation"):
       obs, lidar_clean = self._observation(m, d, k_obs)
-      obs = self._with_door_signs(obs, info["psi"])
+      obs = self._with_extras(obs, d, info["psi"])
     angle = d.qpos[ids.hinge_qpos]
     potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
     # The robot's safety monitor would have stopped it here: the episode ends, unopened.
@@ -420,7 +420,7 @@ class DoorEnv(Env):
     force, torque = self._grasp_wrench(d)
     ee = d.site_xpos[ids.ee_site]
     rb = d.xmat[ids.base_body]
-    wrench = wrist_guard.external_wrench(force, torque, ee - d.site_xpos[ids.ft_site], rb)
+    wrench = self._hand_wrench(d, force, torque)
     jacp, jacr = mjx.jac(m, d, ee, ids.ee_body)
     jac = jnp.concatenate([rb.T @ jacp[ids.arm_dof].T, rb.T @ jacr[ids.arm_dof].T])
     arm, base, integral = wrist_guard.guard(
@@ -428,6 +428,15 @@ class DoorEnv(Env):
         cmd[:rs.ARM_DOF], cmd[rs.ARM_DOF:], info["guard_integral"], info["arm_sent"],
         self._guard)
     return jnp.concatenate([arm, base]), {"guard_integral": integral, "arm_sent": arm}
+
+  def _hand_wrench(self, d, force, torque):
+    """The external wrench on the hand (6,): base frame, about the grasp point, from the
+    grasp's ``force`` and sensor ``torque`` (``_grasp_wrench``), as ``apf.readings``
+    derives it from the F/T sensor on the robot."""
+    ids = self._ids
+    ee = d.site_xpos[ids.ee_site]
+    return wrist_guard.external_wrench(force, torque, ee - d.site_xpos[ids.ft_site],
+                                       d.xmat[ids.base_body])
 
   def _grasp_wrench(self, d):
     """Force (N) the grasp weld transmits and the torque (N·m) it puts on the wrist sensor,
@@ -463,9 +472,16 @@ class DoorEnv(Env):
     obs = jnp.concatenate([q, qd, effort, ee_pos, ee_rpy, noisy, base_pose, base_vel])
     return obs, clean
 
-  def _with_door_signs(self, obs, psi):
-    """The observation, with (ψx, ψy) appended when the policy is told the opening type."""
-    return jnp.concatenate([obs, psi]) if self._cfg.observe_door_signs else obs
+  def _with_extras(self, obs, d, psi):
+    """The observation with what the policy is told beyond the 53 readings
+    (``layout.observation_fields``): the wrist's wrench at the end of the period, then the
+    door's (ψx, ψy)."""
+    extras = []
+    if self._cfg.observe_wrench:
+      extras.append(self._hand_wrench(d, *self._grasp_wrench(d)))
+    if self._cfg.observe_door_signs:
+      extras.append(psi)
+    return jnp.concatenate([obs, *extras]) if extras else obs
 
   def _lidar(self, m, d):
     """Closest return per sector from ``mjx.ray`` against walls and door (noise-free)."""

@@ -29,9 +29,11 @@ from mjxdoor.sim.sim2sim import jax_act  # noqa: E402
 
 def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPER_WIDTHS,
              yaws=PAPER_YAWS) -> dict:
-  cfg = experiment.load(exp, [f"env.wrist_guard={'true' if guard else 'false'}"])
-  env = cfg.make_env()
   policy = Policy.load(policy_path)
+  told = {"wrist_guard": guard, "observe_wrench": policy.observes_wrench,
+          "observe_door_signs": policy.door_signs}  # what the policy's inputs need
+  cfg = experiment.load(exp, [f"env.{k}={str(v).lower()}" for k, v in told.items()])
+  env = cfg.make_env()
   if abs(policy.action_speed - env.config.action_speed) > 1e-6:
     raise ValueError(f"{policy_path} was trained at action_speed {policy.action_speed:g}, the "
                      f"experiment's environment runs {env.config.action_speed}")

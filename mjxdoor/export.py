@@ -36,13 +36,12 @@ def _commit() -> str:
     return "unknown"
 
 
-def _layout_record(door_signs: bool = False, action_speed: float = 1.0) -> dict:
-  obs = [{"name": n, "start": sl.start, "stop": sl.stop} for n, sl in layout.OBS_SLICES.items()]
-  if door_signs:
-    obs.append({"name": layout.DOOR_SIGNS_FIELD, "start": layout.OBS_SIZE,
-                "stop": layout.OBS_SIZE_WITH_SIGNS})
+def _layout_record(door_signs: bool = False, action_speed: float = 1.0,
+                   wrench: bool = False) -> dict:
+  obs = [{"name": n, "start": a, "stop": b}
+         for n, a, b in layout.observation_fields(door_signs, wrench)]
   act = [{"name": n, "size": k} for n, k in layout.ACTION_FIELDS]
-  return {"observation": {"size": layout.observation_size(door_signs), "fields": obs},
+  return {"observation": {"size": layout.observation_size(door_signs, wrench), "fields": obs},
           "action": {"size": layout.ACTION_SIZE, "fields": act, "range": [-1.0, 1.0],
                      "scale_to_physical": [s * action_speed for s in layout.ACTION_SCALE],
                      "units": "rad/s for the 7 joints, m/s for v, rad/s for ω"}}
@@ -70,8 +69,10 @@ def policy_arrays(policy_params, normalizer, normalize: bool) -> tuple[dict, lis
 def write_policy(path, arrays: dict, names: list[str], cfg: experiment.ExperimentConfig,
                  env_config, provenance: dict) -> pathlib.Path:
   door_signs = bool(getattr(env_config, "observe_door_signs", False))
+  wrench = bool(getattr(env_config, "observe_wrench", False))
   speed = float(getattr(env_config, "action_speed", 1.0))
-  meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, **_layout_record(door_signs, speed),
+  meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION,
+          **_layout_record(door_signs, speed, wrench),
           "layers": names, "activation": "relu", "output": "tanh",
           "normalizer": {"formula": "clip((obs - obs_mean) / obs_std, -c, c)",
                          "clip": NORMALIZER_CLIP, "std_eps": STD_EPS},

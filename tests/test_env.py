@@ -386,6 +386,30 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   np.testing.assert_allclose(np.asarray(memory["arm_sent"]), np.asarray(got[:7]))
 
 
+def test_the_observed_wrench_is_what_the_robot_reads_from_its_sensor(pushed):
+  """``env.observe_wrench`` appends the hand's external wrench after the 53 readings (and
+  before the door signs); on a pushed door it equals what the robot derives from MuJoCo C's
+  F/T sensor for the same state (``apf.readings.hand_state``), the input its policy gets."""
+  from mjxdoor.onboard.apf.readings import Readings, hand_state
+  wenv = envs.make("door_push_ccw", observe_wrench=True, observe_door_signs=True)
+  assert wenv.observation_size == 53 + 6 + 2
+  one, _, m = _first_world_in_c(wenv, pushed[1])
+  ps, psi = one.pipeline_state, one.info["psi"]
+  ids = wenv._ids  # pylint: disable=protected-access
+  obs = jax.jit(wenv._with_extras)(one.obs[:53], ps, psi)  # pylint: disable=protected-access
+  np.testing.assert_array_equal(np.asarray(obs[:53]), np.asarray(one.obs[:53]))
+  np.testing.assert_array_equal(np.asarray(obs[59:]), np.asarray(psi))
+  d, force, torque = _c_wrist_reading(m, ps)
+  r = Readings(q=d.qpos[ids.arm_qpos], qd=d.qvel[ids.arm_dof], effort=np.zeros(7),
+               force=force, torque=torque, base_pose=d.qpos[ids.base_qpos],
+               base_vel=d.qvel[ids.base_dof])
+  want = hand_state(r).wrench
+  assert np.linalg.norm(want[:3]) > 5.0  # the base drove the hand into the door
+  got = np.asarray(obs[53:59])
+  np.testing.assert_allclose(got[:3], want[:3], atol=0.05 * np.linalg.norm(want[:3]))
+  np.testing.assert_allclose(got[3:], want[3:], atol=0.05 * np.linalg.norm(want[3:]) + 0.05)
+
+
 def test_torque_stop_ends_the_episode_unopened(pushed):
   rest, s = pushed
   limit = 0.5 * (float(rest.metrics["wrist_torque"].max()) + float(s.metrics["wrist_torque"].min()))

@@ -199,6 +199,74 @@ def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
     policy.act(env_obs[0, :53], (0.5, 1.0))
 
 
+def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path):
+  """A run with ``env.observe_wrench`` warm-started from one without it starts as that run's
+  networks (the new inputs' first-layer weights are zero, their normaliser at the typical
+  wrench scale); exported, the policy needs the wrench, refuses a non-finite one by name, and
+  acts as the flax policy on the same 61 inputs."""
+  from agents.checkpoint import saved_leaves
+  from agents.sac import runner
+  base = ["train.num_envs=4", "train.replay_capacity=64", "train.min_replay=0",
+          "env.observe_door_signs=true"]
+  old_cfg = experiment.load("smoke_cpu", base)
+  old_run = tmp_path / "old"
+  old_run.mkdir()
+  (old_run / "config.toml").write_text(experiment.dumps(old_cfg))
+  old_env = old_cfg.make_env()
+  old_trainer = Trainer(old_env, old_cfg.sac, old_cfg.train)
+  old_ts = old_trainer.init(jax.random.PRNGKey(0))
+  seen = jax.random.normal(jax.random.PRNGKey(3), (16, 55)) * 2 + 1
+  old_ts = old_ts.replace(normalizer=old_ts.normalizer.update(seen))  # as after training
+  ckpt = Checkpointer(old_run / "checkpoints")
+  ckpt.save(1, old_ts)
+  ckpt.close()
+
+  cfg = experiment.load("smoke_cpu", base + ["env.observe_wrench=true"])
+  run = tmp_path / "new"
+  run.mkdir()
+  (run / "config.toml").write_text(experiment.dumps(cfg))
+  env = cfg.make_env()
+  assert env.observation_size == 61
+  trainer = Trainer(env, cfg.sac, cfg.train)
+  fresh = trainer.init(jax.random.PRNGKey(1))
+  with pytest.raises(ValueError, match="does not fit"):
+    runner.warm_start(fresh, old_run, *saved_leaves(old_run / "checkpoints"))
+  assert runner.grown_inputs(env, old_run) == 6
+  with pytest.raises(ValueError, match="observe_wrench"):
+    runner.grown_inputs(old_env, run)
+  ts = runner.warm_start(fresh, old_run, *saved_leaves(old_run / "checkpoints"), grown=6)
+  obs = np.asarray(fresh.env_state.obs)
+  wrench = obs[:, 53:59]
+  assert np.all(np.isfinite(wrench)) and np.abs(wrench).max() > 0.1  # the weld holds the hand
+  np.testing.assert_array_equal(obs[:, 59:], np.asarray(fresh.env_state.info["psi"]))
+  without = np.concatenate([obs[:, :53], obs[:, 59:]], 1)
+  np.testing.assert_allclose(np.asarray(trainer.policy_fn(ts)(jnp.asarray(obs))),
+                             np.asarray(old_trainer.policy_fn(old_ts)(jnp.asarray(without))),
+                             atol=1e-6)
+  np.testing.assert_allclose(np.asarray(ts.normalizer.std[53:59]), layout.WRENCH_TYPICAL_SCALE,
+                             rtol=1e-4)
+  np.testing.assert_allclose(np.asarray(ts.normalizer.mean[:53]),
+                             np.asarray(old_ts.normalizer.mean[:53]))
+
+  ckpt = Checkpointer(run / "checkpoints")
+  ckpt.save(1, ts)
+  ckpt.close()
+  policy = Policy.load(export.export(run))
+  assert policy.observes_wrench and policy.door_signs
+  assert [f["name"] for f in policy.metadata["observation"]["fields"]][-2:] == [
+      layout.WRENCH_FIELD, layout.DOOR_SIGNS_FIELD]
+  psi = obs[:, 59:]
+  flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(obs)))
+  np.testing.assert_allclose(policy.act_batch(obs[:, :53], psi, wrench), flax_actions, atol=1e-5)
+  np.testing.assert_allclose(policy.act(obs[0, :53], psi[0], wrench[0]), flax_actions[0],
+                             atol=1e-5)
+  with pytest.raises(ValueError, match="wrist wrench"):
+    policy.act(obs[0, :53], psi[0])
+  with pytest.raises(ValueError, match="wrist_wrench"):
+    policy.act(obs[0, :53], psi[0], np.full(6, np.nan))
+  assert not Policy.load(export.export(old_run)).observes_wrench
+
+
 def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
   """The onboard pipeline stops commanding an RL ST4 at the door angle where the policy's
   training episodes ended; a file that does not record it has no such angle."""

@@ -96,7 +96,9 @@ class TrainConfig:
   """A run directory whose latest checkpoint starts this run's networks, their optimisers,
   α and observation normaliser (a fine-tune: environments, replay buffer and step counts
   start afresh, so the environment may differ, e.g. stops or handle types added); the
-  network sizes and the observation must be the same. Empty: a fresh start."""
+  network sizes and the observation must be the same, except that this run may add the
+  wrist wrench (``env.observe_wrench``): its inputs start with zero weights, so the
+  fine-tune begins as the saved policy. Empty: a fresh start."""
   seed: int = 0
 
   def __post_init__(self):

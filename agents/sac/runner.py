@@ -11,6 +11,7 @@ import dataclasses
 import json
 import pathlib
 import time
+import tomllib
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +25,7 @@ from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac.train import Trainer
 from mjxdoor import distributed
 from mjxdoor import experiment as exp
+from mjxdoor.onboard import layout
 
 METRIC_COLUMNS = ("env_steps", "grad_steps", "wall_s", "env_steps_per_s", "grad_steps_per_s",
                   "episodes", "success_rate", "time_to_open", "collision_rate", "nonfinite",
@@ -99,9 +101,40 @@ LEARNER_FIELDS = ("policy_params", "q_params", "target_q_params", "log_alpha",
 the state's leaves in field order, so these are the first leaves saved)."""
 
 
-def warm_start(ts, run_dir, saved: dict, step: int):
+def grown_inputs(env, run_dir) -> int:
+  """How many inputs this run's observation adds to that of the run in ``run_dir`` (its
+  ``config.toml``): the wrist wrench (``env.observe_wrench``) is the one input a warm start
+  can grow into; dropping it or changing anything else is refused by ``warm_start``."""
+  path = pathlib.Path(run_dir) / "config.toml"
+  try:
+    old = tomllib.loads(path.read_text(encoding="utf-8")).get("env", {})
+  except (OSError, tomllib.TOMLDecodeError) as e:
+    raise ValueError(f"train.init_from {run_dir}: cannot read its config.toml ({e})") from e
+  now = bool(getattr(getattr(env, "config", None), "observe_wrench", False))  # door envs only
+  before = bool(old.get("observe_wrench", False))
+  if before and not now:
+    raise ValueError(f"train.init_from {run_dir} observes the wrist wrench; this run does "
+                     "not (set env.observe_wrench = true)")
+  return layout.WRENCH_SIZE if now and not before else 0
+
+
+def _grow(old: np.ndarray, shape: tuple, grown: int) -> np.ndarray | None:
+  """``old`` with ``grown`` zeros inserted after the 53 readings along the one axis where it
+  is ``grown`` short of ``shape`` (a first-layer kernel, its optimiser moments, the
+  normaliser's statistics); None if it differs from ``shape`` otherwise."""
+  diff = [i for i, (a, b) in enumerate(zip(old.shape, shape)) if a != b]
+  if grown <= 0 or old.ndim != len(shape) or len(diff) != 1 \
+      or shape[diff[0]] - old.shape[diff[0]] != grown:
+    return None
+  return np.insert(old, [layout.OBS_SIZE] * grown, 0, axis=diff[0])
+
+
+def warm_start(ts, run_dir, saved: dict, step: int, grown: int = 0):
   """``ts`` with the learner (``LEARNER_FIELDS``) of ``saved`` (``saved_leaves`` of the
-  checkpoint at ``step`` in ``run_dir``)."""
+  checkpoint at ``step`` in ``run_dir``). With ``grown`` inputs more than that run (the
+  wrist wrench), their first-layer weights start at zero, so the warm-started networks
+  compute what the saved ones did, and their normaliser starts at mean 0 and the spread
+  ``layout.WRENCH_TYPICAL_SCALE``."""
   from agents.sac.train import TrainState  # pylint: disable=import-outside-toplevel
   names = [f.name for f in dataclasses.fields(TrainState)]
   if tuple(names[:len(LEARNER_FIELDS)]) != LEARNER_FIELDS:
@@ -114,14 +147,22 @@ def warm_start(ts, run_dir, saved: dict, step: int):
     if getattr(x, "size", 1) == 0:  # never saved (orbax refuses empty arrays): nothing to carry
       new.append(x)
       continue
+    if old is not None and old.shape != x.shape and old.dtype == x.dtype:
+      old = _grow(np.asarray(old), x.shape, grown)
     if old is None or old.shape != x.shape or old.dtype != x.dtype:
       raise ValueError(
           f"train.init_from {run_dir} (step {step}) does not fit this run: its learner array "
           f"{i} is {None if old is None else (old.shape, str(old.dtype))}, this run's "
           f"{(x.shape, str(x.dtype))} (network sizes and the observation must match)")
     new.append(jax.device_put(old, x.sharding))
-  restored = jax.tree.unflatten(treedef, new)
-  return ts.replace(**dict(zip(LEARNER_FIELDS, restored)))
+  learner = dict(zip(LEARNER_FIELDS, jax.tree.unflatten(treedef, new)))
+  if grown:
+    stats = learner["normalizer"]
+    spread = jnp.asarray(layout.WRENCH_TYPICAL_SCALE, stats.m2.dtype)
+    new_inputs = slice(layout.OBS_SIZE, layout.OBS_SIZE + grown)
+    learner["normalizer"] = stats.replace(m2=stats.m2.at[new_inputs].set(
+        spread ** 2 * jnp.maximum(stats.count - 1, 1)))
+  return ts.replace(**learner)
 
 
 def _eval_handles(env) -> tuple:
@@ -181,7 +222,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   trainer = Trainer(env, cfg.sac, tc)
   ts = trainer.init(jax.random.PRNGKey(tc.seed))
   if warm is not None:  # before the checkpointer opens: a learner that does not fit leaves nothing open
-    ts = warm_start(ts, tc.init_from, *warm)
+    ts = warm_start(ts, tc.init_from, *warm, grown=grown_inputs(env, tc.init_from))
   ckpt = Checkpointer(ckpt_dir, tc.max_checkpoints, tc.checkpoint_replay_buffer)
   resume_step = None
   if resume and ckpt.latest_step() is not None:

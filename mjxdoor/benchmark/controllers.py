@@ -87,10 +87,9 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   import envs
   from agents.evaluate import make_grid_evaluator
   from mjxdoor.sim.run_policy import EpisodeResult
-  from mjxdoor.sim.sim2sim import jax_act
+  from mjxdoor.sim.sim2sim import jax_act, policy_env_settings
   env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
-                  observe_door_signs=policy.door_signs, start_postures=cfg.start_postures,
-                  action_speed=policy.action_speed, wrist_guard=policy.wrist_guard)
+                  start_postures=cfg.start_postures, **policy_env_settings(policy))
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))

@@ -29,16 +29,41 @@ def _slices():
 OBS_SLICES, OBS_SIZE = _slices()
 assert OBS_SIZE == 53
 
+WRENCH_FIELD = "wrist_wrench"
+"""Optional inputs after the 53 readings: the external wrench on the hand as the wrist's F/T
+sensor gives it — force (N) then torque (N·m) about the grasp point, in the base frame
+(``apf.readings.hand_state(r).wrench`` on the robot). A policy trained under the force and
+torque stops (``env.observe_wrench``) then sees what it is stopped for; the joint efforts
+carry it only mixed with gravity and the arm's own dynamics."""
+WRENCH_SIZE = 6
+WRENCH_TYPICAL_SCALE = (25.0, 25.0, 25.0, 5.0, 5.0, 5.0)
+"""N, N·m: the spread a run's observation normaliser assumes for these inputs when it is
+warm-started from a run without them (the wrist guard's soft limits), until it has seen
+its own."""
+
 DOOR_SIGNS_FIELD = "door_signs"
 """Optional last two inputs: the door's ψx, ψy ∈ {−1, +1} (SPEC §1), known once ST3 has
 found the opening type. A policy trained with ``env.observe_door_signs`` takes them
-(``OBS_SIZE + 2`` inputs, recorded in its file); the default policy infers the type."""
-OBS_SIZE_WITH_SIGNS = OBS_SIZE + 2
+(recorded in its file); the default policy infers the type."""
+DOOR_SIGNS_SIZE = 2
+OBS_SIZE_WITH_SIGNS = OBS_SIZE + DOOR_SIGNS_SIZE
 
 
-def observation_size(door_signs: bool) -> int:
-  """Inputs of a policy that is (or is not) told the door signs."""
-  return OBS_SIZE_WITH_SIGNS if door_signs else OBS_SIZE
+def observation_fields(door_signs: bool, wrench: bool = False) -> list[tuple[str, int, int]]:
+  """(name, start, stop) of every input of a policy told the door signs and/or the wrench:
+  the 53 readings, then the wrench, then the signs."""
+  fields = [(name, sl.start, sl.stop) for name, sl in OBS_SLICES.items()]
+  extras = [(WRENCH_FIELD, WRENCH_SIZE)] * wrench + [(DOOR_SIGNS_FIELD, DOOR_SIGNS_SIZE)] * door_signs
+  start = OBS_SIZE
+  for name, size in extras:
+    fields.append((name, start, start + size))
+    start += size
+  return fields
+
+
+def observation_size(door_signs: bool, wrench: bool = False) -> int:
+  """Inputs of a policy that is (or is not) told the door signs and the wrist wrench."""
+  return OBS_SIZE + WRENCH_SIZE * wrench + DOOR_SIGNS_SIZE * door_signs
 
 ACTION_FIELDS: tuple[tuple[str, int], ...] = (("joint_vel", rs.ARM_DOF), ("base_v", 1),
                                               ("base_omega", 1))

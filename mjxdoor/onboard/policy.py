@@ -46,13 +46,22 @@ class Policy:
   def load(cls, path) -> "Policy":
     arrays, meta = npzfile.read(path, FORMAT, SCHEMA_VERSION, PolicyFileError, "policy")
     obs_size, act_size = meta["observation"]["size"], meta["action"]["size"]
-    fields = [f.get("name") for f in meta["observation"].get("fields", [])]
-    door_signs = layout.DOOR_SIGNS_FIELD in fields
-    if obs_size != layout.observation_size(door_signs) or act_size != layout.ACTION_SIZE:
+    fields = [(f.get("name"), f.get("start"), f.get("stop"))
+              for f in meta["observation"].get("fields", [])]
+    names_in = [f[0] for f in fields]
+    door_signs = layout.DOOR_SIGNS_FIELD in names_in
+    wrench = layout.WRENCH_FIELD in names_in
+    size = layout.observation_size(door_signs, wrench)
+    if obs_size != size or act_size != layout.ACTION_SIZE:
+      told = [what for what, on in (("the wrist wrench", wrench), ("the door signs ψx, ψy",
+                                                                   door_signs)) if on]
       raise PolicyFileError(
           f"{path}: policy for {obs_size} inputs / {act_size} actions; the robot provides "
-          f"{layout.observation_size(door_signs)} / {layout.ACTION_SIZE}"
-          + (" (53 readings + the door signs ψx, ψy)" if door_signs else ""))
+          f"{size} / {layout.ACTION_SIZE}"
+          + (f" (53 readings + {' + '.join(told)})" if told else ""))
+    if fields and fields != layout.observation_fields(door_signs, wrench):
+      raise PolicyFileError(f"{path}: observation fields {fields} are not the robot's layout "
+                            f"{layout.observation_fields(door_signs, wrench)}")
     names = meta["layers"]
     missing = [n for n in [*(f"{l}_kernel" for l in names), *(f"{l}_bias" for l in names),
                            "obs_mean", "obs_std"] if n not in arrays]
@@ -86,37 +95,65 @@ class Policy:
     return cls(layers[:-1], layers[-1], mean, std, meta, scale)
 
   @property
+  def _field_names(self) -> list:
+    return [f.get("name") for f in self.metadata.get("observation", {}).get("fields", [])]
+
+  @property
   def door_signs(self) -> bool:
     """Whether the policy is told the opening type: ``act`` then needs ``door_signs``."""
+    if self._field_names:
+      return layout.DOOR_SIGNS_FIELD in self._field_names
     return self.obs_mean.shape[0] == layout.OBS_SIZE_WITH_SIGNS
 
-  def act_batch(self, obs, door_signs=None) -> np.ndarray:
+  @property
+  def observes_wrench(self) -> bool:
+    """Whether the policy sees the wrist's wrench (``layout.WRENCH_FIELD``): ``act`` then
+    needs ``wrench``."""
+    return layout.WRENCH_FIELD in self._field_names
+
+  def act_batch(self, obs, door_signs=None, wrench=None) -> np.ndarray:
     """Actions (N, 9) in [−1, 1] for observations (N, 53). ``door_signs`` = (ψx, ψy), or
-    (N, 2) of them: required by a policy trained with them, ignored by one without."""
+    (N, 2) of them: required by a policy trained with them, ignored by one without.
+    ``wrench``: (6,) or (N, 6), the external wrench on the hand (N, N·m; base frame, about
+    the grasp point): required by a policy that observes it, ignored by one that does not."""
     obs = np.asarray(obs, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[1] != layout.OBS_SIZE:
       raise ValueError(f"observations must have shape (N, {layout.OBS_SIZE}), got {obs.shape}")
     if not np.all(np.isfinite(obs)):
       raise ValueError(f"refusing to act on non-finite readings: {_bad_inputs(obs)}")
+    extras = []
+    if self.observes_wrench:
+      if wrench is None:
+        raise ValueError("this policy observes the wrist wrench: pass wrench=(fx, fy, fz, "
+                         "tx, ty, tz)")
+      w = np.asarray(wrench, np.float64)
+      if w.shape not in ((layout.WRENCH_SIZE,), (len(obs), layout.WRENCH_SIZE)):
+        raise ValueError(f"wrench must have shape ({layout.WRENCH_SIZE},) or "
+                         f"({len(obs)}, {layout.WRENCH_SIZE}), got {w.shape}")
+      if not np.all(np.isfinite(w)):
+        raise ValueError(f"refusing to act on a non-finite wrist_wrench reading: {w.tolist()}")
+      extras.append(np.broadcast_to(w, (len(obs), layout.WRENCH_SIZE)))
     if self.door_signs:
       if door_signs is None:
         raise ValueError("this policy is told the opening type: pass door_signs=(ψx, ψy)")
       signs = np.broadcast_to(np.asarray(door_signs, np.float64), (len(obs), 2))
       if not np.all(np.abs(signs) == 1.0):
         raise ValueError(f"door_signs must be ±1 (ψx, ψy), got {np.unique(signs).tolist()}")
-      obs = np.concatenate([obs, signs], 1)
+      extras.append(signs)
+    obs = np.concatenate([obs, *extras], 1)
     x = np.clip((obs - self.obs_mean) / self.obs_std, -NORMALIZER_CLIP, NORMALIZER_CLIP)
     for w, b in self.hidden:
       x = np.maximum(x @ w + b, 0.0)
     w, b = self.head
     return np.tanh(x @ w + b)
 
-  def act(self, obs, door_signs=None) -> np.ndarray:
-    """Action (9,) in [−1, 1] for one observation (53,) (and the door signs, see act_batch)."""
+  def act(self, obs, door_signs=None, wrench=None) -> np.ndarray:
+    """Action (9,) in [−1, 1] for one observation (53,) (the door signs and the wrench: see
+    act_batch)."""
     obs = np.asarray(obs, dtype=np.float64)
     if obs.shape != (layout.OBS_SIZE,):
       raise ValueError(f"observation must have shape ({layout.OBS_SIZE},), got {obs.shape}")
-    return self.act_batch(obs[None], door_signs)[0]
+    return self.act_batch(obs[None], door_signs, wrench)[0]
 
   @property
   def trained_open_angle(self) -> float | None:

@@ -14,7 +14,7 @@ from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard import Policy, build_observation
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.readings import Readings
+from mjxdoor.onboard.apf.readings import Readings, hand_state
 from mjxdoor.onboard.apf.rl_guard import PolicyGuard
 from mjxdoor.onboard.apf.task import limit_acceleration
 from mjxdoor.sim.robot import SimRobot
@@ -74,7 +74,8 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
   sent = np.zeros(7)
   for n in range(1, steps + 1):
-    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y)))
+    wrench = hand_state(Readings.from_robot(robot)).wrench if policy.observes_wrench else None
+    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), wrench))
     qd, v, omega = action[:7], action[7], action[8]
     if guard is not None:
       qd, v, omega = guard(Readings.from_robot(robot), qd, v, omega)

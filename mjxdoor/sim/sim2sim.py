@@ -24,6 +24,13 @@ def jax_act(policy: Policy):
   return act
 
 
+def policy_env_settings(policy: Policy) -> dict:
+  """The environment settings an exported policy's file implies for an MJX evaluation of
+  it: what it observes, how fast its actions command, whether the wrist guard is in."""
+  return {"observe_door_signs": policy.door_signs, "observe_wrench": policy.observes_wrench,
+          "action_speed": policy.action_speed, "wrist_guard": policy.wrist_guard}
+
+
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
             opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0,
             lidar_rays_per_sector: int | None = None) -> dict:
@@ -31,8 +38,7 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
-  overrides = {"episode_steps": episode_steps, "observe_door_signs": policy.door_signs,
-               "action_speed": policy.action_speed, "wrist_guard": policy.wrist_guard}
+  overrides = {"episode_steps": episode_steps, **policy_env_settings(policy)}
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)

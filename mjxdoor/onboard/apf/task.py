@@ -95,14 +95,16 @@ def _handle_class(robot) -> HandleType | None:
 
 def _rl_st4(policy, robot, r: rd.Readings, door_signs):
   """One period of an exported RL policy on the same readings (and the LiDAR); a policy
-  trained with the door signs gets the (ψx, ψy) ST3 found."""
+  trained with the door signs gets the (ψx, ψy) ST3 found, one that observes the wrist's
+  wrench gets the F/T sensor's, as APF's force feedback reads it."""
   from mjxdoor.onboard import build_observation
   f = arm_model.forward(r.q)
   ranges, angles = robot.lidar_scan()
   obs = build_observation(joint_pos=r.q, joint_vel=r.qd, joint_effort=r.effort,
                           ee_pos_base=f.ee_pos, ee_rot_base=f.ee_rot, lidar_ranges=ranges,
                           lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
-  a = policy.to_physical(policy.act(obs, door_signs))
+  wrench = rd.hand_state(r).wrench if getattr(policy, "observes_wrench", False) else None
+  a = policy.to_physical(policy.act(obs, door_signs, wrench))
   return a[:7], float(a[7]), float(a[8])
 
 
