@@ -265,6 +265,18 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   with pytest.raises(ValueError, match="wrist_wrench"):
     policy.act(obs[0, :53], psi[0], np.full(6, np.nan))
   assert not Policy.load(export.export(old_run)).observes_wrench
+  # On the robot: the episode runner and the task's RL ST4 hand it the sensor's wrench.
+  from mjxdoor.onboard.apf import readings, task
+  from mjxdoor.sim import run_policy
+  from mjxdoor.sim.robot import SimRobot
+  assert run_policy.run_episode(policy, 0.9, 0.0, "push_ccw", steps=2).steps == 2
+  robot = SimRobot.st4(0.9, 0.0, "push_ccw", "lever")
+  r = readings.Readings.from_robot(robot)
+  qd, v, w = task._rl_st4(policy, robot, r, (1, 1))  # pylint: disable=protected-access
+  want = policy.to_physical(policy.act(run_policy.observe(robot), (1, 1),
+                                       readings.hand_state(r).wrench))
+  # (the task builds the hand's pose from its own arm model, the runner from the simulator's)
+  np.testing.assert_allclose([*qd, v, w], want, rtol=0.05, atol=0.02)
 
 
 def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
