@@ -251,7 +251,8 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   ckpt = Checkpointer(run / "checkpoints")
   ckpt.save(1, ts)
   ckpt.close()
-  policy = Policy.load(export.export(run))
+  policy_path = export.export(run)
+  policy = Policy.load(policy_path)
   assert policy.observes_wrench and policy.door_signs
   assert [f["name"] for f in policy.metadata["observation"]["fields"]][-2:] == [
       layout.WRENCH_FIELD, layout.DOOR_SIGNS_FIELD]
@@ -265,7 +266,10 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   with pytest.raises(ValueError, match="wrist_wrench"):
     policy.act(obs[0, :53], psi[0], np.full(6, np.nan))
   assert not Policy.load(export.export(old_run)).observes_wrench
-  # On the robot: the episode runner and the task's RL ST4 hand it the sensor's wrench.
+  # On the robot: the latency benchmark, the episode runner and the task's RL ST4 hand it
+  # the sensor's wrench.
+  from mjxdoor.onboard import bench
+  assert bench.measure(policy_path, calls=5)["act_p50_us"] > 0
   from mjxdoor.onboard.apf import readings, task
   from mjxdoor.sim import run_policy
   from mjxdoor.sim.robot import SimRobot

@@ -36,14 +36,17 @@ def measure(policy_path=None, calls: int = 20000) -> dict:
   rng = np.random.default_rng(1)
   readings = _readings(rng)
   obs = build_observation(**readings)
+  # What a policy takes beyond the readings: ST3's door signs, the F/T sensor's wrench.
+  told = {"door_signs": (1.0, 1.0) if policy.door_signs else None,
+          "wrench": rng.normal(scale=10.0, size=6) if policy.observes_wrench else None}
   act_times, full_times = np.empty(calls), np.empty(calls)
   for i in range(calls):
     t = time.perf_counter_ns()
-    policy.act(obs)
+    policy.act(obs, **told)
     act_times[i] = time.perf_counter_ns() - t
   for i in range(calls):
     t = time.perf_counter_ns()
-    policy.act(build_observation(**readings))
+    policy.act(build_observation(**readings), **told)
     full_times[i] = time.perf_counter_ns() - t
   pct = lambda a, q: float(np.percentile(a, q)) / 1000.0
   return {"policy": str(policy_path or "random weights (128, 128)"), "calls": calls,
