@@ -15,7 +15,8 @@ PAPER_YAWS = (-0.3, 0.0, 0.3)
 
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
                         yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None,
-                        per_episode: bool = False, psis=None, start_postures: bool = False):
+                        per_episode: bool = False, psis=None, start_postures: bool = False,
+                        initial_angle: float = 0.0):
   """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
 
   ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
@@ -36,7 +37,9 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   ``handle_success_rate`` (cells, types) is then each type's success. ``start_postures``
   (an environment built with ``start_postures``): world ``i`` starts in that file's posture
   ``i`` of its opening and handle type (cycling), as an RL ST4 takes over from APF's ST3;
-  otherwise every world starts in the grasp posture (the paper's start).
+  otherwise every world starts in the grasp posture (the paper's start). ``initial_angle``
+  (rad, a ``DoorEnv`` only): every door starts that far open, the hand on the handle of the
+  turned leaf, as ST3 hands it over on the robot; 0: closed (the paper's start).
   """
   if psis is None:
     if psi is None:
@@ -59,15 +62,19 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
     raise ValueError("start_postures: the environment has no start_postures file")
   posture = jnp.arange(w.shape[0]) if start_postures else jnp.full(w.shape[0], -1)
   steps = env.config.episode_steps
+  if initial_angle and not 0.0 < initial_angle < getattr(env.config, "open_angle", 0.0):
+    raise ValueError(f"initial_angle {initial_angle} rad must lie in [0, the environment's "
+                     f"open_angle {getattr(env.config, 'open_angle', None)})")
 
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
   dt = env.config.control_dt
 
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
-    if n_handles > 1 or start_postures:
-      state = jax.vmap(lambda k, w_, y_, p, h, q: env.reset_to(k, w_, y_, p, handle=h, posture=q))(
-          keys, w, y, psi_all, handle, posture)
+    if n_handles > 1 or start_postures or initial_angle:
+      state = jax.vmap(lambda k, w_, y_, p, h, q: env.reset_to(
+          k, w_, y_, p, angle=initial_angle, handle=h, posture=q))(
+              keys, w, y, psi_all, handle, posture)
     else:  # environments without handle types (probes, wrappers) keep the plain signature
       state = jax.vmap(env.reset_to)(keys, w, y, psi_all)
     sums = jnp.zeros((w.shape[0], 4))  # steps, Σ mean|effort|, Σ mean|acc|, Σ |acc joint 7|

@@ -1,11 +1,12 @@
 """Exported policies on their training environment's grid, with and without the wrist guard.
 
 ``python experiments/guard_eval.py EXPERIMENT POLICY.npz [POLICY.npz ...] [--guard off on]
-[--widths W ...] [--yaws Y ...]``
+[--widths W ...] [--yaws Y ...] [--initial-angle RAD]``
 
-Each policy runs the grid of the experiment's own environment (its stops, its ajar and
-hand-over starts, every opening type of the env, one episode per handle type per cell,
-width × yaw of the paper unless given), all in one batched MJX program per policy and guard setting, with
+Each policy runs the grid of the experiment's own environment (its stops, its hand-over
+postures, every opening type of the env, one episode per handle type per cell, width × yaw
+of the paper unless given; the door closed, or ``--initial-angle`` open as ST3 hands it
+over), all in one batched MJX program per policy and guard setting, with
 the same random key, so the rows compare like with like. ``--guard on`` builds the
 environment with ``env.wrist_guard``: the commands pass through the robot's guard, as they do
 in the onboard pipeline, whatever the policy was trained with.
@@ -28,7 +29,7 @@ from mjxdoor.sim.sim2sim import jax_act  # noqa: E402
 
 
 def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPER_WIDTHS,
-             yaws=PAPER_YAWS) -> dict:
+             yaws=PAPER_YAWS, initial_angle: float = 0.0) -> dict:
   policy = Policy.load(policy_path)
   told = {"wrist_guard": guard, "observe_wrench": policy.observes_wrench,
           "observe_door_signs": policy.door_signs}  # what the policy's inputs need
@@ -41,10 +42,12 @@ def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPE
   start = time.perf_counter()
   run = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes=len(env.config.handles),
                             psis=[(o.psi_x, o.psi_y) for o in openings],
-                            start_postures=bool(env.config.start_postures))
+                            start_postures=bool(env.config.start_postures),
+                            initial_angle=initial_angle)
   r = jax.tree.map(np.asarray, run(None, jax.random.PRNGKey(seed)))
   per_type = r["success_rate"].reshape(len(openings), -1).mean(1)
   return {"policy": policy_path, "guard": guard, "widths": list(widths), "yaws": list(yaws),
+          "initial_angle": initial_angle,
           "grid": float(per_type.mean()),
           **{o.value: float(s) for o, s in zip(openings, per_type)},
           "wall_s": round(time.perf_counter() - start, 1)}
@@ -57,12 +60,14 @@ def main(argv=None) -> int:
   p.add_argument("--guard", nargs="+", choices=["off", "on"], default=["off", "on"])
   p.add_argument("--widths", type=float, nargs="+", default=list(PAPER_WIDTHS))
   p.add_argument("--yaws", type=float, nargs="+", default=list(PAPER_YAWS))
+  p.add_argument("--initial-angle", type=float, default=0.0,
+                 help="rad the door starts open (ST3 hands over 0.07-0.15); 0: closed")
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--json", help="append one JSON line per row here")
   a = p.parse_args(argv)
   for path in a.policies:
     for g in a.guard:
-      row = evaluate(a.experiment, path, g == "on", a.seed, a.widths, a.yaws)
+      row = evaluate(a.experiment, path, g == "on", a.seed, a.widths, a.yaws, a.initial_angle)
       print(" ".join(f"{k}={v:.2f}" if isinstance(v, float) else f"{k}={v}"
                      for k, v in row.items()), flush=True)
       if a.json:

@@ -26,6 +26,22 @@ def test_grid_evaluator_runs_every_cell_deterministically():
   assert len(table.splitlines()) == 2 + len(yaws) + 1 and "0.8 m" in table and "+0.25" in table
 
 
+def test_grid_evaluator_can_start_every_door_ajar():
+  """``initial_angle``: every door starts that far open, the hand on the turned leaf's
+  handle. A pull door of 1.25 m at 1.2 rad is already wide enough for the robot, so a policy
+  that holds still succeeds on the first step there (from a closed door it cannot); an
+  angle outside [0, open_angle) is refused by name."""
+  from mjxdoor import robot_spec as rs
+  env = envs.make("door_pull_ccw", episode_steps=2)
+  assert rs.clear_width(1.25, 1.2) >= env.config.success_width > rs.clear_width(1.25, 0.0)
+  still = lambda params, obs: jnp.zeros(obs.shape[:-1] + (9,))
+  r = jax.tree.map(np.asarray, make_grid_evaluator(
+      env, still, (1.25,), (0.0,), episodes=1, initial_angle=1.2)(None, jax.random.PRNGKey(0)))
+  assert r["success_rate"][0] == 1.0 and r["mean_time_s"][0] == pytest.approx(env.config.control_dt)
+  with pytest.raises(ValueError, match="initial_angle"):
+    make_grid_evaluator(env, still, (1.25,), (0.0,), initial_angle=2.0)
+
+
 def test_replay_buffer_ring_and_sampling():
   buf = ReplayBuffer.create(5, obs_size=2, action_size=1)
   def batch(start, n):

@@ -74,8 +74,8 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
   sent = np.zeros(7)
   for n in range(1, steps + 1):
-    wrench = hand_state(Readings.from_robot(robot)).wrench if policy.observes_wrench else None
-    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), wrench))
+    told = {"wrench": hand_state(Readings.from_robot(robot)).wrench} if policy.observes_wrench else {}
+    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
     qd, v, omega = action[:7], action[7], action[8]
     if guard is not None:
       qd, v, omega = guard(Readings.from_robot(robot), qd, v, omega)

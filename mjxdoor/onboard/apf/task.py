@@ -103,8 +103,8 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs):
   obs = build_observation(joint_pos=r.q, joint_vel=r.qd, joint_effort=r.effort,
                           ee_pos_base=f.ee_pos, ee_rot_base=f.ee_rot, lidar_ranges=ranges,
                           lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
-  wrench = rd.hand_state(r).wrench if getattr(policy, "observes_wrench", False) else None
-  a = policy.to_physical(policy.act(obs, door_signs, wrench))
+  told = {"wrench": rd.hand_state(r).wrench} if getattr(policy, "observes_wrench", False) else {}
+  a = policy.to_physical(policy.act(obs, door_signs, **told))
   return a[:7], float(a[7]), float(a[8])
 
 
