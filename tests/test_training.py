@@ -262,6 +262,12 @@ def test_every_opening_type_must_reach_the_target(tmp_path, monkeypatch):
 def test_stop_at_success_out_of_range_is_rejected():
   with pytest.raises(ValueError, match="stop_at_success"):
     experiment.load("paper_push_ccw", ["train.stop_at_success=1.5"])
+  with pytest.raises(ValueError, match="eval_initial_angle"):
+    experiment.load("paper_push_ccw", ["train.eval_initial_angle=-0.1"])
+  # The training grid hands the angle to the evaluator, which refuses one past open_angle.
+  cfg = experiment.load("paper_push_ccw", ["train.eval_initial_angle=2.0"])
+  with pytest.raises(ValueError, match="initial_angle 2.0"):
+    runner._grid_evaluator(cfg.make_env(), lambda p, o: o[..., :9], cfg.train)  # pylint: disable=protected-access
 
 
 def _free_port() -> int:

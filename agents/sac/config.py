@@ -82,6 +82,9 @@ class TrainConfig:
   """Start every evaluation episode where ``env.start_postures`` records APF's ST3 handing
   over (each world another recorded posture of its opening and handle type), not in the
   paper's grasp posture: the success that matters for a policy meant to be the onboard ST4."""
+  eval_initial_angle: float = 0.0
+  """Door angle (rad) every evaluation episode starts at, the hand on the turned leaf's
+  handle (ST3 hands over 0.07–0.15 rad on the robot); 0: closed, the paper's grid."""
   checkpoint_every: int = 1_000_000
   """Environment steps between checkpoints (0: only at the end)."""
   checkpoint_replay_buffer: bool = True
@@ -108,7 +111,8 @@ class TrainConfig:
                  "iterations_per_chunk", "eval_episodes", "max_checkpoints"):
       if getattr(self, name) < 1:
         raise ValueError(f"train.{name} must be >= 1, got {getattr(self, name)}")
-    for name in ("min_replay", "eval_every", "checkpoint_every", "max_wall_s"):
+    for name in ("min_replay", "eval_every", "checkpoint_every", "max_wall_s",
+                 "eval_initial_angle"):
       if getattr(self, name) < 0:
         raise ValueError(f"train.{name} must be >= 0, got {getattr(self, name)}")
     if not self.eval_widths or not self.eval_yaws:

@@ -179,7 +179,8 @@ def _grid_evaluator(env, act, tc):
   tc.check_against(env.config)
   return make_grid_evaluator(env, act, tc.eval_widths, tc.eval_yaws, tc.eval_episodes,
                              psis=[(o.psi_x, o.psi_y) for o in openings],
-                             start_postures=tc.eval_from_start_postures)
+                             start_postures=tc.eval_from_start_postures,
+                             initial_angle=tc.eval_initial_angle)
 
 
 def _format_grids(res, openings, tc) -> str:
