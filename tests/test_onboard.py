@@ -266,6 +266,14 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   with pytest.raises(ValueError, match="wrist_wrench"):
     policy.act(obs[0, :53], psi[0], np.full(6, np.nan))
   assert not Policy.load(export.export(old_run)).observes_wrench
+
+  def swap_extras(arrays):  # the wrench and the door signs named in the wrong order
+    meta = json.loads(str(arrays["metadata"]))
+    fields = meta["observation"]["fields"]
+    fields[-2]["name"], fields[-1]["name"] = fields[-1]["name"], fields[-2]["name"]
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  with pytest.raises(PolicyFileError, match="not the robot's layout"):
+    Policy.load(_rewrite(policy_path, tmp_path / "swapped.npz", swap_extras))
   # On the robot: the latency benchmark, the episode runner and the task's RL ST4 hand it
   # the sensor's wrench.
   from mjxdoor.onboard import bench
