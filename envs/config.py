@@ -12,6 +12,7 @@ import numpy as np
 
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
+from mjxdoor.onboard import layout
 from mjxdoor.scene import PhysicsConfig
 
 ANY_OPENING = "any"
@@ -124,6 +125,11 @@ class DoorEnvConfig:
   policy's ``scale_to_physical`` carries it to the robot). Full speed through a welded grasp
   passes the force and torque stops within a period or two; a slower arm and base leave the
   policy room to feel the door before it pulls hard."""
+  action_space: str = layout.JOINT_ACTIONS
+  """What the 9 actions command (``layout.ACTION_SPACES``): ``"joint"``, the 7 joint
+  velocities and the base (SPEC §4, the paper's); ``"hand"``, the hand's twist in the door
+  frame, the elbow's null-space motion and the base, the arm's joint velocities coming from
+  APF's IK with the base's own motion made up for (``mjxdoor.onboard.hand_action``)."""
   initial_angle_range: tuple[float, float] = (0.0, 0.0)
   """Door angle (rad) drawn at every reset, the hand at the handle of the ajar leaf: the
   paper starts ST4 from a closed door; the onboard pipeline hands ST4 a door that ST3 has
@@ -189,6 +195,9 @@ class DoorEnvConfig:
     if not 0.0 < self.action_speed <= 1.0:
       raise ValueError(f"action_speed {self.action_speed} must lie in (0, 1] (a fraction of "
                        "the velocity limits)")
+    if self.action_space not in layout.ACTION_SPACES:
+      raise ValueError(f"unknown action_space {self.action_space!r}; choose one of "
+                       f"{list(layout.ACTION_SPACES)}")
     if self.episode_steps < 1:
       raise ValueError(f"episode_steps {self.episode_steps} must be >= 1")
     n = self.control_dt / self.physics.timestep

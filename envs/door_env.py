@@ -23,7 +23,7 @@ from envs.config import DoorEnvConfig
 from mjxdoor import kinematics, scene
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType
-from mjxdoor.onboard import layout, lidar, spatial
+from mjxdoor.onboard import hand_action, layout, lidar, spatial
 from mjxdoor.onboard.apf.config import APFConfig
 
 
@@ -113,12 +113,15 @@ class DoorEnv(Env):
     self._limited_idx = jnp.asarray([rs.GEN3_JOINTS.index(j) for j in limited])
     self._limits = jnp.asarray([j.limit for j in limited])
     self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
-    self._action_scale = jnp.asarray(layout.ACTION_SCALE) * config.action_speed
+    self._action_scale = (jnp.asarray(layout.action_scale(config.action_space))
+                          * config.action_speed)
+    self._hand_actions = config.action_space == layout.HAND_ACTIONS
     self._data0 = mjx.make_data(self._mjx_model)
     # The guard acts once per control period, as on the robot: its integral, IK horizon and
-    # command ramp run on this environment's period.
-    self._guard = (wrist_guard.GuardParams.of(APFConfig().replace(control_dt=config.control_dt))
-                   if config.wrist_guard else None)
+    # command ramp run on this environment's period. Hand-space actions use its IK numbers.
+    ik_params = wrist_guard.GuardParams.of(APFConfig().replace(control_dt=config.control_dt))
+    self._guard = ik_params if config.wrist_guard else None
+    self._ik = ik_params
 
   # ------------------------------------------------------------------ brax Env API
   @property
@@ -236,6 +239,12 @@ class DoorEnv(Env):
     if self._guard is not None:
       with jax.named_scope("wrist_guard"):
         cmd, guard_info = self._guarded(m, state.pipeline_state, cmd, info)
+    elif self._hand_actions:
+      with jax.named_scope("hand_ik"):
+        d0 = state.pipeline_state
+        arm = self._hand_to_joints(d0, self._arm_jacobian(m, d0), cmd[:rs.ARM_DOF],
+                                   cmd[rs.ARM_DOF:])
+        cmd = jnp.concatenate([arm, cmd[rs.ARM_DOF:]])
     with jax.named_scope("physics"):
       d, base_cmd, collided, grasp_force, wrist_torque = self._simulate(
           m, state.pipeline_state, cmd, info["base_cmd"])
@@ -418,16 +427,35 @@ class DoorEnv(Env):
     the start of the period (as the robot reads them), and the guard's new memory."""
     ids = self._ids
     force, torque = self._grasp_wrench(d)
-    ee = d.site_xpos[ids.ee_site]
-    rb = d.xmat[ids.base_body]
     wrench = self._hand_wrench(d, force, torque)
-    jacp, jacr = mjx.jac(m, d, ee, ids.ee_body)
-    jac = jnp.concatenate([rb.T @ jacp[ids.arm_dof].T, rb.T @ jacr[ids.arm_dof].T])
+    jac = self._arm_jacobian(m, d)
+    arm_cmd = cmd[:rs.ARM_DOF]
+    if self._hand_actions:  # slowed by the guard's share, making up for the base as sent
+      hand = arm_cmd
+      arm_cmd = lambda share, base: self._hand_to_joints(d, jac, share * hand, base)
     arm, base, integral = wrist_guard.guard(
         wrench, jnp.linalg.norm(force), jnp.linalg.norm(torque), jac, d.qpos[ids.arm_qpos],
-        cmd[:rs.ARM_DOF], cmd[rs.ARM_DOF:], info["guard_integral"], info["arm_sent"],
-        self._guard)
+        arm_cmd, cmd[rs.ARM_DOF:], info["guard_integral"], info["arm_sent"], self._guard)
     return jnp.concatenate([arm, base]), {"guard_integral": integral, "arm_sent": arm}
+
+  def _arm_jacobian(self, m, d):
+    """The grasp point's Jacobian (6, 7) over the arm's joints, in the base frame."""
+    ids = self._ids
+    rb = d.xmat[ids.base_body]
+    jacp, jacr = mjx.jac(m, d, d.site_xpos[ids.ee_site], ids.ee_body)
+    return jnp.concatenate([rb.T @ jacp[ids.arm_dof].T, rb.T @ jacr[ids.arm_dof].T])
+
+  def _hand_to_joints(self, d, jac, hand_cmd, base_cmd):
+    """Joint velocities (7,) for a hand-space command (7,: door-frame twist, elbow speed)
+    with the base commanded ``base_cmd`` (v, ω): ``onboard.hand_action.joint_command``."""
+    ids, p = self._ids, self._ik
+    rb = d.xmat[ids.base_body]
+    ee_in_base = rb.T @ (d.site_xpos[ids.ee_site] - d.xpos[ids.base_body])
+    twist = hand_action.arm_twist(hand_cmd[:6], d.qpos[ids.base_qpos[2]], base_cmd[0],
+                                  base_cmd[1], ee_in_base, jnp)
+    qd = wrist_guard.ik_solve(jac, twist, d.qpos[ids.arm_qpos], p)
+    qd = qd + hand_action.elbow_motion(jac, hand_cmd[6], p.ik_damping, jnp)
+    return hand_action.within_velocity_limits(qd, p.max_velocity, jnp)
 
   def _hand_wrench(self, d, force, torque):
     """The external wrench on the hand (6,): base frame, about the grasp point, from the

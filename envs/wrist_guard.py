@@ -118,12 +118,16 @@ def guard(wrench, force_norm, torque_norm, jac, q, arm_cmd, base_cmd, integral, 
           p: GuardParams):
   """One period of the guard: (arm command (7,), base (v, ω) (2,), new integral, the ramped
   arm command as sent). ``wrench`` is ``external_wrench``'s; ``jac`` (6, 7) the grasp
-  point's Jacobian in the base frame; ``sent`` the arm command of the previous period."""
+  point's Jacobian in the base frame; ``sent`` the arm command of the previous period.
+  ``arm_cmd``: the policy's joint velocities (7,), or, for a hand-space policy, a function
+  of the slow-down share and the base command as sent that gives its slowed joint
+  velocities (the arm must make up for the base's motion as it will be, caps included)."""
   share = slow_down(force_norm, torque_norm, p)
   twist, integral = pi_twist(wrench, integral, p)
   comply = ik_solve(jac, twist, q, p)
-  qd = share * arm_cmd + comply
-  qd = sent + jnp.clip(qd - sent, -p.max_change, p.max_change)
   base = jnp.stack([jnp.clip(share * base_cmd[0], -p.base_max_v, p.base_max_v),
                     jnp.clip(share * base_cmd[1], -p.hold_max_omega, p.hold_max_omega)])
+  policy_arm = arm_cmd(share, base) if callable(arm_cmd) else share * arm_cmd
+  qd = policy_arm + comply
+  qd = sent + jnp.clip(qd - sent, -p.max_change, p.max_change)
   return qd, base, integral

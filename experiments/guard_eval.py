@@ -33,7 +33,9 @@ def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPE
   policy = Policy.load(policy_path)
   told = {"wrist_guard": guard, "observe_wrench": policy.observes_wrench,
           "observe_door_signs": policy.door_signs}  # what the policy's inputs need
-  cfg = experiment.load(exp, [f"env.{k}={str(v).lower()}" for k, v in told.items()])
+  overrides = [f"env.{k}={str(v).lower()}" for k, v in told.items()]
+  overrides.append(f'env.action_space="{policy.action_space}"')
+  cfg = experiment.load(exp, overrides)
   env = cfg.make_env()
   if abs(policy.action_speed - env.config.action_speed) > 1e-6:
     raise ValueError(f"{policy_path} was trained at action_speed {policy.action_speed:g}, the "

@@ -36,15 +36,22 @@ def _commit() -> str:
     return "unknown"
 
 
+ACTION_UNITS = {layout.JOINT_ACTIONS: "rad/s for the 7 joints, m/s for v, rad/s for ω",
+                layout.HAND_ACTIONS: "m/s and rad/s for the hand's twist in the door frame, "
+                                     "rad/s for the elbow, m/s for v, rad/s for ω"}
+
+
 def _layout_record(door_signs: bool = False, action_speed: float = 1.0,
-                   wrench: bool = False) -> dict:
+                   wrench: bool = False, action_space: str = layout.JOINT_ACTIONS) -> dict:
   obs = [{"name": n, "start": a, "stop": b}
          for n, a, b in layout.observation_fields(door_signs, wrench)]
-  act = [{"name": n, "size": k} for n, k in layout.ACTION_FIELDS]
+  act = [{"name": n, "size": k} for n, k in layout.action_fields(action_space)]
   return {"observation": {"size": layout.observation_size(door_signs, wrench), "fields": obs},
-          "action": {"size": layout.ACTION_SIZE, "fields": act, "range": [-1.0, 1.0],
-                     "scale_to_physical": [s * action_speed for s in layout.ACTION_SCALE],
-                     "units": "rad/s for the 7 joints, m/s for v, rad/s for ω"}}
+          "action": {"size": layout.ACTION_SIZE, "space": action_space, "fields": act,
+                     "range": [-1.0, 1.0],
+                     "scale_to_physical": [s * action_speed
+                                           for s in layout.action_scale(action_space)],
+                     "units": ACTION_UNITS[action_space]}}
 
 
 def policy_arrays(policy_params, normalizer, normalize: bool) -> tuple[dict, list[str]]:
@@ -71,8 +78,9 @@ def write_policy(path, arrays: dict, names: list[str], cfg: experiment.Experimen
   door_signs = bool(getattr(env_config, "observe_door_signs", False))
   wrench = bool(getattr(env_config, "observe_wrench", False))
   speed = float(getattr(env_config, "action_speed", 1.0))
+  space = getattr(env_config, "action_space", layout.JOINT_ACTIONS)
   meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION,
-          **_layout_record(door_signs, speed, wrench),
+          **_layout_record(door_signs, speed, wrench, space),
           "layers": names, "activation": "relu", "output": "tanh",
           "normalizer": {"formula": "clip((obs - obs_mean) / obs_std, -c, c)",
                          "clip": NORMALIZER_CLIP, "std_eps": STD_EPS},

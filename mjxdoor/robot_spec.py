@@ -37,6 +37,14 @@ GEN3_JOINTS: tuple[ArmJoint, ...] = (
     ArmJoint("joint_7", (0.0, -0.10593, -0.00017505), -PI / 2, None, 1.2218, 9.0, 0.500, 0.040),
 )
 ARM_DOF = len(GEN3_JOINTS)
+# The Gen3's Cartesian speed limits (user guide: 0.5 m/s translation; rotation limited here
+# to 1 rad/s, below what its wrist joints allow): what a hand-space action of ±1 commands.
+HAND_MAX_V = 0.5
+HAND_MAX_OMEGA = 1.0
+ELBOW_JOINT = 2
+"""Index of the joint (joint_3, the upper arm's roll) whose motion, projected into the hand
+twist's null space, is a hand-space policy's redundancy input: it swings the elbow about
+the shoulder-wrist line while the hand stays where it is."""
 ARM_BASE_MASS = 1.697
 # Fixed bracelet -> tool flange transform (xyz, roll).
 TOOL_OFFSET_Z = -0.061525

@@ -383,3 +383,59 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
   # ...and the joint commands ramped from rest: at most one period's change each period.
   step = cfg.rl_guard_acceleration * cfg.control_dt
   assert np.abs(runs[True][0][0]).max() <= step + 1e-9
+
+
+def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velocities(
+    exported, tmp_path, monkeypatch):
+  """``env.action_space = "hand"``: the file records the space, its fields and its scale;
+  the C robot's runner sends the IK's joint velocities for the hand's twist (with the base's
+  motion made up for); a file of an unknown space, or whose scale is not the hand's limits,
+  is refused by name."""
+  from mjxdoor import export as ex
+  from mjxdoor.onboard import hand_action
+  from mjxdoor.onboard.npzfile import checksum
+  from mjxdoor.sim import run_policy
+  record = ex._layout_record(False, 0.4, False, layout.HAND_ACTIONS)["action"]  # pylint: disable=protected-access
+  assert record["space"] == "hand" and [f["name"] for f in record["fields"]][:2] == [
+      "hand_linear", "hand_angular"]
+  np.testing.assert_allclose(record["scale_to_physical"], 0.4 * np.asarray(layout.HAND_ACTION_SCALE))
+
+  def hand_file(action, constant=None):
+    def edit(arrays):
+      meta = json.loads(str(arrays["metadata"]))
+      meta["action"] = action
+      if constant is not None:  # every action this constant, whatever the observation
+        arrays["mean_kernel"] = np.zeros_like(arrays["mean_kernel"])
+        arrays["mean_bias"] = np.arctanh(np.asarray(constant, np.float32))
+        meta["checksum"] = checksum({k: v for k, v in arrays.items() if k != "metadata"})
+      arrays["metadata"] = np.asarray(json.dumps(meta))
+    return edit
+
+  # A pure sideways hand motion, the base turning: the arm must make up for the turn.
+  act = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
+  policy = Policy.load(_rewrite(exported[0], tmp_path / "hand.npz", hand_file(record, act)))
+  assert policy.action_space == "hand" and policy.action_speed == pytest.approx(0.4)
+  sent = []
+  original = run_policy.SimRobot.command
+  monkeypatch.setattr(run_policy.SimRobot, "command",
+                      lambda self, qd, v, w: (sent.append((np.array(qd), v, w)),
+                                              original(self, qd, v, w))[1])
+  seen = []
+  original_readings = run_policy.Readings.from_robot
+  monkeypatch.setattr(run_policy.Readings, "from_robot",
+                      staticmethod(lambda robot: seen.append(original_readings(robot)) or seen[-1]))
+  run_policy.run_episode(policy, 0.9, 0.0, steps=2)
+  physical = policy.to_physical(act)
+  qd, v, w = sent[0]
+  r = seen[0]  # the readings of the first period
+  want = hand_action.joint_command(physical[:7], r.q, r.base_pose[2], physical[7], physical[8])
+  np.testing.assert_allclose(qd, want, rtol=1e-5, atol=1e-7)
+  assert (v, w) == pytest.approx((physical[7], physical[8]))
+  assert np.abs(qd).max() > 0.05  # joint velocities, not the twist passed through
+
+  unknown = dict(record, space="cartesian")
+  with pytest.raises(PolicyFileError, match="unknown action space 'cartesian'"):
+    Policy.load(_rewrite(exported[0], tmp_path / "unknown.npz", hand_file(unknown)))
+  joint_scaled = dict(record, scale_to_physical=list(layout.ACTION_SCALE))
+  with pytest.raises(PolicyFileError, match="hand-space velocity limits"):
+    Policy.load(_rewrite(exported[0], tmp_path / "mixed.npz", hand_file(joint_scaled)))

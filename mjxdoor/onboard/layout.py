@@ -72,3 +72,24 @@ ACTION_SIZE = 9
 # rad/s for the base.
 ACTION_SCALE: tuple[float, ...] = tuple(j.max_velocity for j in rs.GEN3_JOINTS) + (
     rs.BASE_MAX_V, rs.BASE_MAX_OMEGA)
+
+JOINT_ACTIONS, HAND_ACTIONS = "joint", "hand"
+ACTION_SPACES = (JOINT_ACTIONS, HAND_ACTIONS)
+"""What a policy's 9 actions command. ``joint`` (SPEC §4): the 7 joint velocities, then the
+base. ``hand`` (``mjxdoor.onboard.hand_action``): the hand's twist in the door frame, the
+elbow's null-space motion, then the base; the arm's joint velocities come from the IK."""
+HAND_ACTION_FIELDS: tuple[tuple[str, int], ...] = (
+    ("hand_linear", 3), ("hand_angular", 3), ("elbow", 1), ("base_v", 1), ("base_omega", 1))
+HAND_ACTION_SCALE: tuple[float, ...] = (
+    (rs.HAND_MAX_V,) * 3 + (rs.HAND_MAX_OMEGA,) * 3
+    + (rs.GEN3_JOINTS[rs.ELBOW_JOINT].max_velocity, rs.BASE_MAX_V, rs.BASE_MAX_OMEGA))
+
+
+def action_fields(space: str = JOINT_ACTIONS) -> tuple[tuple[str, int], ...]:
+  """(name, size) of the 9 actions of a policy of action ``space``."""
+  return {JOINT_ACTIONS: ACTION_FIELDS, HAND_ACTIONS: HAND_ACTION_FIELDS}[space]
+
+
+def action_scale(space: str = JOINT_ACTIONS) -> tuple[float, ...]:
+  """Physical units per unit of action at full speed, for action ``space``."""
+  return {JOINT_ACTIONS: ACTION_SCALE, HAND_ACTIONS: HAND_ACTION_SCALE}[space]

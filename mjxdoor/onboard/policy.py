@@ -84,13 +84,17 @@ class Policy:
     if mean.shape != (obs_size,) or std.shape != (obs_size,) or np.any(std <= 0):
       raise PolicyFileError(f"{path}: observation normaliser must be two ({obs_size},) "
                             "arrays with positive std")
-    scale = np.asarray(meta["action"].get("scale_to_physical", layout.ACTION_SCALE), np.float64)
-    top = np.asarray(layout.ACTION_SCALE)
+    space = meta["action"].get("space", layout.JOINT_ACTIONS)
+    if space not in layout.ACTION_SPACES:
+      raise PolicyFileError(f"{path}: unknown action space {space!r}; the robot runs "
+                            f"{list(layout.ACTION_SPACES)}")
+    top = np.asarray(layout.action_scale(space))
+    scale = np.asarray(meta["action"].get("scale_to_physical", top), np.float64)
     ratio = scale / top if scale.shape == top.shape else np.array([np.nan])
     if not np.all(np.isfinite(ratio)) or np.any(ratio <= 0) or np.any(ratio > 1 + 1e-6) \
         or np.ptp(ratio) > 1e-6:
-      raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's velocity "
-                            f"limits {top.tolist()} times one factor in (0, 1], got "
+      raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's {space}-space "
+                            f"velocity limits {top.tolist()} times one factor in (0, 1], got "
                             f"{scale.tolist()}")
     return cls(layers[:-1], layers[-1], mean, std, meta, scale)
 
@@ -170,12 +174,19 @@ class Policy:
     return bool(self.metadata.get("env", {}).get("config", {}).get("wrist_guard", False))
 
   @property
+  def action_space(self) -> str:
+    """What the 9 actions command (``layout.ACTION_SPACES``): ``"joint"`` velocities, or the
+    ``"hand"``'s twist (``hand_action``, which turns it into joint velocities)."""
+    return self.metadata.get("action", {}).get("space", layout.JOINT_ACTIONS)
+
+  @property
   def action_speed(self) -> float:
     """The fraction of the velocity limits an action of ±1 commands (the training
     environment's ``action_speed``): MJX evaluations of this policy build their environment
     with it."""
-    return float(self.action_scale[0] / layout.ACTION_SCALE[0])
+    return float(self.action_scale[0] / layout.action_scale(self.action_space)[0])
 
   def to_physical(self, action) -> np.ndarray:
-    """Joint velocities (rad/s), base v (m/s) and ω (rad/s) for an action in [−1, 1]."""
+    """An action in [−1, 1] in physical units: joint velocities (rad/s) or the hand's twist
+    (m/s, rad/s) and elbow speed (rad/s), then base v (m/s) and ω (rad/s)."""
     return np.asarray(action) * self.action_scale

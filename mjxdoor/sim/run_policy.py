@@ -16,6 +16,7 @@ from mjxdoor.onboard import Policy, build_observation
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.readings import Readings, hand_state
 from mjxdoor.onboard.apf.rl_guard import PolicyGuard
+from mjxdoor.onboard.hand_action import policy_arm, sent_unguarded
 from mjxdoor.onboard.apf.task import limit_acceleration
 from mjxdoor.sim.robot import SimRobot
 
@@ -76,10 +77,13 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   for n in range(1, steps + 1):
     told = {"wrench": hand_state(Readings.from_robot(robot)).wrench} if policy.observes_wrench else {}
     action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
-    qd, v, omega = action[:7], action[7], action[8]
+    r = Readings.from_robot(robot)
+    arm, v, omega = policy_arm(policy.action_space, action, r.q, r.base_pose[2]), action[7], action[8]
     if guard is not None:
-      qd, v, omega = guard(Readings.from_robot(robot), qd, v, omega)
+      qd, v, omega = guard(r, arm, v, omega)
       qd = sent = limit_acceleration(sent, qd, guard.cfg.rl_guard_acceleration * robot.control_dt)
+    else:
+      qd = sent_unguarded(arm, v, omega)
     robot.command(qd, v, omega)
     robot.step()
     f, tau = robot.wrist_wrench()

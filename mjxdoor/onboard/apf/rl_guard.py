@@ -27,6 +27,7 @@ from mjxdoor.onboard.apf import ik
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state
+from mjxdoor.onboard.hand_action import sent_unguarded
 
 
 def slow_down(force: float, torque: float, cfg: APFConfig) -> float:
@@ -53,12 +54,14 @@ class PolicyGuard:
   def enabled(self) -> bool:
     return self.cfg.rl_guard_force > 0
 
-  def __call__(self, r: Readings, qd: np.ndarray, v: float,
-               omega: float) -> tuple[np.ndarray, float, float]:
-    """The guarded (joint velocities (7,), base speed, turn rate)."""
+  def __call__(self, r: Readings, qd, v: float, omega: float) -> tuple[np.ndarray, float, float]:
+    """The guarded (joint velocities (7,), base speed, turn rate). ``qd``: the policy's joint
+    velocities (7,), or for a hand-space policy a function of the slow-down share and the
+    base command as sent that gives its slowed joint velocities
+    (``hand_action.policy_arm``)."""
     cfg = self.cfg
     if not self.enabled:
-      return np.asarray(qd, float), float(v), float(omega)
+      return sent_unguarded(qd, v, omega), float(v), float(omega)
     share = slow_down(float(np.linalg.norm(r.force)), float(np.linalg.norm(r.torque)), cfg)
     h = hand_state(r)
     twist = self.pi(h.wrench, self.limits, cfg.control_dt)
@@ -66,6 +69,7 @@ class PolicyGuard:
                       limit_margin=cfg.joint_limit_margin,
                       velocity_scale=cfg.joint_velocity_scale)
     # The base holds the door as APF's does: no faster than its hold caps.
-    v = np.clip(share * float(v), -cfg.base_max_v, cfg.base_max_v)
-    omega = np.clip(share * float(omega), -cfg.hold_max_omega, cfg.hold_max_omega)
-    return share * np.asarray(qd, float) + comply, float(v), float(omega)
+    v = float(np.clip(share * float(v), -cfg.base_max_v, cfg.base_max_v))
+    omega = float(np.clip(share * float(omega), -cfg.hold_max_omega, cfg.hold_max_omega))
+    arm = qd(share, v, omega) if callable(qd) else share * np.asarray(qd, float)
+    return arm + comply, v, omega

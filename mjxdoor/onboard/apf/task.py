@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjxdoor.door_types import HandleType
+from mjxdoor.onboard import layout
 from mjxdoor.onboard.apf import arm_model, readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
@@ -25,6 +26,7 @@ from mjxdoor.onboard.apf.st1_approach import Approach
 from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
 from mjxdoor.onboard.apf.st3_explore import ExploreDoor, opening_type
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step
+from mjxdoor.onboard.hand_action import policy_arm
 from mjxdoor.onboard.spatial import wrap_angle
 
 log = logging.getLogger("mjxdoor.apf")
@@ -93,7 +95,7 @@ def _handle_class(robot) -> HandleType | None:
     return None
 
 
-def _rl_st4(policy, robot, r: rd.Readings, door_signs):
+def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfig()):
   """One period of an exported RL policy on the same readings (and the LiDAR); a policy
   trained with the door signs gets the (ψx, ψy) ST3 found, one that observes the wrist's
   wrench gets the F/T sensor's, as APF's force feedback reads it."""
@@ -105,7 +107,8 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs):
                           lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
   told = {"wrench": rd.hand_state(r).wrench} if getattr(policy, "observes_wrench", False) else {}
   a = policy.to_physical(policy.act(obs, door_signs, **told))
-  return a[:7], float(a[7]), float(a[8])
+  space = getattr(policy, "action_space", layout.JOINT_ACTIONS)
+  return policy_arm(space, a, r.q, r.base_pose[2], cfg), float(a[7]), float(a[8])
 
 
 def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
@@ -143,7 +146,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       st1.vote_class(_handle_class(robot), r.base_pose)
       step = current(r, view)
     elif name == "ST4" and policy is not None:
-      qd, v, w = guard(r, *_rl_st4(policy, robot, r, (result.psi_x, result.psi_y)))
+      qd, v, w = guard(r, *_rl_st4(policy, robot, r, (result.psi_x, result.psi_y), cfg))
       h = rd.hand_state(r)
       opener.angle = opener.arc.angle(h.rot_door)
       # The policy's training episodes ended at its open angle: past it, it would go on
