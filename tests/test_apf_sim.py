@@ -207,3 +207,24 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
                               ("rl_guard_stop=2", "rl_guard_stop")):
     with pytest.raises(SystemExit, match=message):
       apf_benchmark.main(["--apf-set", bad_change, "--timing-only"])
+
+
+def test_on_a_pull_door_the_policy_pulls_and_apf_lets_go_and_pushes():
+  """``rl_pull_handover``: an RL ST4 on a pull door is APF's pull phase (``PullThenPush``);
+  at ``pull_release_angle`` APF takes over to let go and push the leaf from its inner face.
+  ST3 hands over a door already ajar (about 0.1 rad), so with the release angle below that
+  the policy commands one period and APF's release then judges the pull: one period gives
+  it no arc to find the hinge on. With the handover off the policy commands until ST4
+  times out."""
+  cfg = APFConfig(pull_release_angle=0.02, st4_timeout=2.0)
+  handed = _StillPolicy()
+  r = run_full("pull_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=handed, masks="renderer")
+  assert r.task.opening == "pull_ccw"
+  assert len(handed.observations) == 1
+  assert r.task.reason == "ST4: pull door: no hinge estimate"
+  alone = _StillPolicy()
+  r = run_full("pull_ccw", "lever", 0.9, seed=0, cfg=cfg.replace(rl_pull_handover=0.0),
+               policy=alone, masks="renderer")
+  assert 10 <= len(alone.observations) <= 11 and "not open" in r.task.reason
+  with pytest.raises(ValueError, match="rl_pull_handover must be 0 \\(off\\) or 1"):
+    APFConfig(rl_pull_handover=0.5)

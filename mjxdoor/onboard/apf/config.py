@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
-MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force")
-"""Fields that may be 0 (a P-only feedback); every other number must be positive."""
+MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force", "rl_pull_handover")
+"""Fields that may be 0 (a P-only feedback, a switch turned off); every other number must be
+positive."""
 
 
 @dataclass(frozen=True)
@@ -184,6 +185,11 @@ class APFConfig:
   rl_guard_acceleration: float = 1.5
   """Largest change of an RL ST4's joint velocity command per second (rad/s²), as APF's own
   ``joint_acceleration_limit``."""
+  rl_pull_handover: float = 1.0
+  """1: on a pull door an RL ST4 does what APF's own pull phase does (``PullThenPush``): it
+  pulls the door to ``pull_release_angle`` (or until it stalls past 0.6 rad), then APF lets
+  go and pushes the leaf open from its inner face. 0: the policy opens the door alone, to
+  its trained open angle, holding the handle as the handle swings round the leaf."""
 
   # ------------------------------------------------------------------ safety
   hard_force_limit: float = 90.0
@@ -205,6 +211,9 @@ class APFConfig:
         raise ValueError(f"APFConfig.{f.name} must be an integer, got {value!r}")
       if not np.isfinite(value) or value < 0 or (value == 0 and f.name not in MAY_BE_ZERO):
         raise ValueError(f"APFConfig.{f.name} must be finite and > 0, got {value!r}")
+    if self.rl_pull_handover not in (0, 1):
+      raise ValueError(f"APFConfig.rl_pull_handover must be 0 (off) or 1 (on), got "
+                       f"{self.rl_pull_handover!r}")
     if self.reach_min >= self.reach_max:
       raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
     if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:

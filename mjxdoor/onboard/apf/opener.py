@@ -60,11 +60,17 @@ class DoorOpener:
     self.history: list[float] = []
     self.pi.reset()
 
+  def observe(self, h) -> float:
+    """The door angle (rad) the hand's turn gives (``h``: ``hand_state``), recorded in the
+    history the stall checks read; whoever moves the hand (this opener, or a policy)."""
+    self.angle = self.arc.angle(h.rot_door)
+    self.history.append(self.angle)
+    return self.angle
+
   def __call__(self, r: Readings) -> controller.Command:
     cfg, arc = self.cfg, self.arc
     h = hand_state(r)
-    self.angle = angle = arc.angle(h.rot_door)
-    self.history.append(angle)
+    angle = self.observe(h)
     radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.radius_prior
     hinge = arc.hinge(h.pos_door, angle)
     if hinge is not None and angle > WIDTH_FROM_ANGLE:  # long enough an arc; smooth it

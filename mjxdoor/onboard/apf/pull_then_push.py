@@ -110,32 +110,41 @@ class PullThenPush:
     self.phase, self.t = phase, 0.0
     self.pi.reset()
 
+  def track_pull(self, r: Readings) -> str | None:
+    """The pull phase's bookkeeping, whoever pulls (APF's opener, or an RL ST4 policy, which
+    then calls ``self.pull.observe`` first): the door angle and the grasp point's path; at
+    ``pull_release_angle``, or a stall past 0.6 rad, the hinge and width the release needs,
+    and on to the release. A failure note, or None."""
+    cfg = self.cfg
+    self.angle = self.pull.angle
+    h = hand_state(r)
+    self.path.append(h.pos_door[:2].copy())
+    hist = self.pull.history[-10:]
+    stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE and self.angle > 0.6
+    if self.angle >= cfg.pull_release_angle or stalled:
+      # Where the leaf is matters from here on (the hand lets go and must find its edge
+      # and face): from the path when it is a good arc, else from the hand's turn.
+      fitted = self.arc.fit_path(self.path)
+      if fitted is not None:
+        self.hinge, self.angle = fitted
+      else:
+        self.hinge = self.arc.hinge(h.pos_door, self.angle)
+      if self.hinge is None:
+        return "pull door: no hinge estimate"
+      self.width = float(np.clip(2 * abs(self.hinge[1]), *rs.DOOR_WIDTH_RANGE))
+      self.edge = self.width - rs.DOOR_GAP
+      self.release_angle = self.angle
+      self.hold = h.pos_door.copy(), h.rot_door.copy()
+      self._next("release")
+    return None
+
   def step(self, r: Readings) -> Step:
     cfg = self.cfg
     self.t += cfg.control_dt
     if self.phase == "pull":
       s = self.pull.step(r)
-      self.angle = self.pull.angle
-      h = hand_state(r)
-      self.path.append(h.pos_door[:2].copy())
-      hist = self.pull.history[-10:]
-      stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE and self.angle > 0.6
-      if self.angle >= cfg.pull_release_angle or stalled:
-        # Where the leaf is matters from here on (the hand lets go and must find its edge
-        # and face): from the path when it is a good arc, else from the hand's turn.
-        fitted = self.arc.fit_path(self.path)
-        if fitted is not None:
-          self.hinge, self.angle = fitted
-        else:
-          self.hinge = self.arc.hinge(h.pos_door, self.angle)
-        if self.hinge is None:
-          return Step(s.command, FAILED, "pull door: no hinge estimate")
-        self.width = float(np.clip(2 * abs(self.hinge[1]), *rs.DOOR_WIDTH_RANGE))
-        self.edge = self.width - rs.DOOR_GAP
-        self.release_angle = self.angle
-        self.hold = h.pos_door.copy(), h.rot_door.copy()
-        self._next("release")
-      return Step(s.command, note=s.note)
+      why = self.track_pull(r)
+      return Step(s.command, FAILED, why) if why else Step(s.command, note=s.note)
     h = hand_state(r)
     a1 = self.release_angle
     t_leaf = rs.DOOR_THICKNESS

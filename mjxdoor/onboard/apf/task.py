@@ -111,6 +111,12 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfi
   return policy_arm(space, a, r.q, r.base_pose[2], cfg), float(a[7]), float(a[8])
 
 
+def _policy_pulls(opener) -> bool:
+  """Whether an RL ST4 still commands: always on a push door; on a pull door that APF
+  finishes (``rl_pull_handover``) only until APF's pull phase would let go."""
+  return not isinstance(opener, PullThenPush) or opener.phase == "pull"
+
+
 def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
              on_step=None, seed: int = 0, stop_before: str | None = None) -> TaskResult:
   """Run the whole task on ``robot``; ``policy`` (an ``onboard.Policy``) runs ST4 instead of
@@ -141,22 +147,29 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       result.state, result.reason = "STOPPED", why
       return result
     name = m.state
+    rl_now = name == "ST4" and policy is not None and _policy_pulls(opener)
     if name == "ST1":
       view = robot.handle_view()
       st1.vote_class(_handle_class(robot), r.base_pose)
       step = current(r, view)
-    elif name == "ST4" and policy is not None:
+    elif rl_now:
       qd, v, w = guard(r, *_rl_st4(policy, robot, r, (result.psi_x, result.psi_y), cfg))
       h = rd.hand_state(r)
-      opener.angle = opener.arc.angle(h.rot_door)
-      # The policy's training episodes ended at its open angle: past it, it would go on
-      # pushing a door already at its stop (the wrist force then spikes past the limit).
-      trained = getattr(policy, "trained_open_angle", None)  # an onboard.Policy says
-      done = opener.opened or (trained is not None and opener.angle >= trained)
-      if done:  # the policy's episode is over: it does not command this period
-        qd, v, w = np.zeros(7), 0.0, 0.0
-      step = Step(_raw(qd, v, w), DONE if done else "running",
-                  f"door at {np.degrees(opener.angle):.0f}° (estimated)")
+      if isinstance(opener, PullThenPush):  # the policy is the pull phase; APF goes on
+        opener.pull.observe(h)
+        why = opener.track_pull(r)
+        step = Step(_raw(qd, v, w), FAILED if why else "running",
+                    why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)")
+      else:
+        opener.angle = opener.arc.angle(h.rot_door)
+        # The policy's training episodes ended at its open angle: past it, it would go on
+        # pushing a door already at its stop (the wrist force then spikes past the limit).
+        trained = getattr(policy, "trained_open_angle", None)  # an onboard.Policy says
+        done = opener.opened or (trained is not None and opener.angle >= trained)
+        if done:  # the policy's episode is over: it does not command this period
+          qd, v, w = np.zeros(7), 0.0, 0.0
+        step = Step(_raw(qd, v, w), DONE if done else "running",
+                    f"door at {np.degrees(opener.angle):.0f}° (estimated)")
     elif name == "ST4":
       step = opener.step(r)
     else:
@@ -165,7 +178,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       robot.gripper(step.gripper)
     c = step.command
     qd = c.joint_velocity
-    if not (name == "ST4" and policy is not None):
+    if not rl_now:
       qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt,
                               *_limit_velocities(r.q, cfg))
     elif guard.enabled:  # off, the policy's raw actions go out, as in its training
@@ -207,7 +220,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     elif name == "ST3":
       result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
       result.opening = opening_type(st3.psi_x, st3.psi_y).value
-      pull = st3.psi_x < 0 and policy is None
+      pull = st3.psi_x < 0 and (policy is None or cfg.rl_pull_handover == 1)
       opener = (PullThenPush if pull else DoorOpener)(cfg, st3.psi_x, st3.psi_y)
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
