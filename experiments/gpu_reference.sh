@@ -13,6 +13,12 @@
 # onboard: the generalist for the onboard pipeline (EXPERIMENT, default door_any_onboard;
 # door_any_all_handles for every handle type) for BUDGET_S; resumes OUT_DIR/onboard if there
 # (its checkpoint holds no replay buffer, so it travels between machines);
+# hand_ab: the all-handles onboard generalist trained fresh twice at once, sharing the GPU for
+# BUDGET_S each: joint-space actions (door_any_all_handles) and hand-space ones
+# (door_any_hand), the policies and grids under OUT_DIR/allh_joint, OUT_DIR/allh_hand;
+# spec_then_any: issue 7's table in one call: the told-psi generalist alone until every
+# type reaches 0.95 (at most ANY_S), then the four specialists sharing the GPU (as
+# specialists_shared with SPEC_STOP=0.95) for BUDGET_S;
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
 # architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
@@ -74,6 +80,20 @@ if [[ $what == onboard ]]; then
     python3 -m mjxdoor.cli train "${EXPERIMENT:-door_any_onboard}" --out "$out/onboard" --quiet \
       --set train.max_wall_s="$budget" --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
   fi
+fi
+if [[ $what == hand_ab ]]; then
+  for exp in door_any_all_handles door_any_hand; do
+    space=$([[ $exp == door_any_hand ]] && echo hand || echo joint)
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m mjxdoor.cli train "$exp" --out "$out/allh_$space" --quiet \
+      --set train.max_wall_s="$budget" --set train.eval_every=3000000 --set train.checkpoint_every=0 \
+      > "$out/allh_$space.log" 2>&1 &
+  done
+  wait
+  tail -n 4 "$out"/allh_*.log
+fi
+if [[ $what == spec_then_any ]]; then
+  bash "$0" "$out" any "${ANY_S:-230}"
+  SPEC_STOP=0.95 bash "$0" "$out" specialists_shared "$budget"
 fi
 if [[ $what == seg ]]; then
   cache=${SEG_CACHE:-/tmp/seg_cache}
