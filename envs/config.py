@@ -112,6 +112,14 @@ class DoorEnvConfig:
   """Clear width (m) that counts as open: the robot's width."""
   open_angle: float = math.pi / 2
   """Door angle (rad) that ends the episode."""
+  pull_handover_angle: float = 0.0
+  """On a pull door, the door angle (rad) at which the episode ends as a success, the door
+  handed over: in the onboard pipeline APF takes a pull door from the policy there
+  (``APFConfig.pull_release_angle`` with ``rl_pull_handover``), lets go and pushes the leaf on
+  from its inner face, so the policy is never asked to pull further. The hand-over step's
+  opening term is credited with the rest of the way to ``open_angle``: a pull handed over
+  is worth what a pull opened alone is. 0: the policy opens pull doors alone (the paper's
+  setup); push doors are never handed over."""
   force_stop: float = 0.0
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
   onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
@@ -222,6 +230,9 @@ class DoorEnvConfig:
                        f"<= {MAX_INITIAL_ANGLE} rad (a door ajar, not yet open)")
     if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
       raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
+    if not 0.0 <= self.pull_handover_angle < self.open_angle:
+      raise ValueError(f"pull_handover_angle {self.pull_handover_angle} outside [0, open_angle "
+                       f"{self.open_angle}) (0: no hand-over)")
 
   @property
   def substeps(self) -> int:

@@ -225,6 +225,7 @@ class DoorEnv(Env):
     metrics = {f"reward/{k}": zero for k in rewards.TERMS}
     metrics.update(self._status_metrics(d, info, jnp.zeros((), bool), width))
     metrics["opened"] = zero
+    metrics["handed_over"] = zero
     metrics["grasp_force"] = zero
     metrics["wrist_torque"] = zero
     metrics["force_stop"] = zero
@@ -274,11 +275,17 @@ class DoorEnv(Env):
           joint_limit=self._limits, action=action, grasp_force=grasp_force,
           wrist_torque=wrist_torque, stopped=stopped,
           cfg=cfg.reward)
+      handed_over = jnp.zeros((), bool)
+      if cfg.pull_handover_angle > 0:
+        handed_over = ((info["psi"][0] < 0) & (angle >= cfg.pull_handover_angle)
+                       & ~collided & ~stopped & finite)
+        terms["opening"] = terms["opening"] + jnp.where(handed_over, cfg.open_angle - angle, 0.0)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1
     clear = rs.clear_width(info["width"], angle, xp=jnp)
-    opened_now = (clear >= cfg.success_width) & ~collided & ~stopped & ~info["success"]
-    terminated = (angle >= cfg.open_angle) | collided | stopped | ~finite
+    opened_now = (((clear >= cfg.success_width) | handed_over) & ~collided & ~stopped
+                  & ~info["success"])
+    terminated = (angle >= cfg.open_angle) | handed_over | collided | stopped | ~finite
     truncated = (step >= cfg.episode_steps) & ~terminated
     reward = jnp.where(finite, reward, 0.0)
     obs = jnp.where(finite, obs, 0.0)
@@ -303,6 +310,7 @@ class DoorEnv(Env):
     metrics["force_stop"] = stopped.astype(jnp.float32)
     # 1 on the step the door first counts as open: summed over an episode, its success.
     metrics["opened"] = opened_now.astype(jnp.float32)
+    metrics["handed_over"] = handed_over.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)
     return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics,
                          info=new_info)

@@ -245,6 +245,8 @@ def test_time_limit_is_truncation_not_termination():
     ({"observe_door_signs": 1}, "observe_door_signs must be true or false"),
     ({"action_speed": "fast"}, "action_speed must be a number"),
     ({"reward.interaction": "a"}, "interaction must be a number"),
+    ({"pull_handover_angle": 2.0}, "pull_handover_angle"),
+    ({"pull_handover_angle": -0.1}, "pull_handover_angle"),
 ])
 def test_bad_overrides_raise_before_compiling(overrides, match):
   with pytest.raises(ValueError, match=match):
@@ -454,6 +456,24 @@ def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(name):
   assert float(np.abs(still.metrics["reward/opening"]).max()) < 2e-3
   with pytest.raises(ValueError, match="initial_angle_range"):
     envs.make(name, initial_angle_range=(0.2, 0.1))
+
+
+def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not():
+  """``pull_handover_angle``: a pull door past it ends the episode a success, its opening term
+  credited with the rest of the way to ``open_angle``; a push door at the same angle goes on."""
+  env = envs.make("door_any", initial_angle_range=(0.3, 0.3), pull_handover_angle=0.25,
+                  open_angle=1.75)
+  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  s0 = reset(jax.random.split(jax.random.PRNGKey(4), 8))
+  s = step(s0, jnp.zeros((8, 9)))
+  pull = np.asarray(s0.info["psi"][:, 0]) < 0
+  assert pull.any() and (~pull).any()
+  np.testing.assert_array_equal(np.asarray(s.metrics["handed_over"]) > 0, pull)
+  np.testing.assert_array_equal(np.asarray(s.done) > 0, pull)
+  np.testing.assert_array_equal(np.asarray(s.info["success"]), pull)
+  angle = np.asarray(s.metrics["door_angle"])
+  credit = np.where(pull, 1.75 - angle, 0.0)
+  np.testing.assert_allclose(np.asarray(s.metrics["reward/opening"]), credit, atol=3e-3)
 
 
 def test_mixed_handles_draw_every_type_and_match_their_own_models():

@@ -306,6 +306,30 @@ def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
   assert Policy.load(bare).trained_open_angle is None
 
 
+def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(exported, tmp_path):
+  """A policy whose pull episodes ended at the hand-over angle never pulled further: the task
+  refuses it without APF's hand-over, or with APF letting go later than it was trained to."""
+  from mjxdoor.onboard.apf import task
+  from mjxdoor.onboard.apf.config import APFConfig
+  path, _, _ = exported
+  assert Policy.load(path).trained_pull_handover_angle == 0.0
+  task.check_policy_fits(Policy.load(path), APFConfig(rl_pull_handover=0.0))  # opens alone
+
+  def handover_at(angle):
+    def change(arrays):
+      meta = json.loads(str(arrays["metadata"]))
+      meta["env"]["config"]["pull_handover_angle"] = angle
+      arrays["metadata"] = np.asarray(json.dumps(meta))
+    return change
+  handing = Policy.load(_rewrite(path, tmp_path / "handover.npz", handover_at(1.0)))
+  assert handing.trained_pull_handover_angle == pytest.approx(1.0)
+  task.check_policy_fits(handing, APFConfig())  # APF lets go at 0.9 rad, within its 1.0
+  with pytest.raises(ValueError, match="rl_pull_handover = 1"):
+    task.check_policy_fits(handing, APFConfig(rl_pull_handover=0.0))
+  with pytest.raises(ValueError, match="pull_release_angle 1.20"):
+    task.check_policy_fits(handing, APFConfig(pull_release_angle=1.2))
+
+
 def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path):
   """``env.action_speed`` scales what an action of ±1 commands, in training and, through
   the file's ``scale_to_physical``, on the robot; a file that asks for more than the

@@ -167,6 +167,13 @@ class Policy:
     return float(angle) if isinstance(angle, (int, float)) else None
 
   @property
+  def trained_pull_handover_angle(self) -> float:
+    """Door angle (rad) at which the policy's training episodes handed pull doors over (the
+    environment's ``pull_handover_angle``; 0: it was trained to open them alone)."""
+    angle = self.metadata.get("env", {}).get("config", {}).get("pull_handover_angle", 0.0)
+    return float(angle) if isinstance(angle, (int, float)) else 0.0
+
+  @property
   def wrist_guard(self) -> bool:
     """Whether the policy was trained behind the wrist guard (its environment's
     ``wrist_guard``): its commands are then meant to pass through ``apf.rl_guard`` on the

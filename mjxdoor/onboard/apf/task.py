@@ -117,6 +117,21 @@ def _policy_pulls(opener) -> bool:
   return not isinstance(opener, PullThenPush) or opener.phase == "pull"
 
 
+def check_policy_fits(policy, cfg: APFConfig) -> None:
+  """Refuse a policy whose training never covered the pull this configuration would ask of
+  it: one trained to hand pull doors over (its environment's ``pull_handover_angle``) pulls
+  only that far, so APF must take over (``rl_pull_handover``) no later than there."""
+  handover = getattr(policy, "trained_pull_handover_angle", 0.0)  # an onboard.Policy says
+  if not handover:
+    return
+  if not cfg.rl_pull_handover:
+    raise ValueError(f"the policy was trained to hand pull doors over at {handover:.2f} rad "
+                     "and never pulled further: run it with rl_pull_handover = 1")
+  if cfg.pull_release_angle > handover + 1e-6:
+    raise ValueError(f"pull_release_angle {cfg.pull_release_angle:.2f} rad lies beyond the "
+                     f"{handover:.2f} rad the policy was trained to pull doors to")
+
+
 def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
              on_step=None, seed: int = 0, stop_before: str | None = None) -> TaskResult:
   """Run the whole task on ``robot``; ``policy`` (an ``onboard.Policy``) runs ST4 instead of
@@ -125,6 +140,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
   begin, the robot stopped as it is (to record what one subtask hands the next)."""
   if stop_before is not None and stop_before not in SUBTASKS[1:]:
     raise ValueError(f"stop_before must be one of {SUBTASKS[1:]}, got {stop_before!r}")
+  if policy is not None:
+    check_policy_fits(policy, cfg)
   m = TaskMachine()
   handle = _handle_class(robot)  # None while no handle has been seen: ST1 looks for one
   result = TaskResult("FAILED", m.records, handle_class=handle.value if handle else "")
