@@ -15,7 +15,9 @@
 # (its checkpoint holds no replay buffer, so it travels between machines);
 # hand_ab: the all-handles onboard generalist trained fresh twice at once, sharing the GPU for
 # BUDGET_S each: joint-space actions (door_any_all_handles) and hand-space ones
-# (door_any_hand), the policies and grids under OUT_DIR/allh_joint, OUT_DIR/allh_hand;
+# (door_any_hand), the policies and grids under OUT_DIR/<experiment>; handover_ab: the same
+# for door_any_hand and door_any_handover (pull episodes ending at APF's hand-over); AB:
+# any two (or more) experiment names instead;
 # spec_then_any: issue 7's table in one call: the told-psi generalist alone until every
 # type reaches 0.95 (at most ANY_S), then the four specialists sharing the GPU (as
 # specialists_shared with SPEC_STOP=0.95) for BUDGET_S;
@@ -81,15 +83,16 @@ if [[ $what == onboard ]]; then
       --set train.max_wall_s="$budget" --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
   fi
 fi
-if [[ $what == hand_ab ]]; then
-  for exp in door_any_all_handles door_any_hand; do
-    space=$([[ $exp == door_any_hand ]] && echo hand || echo joint)
-    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m mjxdoor.cli train "$exp" --out "$out/allh_$space" --quiet \
+if [[ $what == hand_ab || $what == handover_ab ]]; then
+  if [[ $what == hand_ab ]]; then pair="door_any_all_handles door_any_hand"
+  else pair="door_any_hand door_any_handover"; fi
+  for exp in ${AB:-$pair}; do
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m mjxdoor.cli train "$exp" --out "$out/$exp" --quiet \
       --set train.max_wall_s="$budget" --set train.eval_every=3000000 --set train.checkpoint_every=0 \
-      > "$out/allh_$space.log" 2>&1 &
+      > "$out/$exp.log" 2>&1 &
   done
   wait
-  tail -n 4 "$out"/allh_*.log
+  tail -n 4 "$out"/door_*.log
 fi
 if [[ $what == spec_then_any ]]; then
   bash "$0" "$out" any "${ANY_S:-230}"
