@@ -330,6 +330,25 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
     task.check_policy_fits(handing, APFConfig(pull_release_angle=1.2))
 
 
+def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_path):
+  """The C-robot episode of a policy trained to hand pulls over ends at its hand-over angle,
+  a success, as its MJX episodes do; push doors and policies without one are unchanged."""
+  from mjxdoor.sim import run_policy, sim2sim
+  shipped = "artifacts/door_any_signs.npz"  # opens a 1 m Pull-CCW door alone in ~10 periods
+
+  def handover_at(arrays):
+    meta = json.loads(str(arrays["metadata"]))
+    meta["env"]["config"]["pull_handover_angle"] = 0.5
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  handing = Policy.load(_rewrite(shipped, tmp_path / "handover.npz", handover_at))
+  alone = run_policy.run_episode(Policy.load(shipped), 1.0, 0.0, "pull_ccw", steps=40)
+  handed = run_policy.run_episode(handing, 1.0, 0.0, "pull_ccw", steps=40)
+  assert alone.success and alone.final_angle > 1.2
+  assert handed.success and 0.5 <= handed.final_angle < 0.9 and handed.steps < alone.steps
+  assert sim2sim.policy_env_settings(handing)["pull_handover_angle"] == 0.5
+  assert sim2sim.policy_env_settings(Policy.load(shipped))["pull_handover_angle"] == 0.0
+
+
 def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path):
   """``env.action_speed`` scales what an action of ±1 commands, in training and, through
   the file's ``scale_to_physical``, on the robot; a file that asks for more than the

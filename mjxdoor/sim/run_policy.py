@@ -71,6 +71,9 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   qd_prev = robot.joint_states()[1]
   n = 0
   door = OpeningType.parse(opening)
+  # A policy trained to hand pull doors over to APF was never asked to pull further: its
+  # episode ends there, a success, as its training episodes did.
+  handover = policy.trained_pull_handover_angle if door.psi_x < 0 else 0.0
   # A policy trained behind the wrist guard runs behind it here too, as in the task.
   guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
   sent = np.zeros(7)
@@ -96,9 +99,11 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
     if recorder:
       recorder.capture(robot.d)
     angle = robot.door_angle()
-    if opened_at is None and not robot.collided and rs.clear_width(width, angle) >= success_width:
+    handed_over = 0 < handover <= angle
+    if (opened_at is None and not robot.collided
+        and (rs.clear_width(width, angle) >= success_width or handed_over)):
       opened_at = n * robot.control_dt
-    if robot.collided or angle >= open_angle:
+    if robot.collided or angle >= open_angle or handed_over:
       break
   if recorder:
     from mjxdoor.sim.video import write_video

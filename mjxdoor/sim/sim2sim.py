@@ -26,10 +26,12 @@ def jax_act(policy: Policy):
 
 def policy_env_settings(policy: Policy) -> dict:
   """The environment settings an exported policy's file implies for an MJX evaluation of
-  it: what it observes, how fast its actions command, whether the wrist guard is in."""
+  it: what it observes, how fast its actions command, whether the wrist guard is in, where
+  its pull episodes were handed over."""
   return {"observe_door_signs": policy.door_signs, "observe_wrench": policy.observes_wrench,
           "action_speed": policy.action_speed, "action_space": policy.action_space,
-          "wrist_guard": policy.wrist_guard}
+          "wrist_guard": policy.wrist_guard,
+          "pull_handover_angle": policy.trained_pull_handover_angle}
 
 
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
