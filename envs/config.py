@@ -120,6 +120,11 @@ class DoorEnvConfig:
   opening term is credited with the rest of the way to ``open_angle``: a pull handed over
   is worth what a pull opened alone is. 0: the policy opens pull doors alone (the paper's
   setup); push doors are never handed over."""
+  collision_revokes_success: bool = False
+  """A collision after the door counts open takes the episode's success back: a success is
+  the door opened with nothing touched until the episode ends, as the onboard pipeline judges
+  a run (any touch before the robot is through fails it). False: the paper's criterion, the
+  door opened before any collision, whatever happens after."""
   force_stop: float = 0.0
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
   onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
@@ -233,6 +238,9 @@ class DoorEnvConfig:
     if not 0.0 <= self.pull_handover_angle < self.open_angle:
       raise ValueError(f"pull_handover_angle {self.pull_handover_angle} outside [0, open_angle "
                        f"{self.open_angle}) (0: no hand-over)")
+    if not isinstance(self.collision_revokes_success, bool):
+      raise ValueError(f"collision_revokes_success {self.collision_revokes_success!r} must be "
+                       "true or false")
 
   @property
   def substeps(self) -> int:

@@ -302,14 +302,20 @@ class DoorEnv(Env):
         "nonfinite": (~finite).astype(jnp.float32),
         **guard_info,
     }
+    if cfg.collision_revokes_success:  # (a Python branch: other runs trace the same program)
+      revoked = info["success"] & collided
+      new_info["success"] = new_info["success"] & ~revoked
     # Keep keys that wrappers put in (brax's own training adds some); ours overwrite.
     metrics = {**state.metrics, **{f"reward/{k}": v for k, v in terms.items()}}
     metrics.update(self._status_metrics(d, new_info, collided, info["width"]))
     metrics["grasp_force"] = jnp.where(finite, grasp_force, 0.0)
     metrics["wrist_torque"] = jnp.where(finite, wrist_torque, 0.0)
     metrics["force_stop"] = stopped.astype(jnp.float32)
-    # 1 on the step the door first counts as open: summed over an episode, its success.
+    # 1 on the step the door first counts as open, −1 on the step a collision takes that back:
+    # summed over an episode, its success.
     metrics["opened"] = opened_now.astype(jnp.float32)
+    if cfg.collision_revokes_success:
+      metrics["opened"] = metrics["opened"] - revoked.astype(jnp.float32)
     metrics["handed_over"] = handed_over.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)
     return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics,

@@ -77,7 +77,8 @@ def _sim2sim(args) -> int:
   import json
   from mjxdoor.sim import sim2sim
   r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door,
-                      lidar_rays_per_sector=args.lidar_rays)
+                      lidar_rays_per_sector=args.lidar_rays,
+                      collision_revokes_success=args.collision_revokes_success)
   print(sim2sim.report(r))
   if args.json:
     with open(args.json, "w", encoding="utf-8") as f:
@@ -165,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
   ss.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
   ss.add_argument("--json", help="write the per-cell results here")
   ss.add_argument("--lidar-rays", type=_positive, help="LiDAR beams per sector in MJX (default: the env's)")
+  ss.add_argument("--collision-revokes-success", action="store_true",
+                  help="the pipeline's criterion: a collision after the door counts open fails "
+                       "the episode")
   ss.set_defaults(func=_sim2sim)
   from mjxdoor.sim import apf_cli  # apf
   apf_cli.add_parser(sub)

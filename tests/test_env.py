@@ -476,6 +476,30 @@ def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not(
   np.testing.assert_allclose(np.asarray(s.metrics["reward/opening"]), credit, atol=3e-3)
 
 
+def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_asked():
+  """``collision_revokes_success``: the base driven on at full speed opens the ajar door (a
+  success by a tiny ``success_width``) and then strikes it; the paper's criterion keeps that
+  success, the pipeline's takes it back, and the ``opened`` metric still sums to it."""
+  act = jnp.zeros(9).at[7].set(1.0)
+  for revokes in (False, True):
+    env = envs.make("door_push_ccw", success_width=0.05, initial_angle_range=(0.2, 0.2),
+                    collision_revokes_success=revokes)
+
+    def roll(key, env=env):
+      def body(s, _):
+        s = env.step(s, act)
+        return s, jnp.stack([s.metrics["success"], s.metrics["collision"], s.metrics["opened"]])
+      s0 = env.reset_to(key, 0.9, 0.0, jnp.asarray([1.0, 1.0]), angle=0.2)
+      return jax.lax.scan(body, s0, None, length=4)[1]
+    success, collision, opened = np.asarray(jax.jit(roll)(jax.random.PRNGKey(0))).T
+    first_hit = int(np.argmax(collision))
+    assert collision[first_hit] == 1 and success[first_hit - 1] == 1  # opened, then struck
+    assert success[first_hit] == (0.0 if revokes else 1.0)
+    assert opened[:first_hit + 1].sum() == success[first_hit]
+  with pytest.raises(ValueError, match="collision_revokes_success"):
+    envs.make("door_push_ccw", collision_revokes_success="yes")
+
+
 def test_mixed_handles_draw_every_type_and_match_their_own_models():
   """``handle="any"``: one model for all three types, each world behaving as its own type's
   model does (lever and knob exactly; the bar, whose joint is locked rather than absent,

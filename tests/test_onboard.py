@@ -328,6 +328,10 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
     task.check_policy_fits(handing, APFConfig(rl_pull_handover=0.0))
   with pytest.raises(ValueError, match="pull_release_angle 1.20"):
     task.check_policy_fits(handing, APFConfig(pull_release_angle=1.2))
+  # A hand-over angle the file garbles is refused by name, not read as "no hand-over".
+  for bad in ("1.0", None, float("nan"), -0.5):
+    with pytest.raises(PolicyFileError, match="pull_handover_angle"):
+      Policy.load(_rewrite(path, tmp_path / "garbled.npz", handover_at(bad)))
 
 
 def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_path):

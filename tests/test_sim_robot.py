@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import envs
-from mjxdoor.onboard import bench, layout
+from mjxdoor.onboard import Policy, bench, layout
 from mjxdoor.sim import run_policy
 from mjxdoor.sim.robot import SimRobot
 
@@ -51,6 +51,19 @@ def test_run_policy_reports_the_interaction_metrics():
   assert result.peak_force >= result.mean_force
   assert 1 <= result.steps <= 5
   assert "wrist force" in result.summary()
+
+
+def test_on_the_c_robot_a_collision_after_opening_fails_the_episode_only_when_asked():
+  """The C robot's episode judges as the environment does: the base driven on at full speed
+  opens the door past a tiny ``success_width`` and then strikes it."""
+  bias = np.zeros(layout.ACTION_SIZE)
+  bias[7] = 3.0  # tanh(3) ≈ 1: the base drives on at full speed, the arm holds still
+  barging = Policy([], (np.zeros((layout.OBS_SIZE, layout.ACTION_SIZE)), bias),
+                   np.zeros(layout.OBS_SIZE), np.ones(layout.OBS_SIZE), {})
+  kept, revoked = (run_policy.run_episode(barging, 0.9, 0.0, steps=10, success_width=0.05,
+                                          collision_revokes_success=flag) for flag in (False, True))
+  assert kept.collided and revoked.collided and kept.time_to_open_s is not None
+  assert kept.success and not revoked.success
 
 
 def test_run_policy_writes_a_video(tmp_path):

@@ -96,6 +96,13 @@ class Policy:
       raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's {space}-space "
                             f"velocity limits {top.tolist()} times one factor in (0, 1], got "
                             f"{scale.tolist()}")
+    trained = meta.get("env", {}).get("config", {}) if isinstance(meta.get("env"), dict) else {}
+    for key in ("open_angle", "pull_handover_angle"):  # what the task's hand-overs rely on
+      value = trained.get(key, 0.0) if isinstance(trained, dict) else None
+      if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) \
+          or value < 0:
+        raise PolicyFileError(f"{path}: env.config.{key} in its metadata must be a finite "
+                              f"angle >= 0 (rad), got {value!r}")
     return cls(layers[:-1], layers[-1], mean, std, meta, scale)
 
   @property

@@ -58,8 +58,11 @@ def observe(robot: SimRobot) -> np.ndarray:
 
 def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_ccw",
                 steps: int = 100, success_width: float = rs.ROBOT_WIDTH, seed: int = 0,
-                open_angle: float = np.pi / 2, video=None, handle: str = "lever") -> EpisodeResult:
-  """One ST4 episode; with ``video`` (a .gif or .mp4 path) also writes what it looked like."""
+                open_angle: float = np.pi / 2, video=None, handle: str = "lever",
+                collision_revokes_success: bool = False) -> EpisodeResult:
+  """One ST4 episode; with ``video`` (a .gif or .mp4 path) also writes what it looked like.
+  ``collision_revokes_success``: a collision after the door counts open fails the episode,
+  as the pipeline judges a run (the environment's setting of that name)."""
   robot = SimRobot.st4(width, yaw, opening, handle, seed=seed)
   recorder = None
   if video:
@@ -111,7 +114,8 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
     recorder.close()
   accs = np.array(accs)
   return EpisodeResult(
-      success=opened_at is not None, time_to_open_s=opened_at, collided=robot.collided,
+      success=opened_at is not None and not (collision_revokes_success and robot.collided),
+      time_to_open_s=opened_at, collided=robot.collided,
       final_angle=robot.door_angle(), peak_force=float(max(forces)), mean_force=float(np.mean(forces)),
       peak_torque=float(max(torques)), mean_torque=float(np.mean(torques)),
       mean_joint_effort=float(np.mean(efforts)), mean_joint_acc=float(accs.mean()),

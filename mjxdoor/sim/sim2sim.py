@@ -36,12 +36,16 @@ def policy_env_settings(policy: Policy) -> dict:
 
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
             opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0,
-            lidar_rays_per_sector: int | None = None) -> dict:
+            lidar_rays_per_sector: int | None = None,
+            collision_revokes_success: bool = False) -> dict:
+  """``collision_revokes_success``: judge both by the pipeline's criterion (a collision after
+  the door counts open fails the episode) instead of the paper's."""
   import jax
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
-  overrides = {"episode_steps": episode_steps, **policy_env_settings(policy)}
+  overrides = {"episode_steps": episode_steps, **policy_env_settings(policy),
+               "collision_revokes_success": collision_revokes_success}
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)
@@ -50,7 +54,8 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   c_success = []
   for w in widths:
     for y in yaws:
-      runs = [run_policy.run_episode(policy, w, y, opening, steps=episode_steps, seed=seed + e)
+      runs = [run_policy.run_episode(policy, w, y, opening, steps=episode_steps, seed=seed + e,
+                                     collision_revokes_success=collision_revokes_success)
               for e in range(episodes)]
       c_success.append(np.mean([r.success for r in runs]))
   c_success = np.asarray(c_success)
@@ -58,7 +63,7 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
           "mjx_success": mjx["success_rate"].tolist(), "c_success": c_success.tolist(),
           "mjx_mean": float(mjx["success_rate"].mean()), "c_mean": float(c_success.mean()),
           "max_cell_gap": float(np.max(np.abs(mjx["success_rate"] - c_success))),
-          "episodes": episodes}
+          "episodes": episodes, "collision_revokes_success": collision_revokes_success}
 
 
 def report(r: dict) -> str:
