@@ -228,3 +228,19 @@ def test_on_a_pull_door_the_policy_pulls_and_apf_lets_go_and_pushes():
   assert 10 <= len(alone.observations) <= 11 and "not open" in r.task.reason
   with pytest.raises(ValueError, match="rl_pull_handover must be 0 \\(off\\) or 1"):
     APFConfig(rl_pull_handover=0.5)
+
+
+def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angle():
+  """``rl_push_handover_angle``: past it (estimated), APF's opener opens the push door on from
+  where the policy left it. ST3 hands over a door already ajar, so with the angle below that
+  the policy commands one period and APF the rest: the door opens, where a still policy left
+  alone keeps it as ST3 left it."""
+  cfg = APFConfig(st4_timeout=4.0)
+  handed, alone = _StillPolicy(), _StillPolicy()
+  taken = run_full("push_ccw", "lever", 0.9, seed=0, cfg=cfg.replace(rl_push_handover_angle=0.02),
+                   policy=handed, masks="renderer")
+  kept = run_full("push_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=alone, masks="renderer")
+  assert len(handed.observations) == 1 and len(alone.observations) >= 19
+  assert taken.max_clear_width > kept.max_clear_width + 0.1
+  with pytest.raises(ValueError, match="rl_push_handover_angle"):
+    APFConfig(rl_push_handover_angle=-0.1)

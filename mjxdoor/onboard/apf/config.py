@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 
-MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force", "rl_pull_handover")
+MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force", "rl_pull_handover",
+               "rl_push_handover_angle")
 """Fields that may be 0 (a P-only feedback, a switch turned off); every other number must be
 positive."""
 
@@ -190,6 +191,10 @@ class APFConfig:
   pulls the door to ``pull_release_angle`` (or until it stalls past 0.6 rad), then APF lets
   go and pushes the leaf open from its inner face. 0: the policy opens the door alone, to
   its trained open angle, holding the handle as the handle swings round the leaf."""
+  rl_push_handover_angle: float = 0.0
+  """On a push door, the estimated door angle (rad) at which APF's opener takes the door
+  from an RL ST4 and opens it on, the base kept on its own path into the doorway (APF's
+  ``PassThrough`` then starts from a pose it knows). 0: the policy opens push doors alone."""
 
   # ------------------------------------------------------------------ safety
   hard_force_limit: float = 90.0

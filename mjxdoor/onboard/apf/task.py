@@ -112,9 +112,12 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfi
 
 
 def _policy_pulls(opener) -> bool:
-  """Whether an RL ST4 still commands: always on a push door; on a pull door that APF
-  finishes (``rl_pull_handover``) only until APF's pull phase would let go."""
-  return not isinstance(opener, PullThenPush) or opener.phase == "pull"
+  """Whether an RL ST4 still commands: on a pull door that APF finishes
+  (``rl_pull_handover``) only until APF's pull phase would let go; on a push door until APF
+  takes it over (``rl_push_handover_angle``), if it does."""
+  if isinstance(opener, PullThenPush):
+    return opener.phase == "pull"
+  return not getattr(opener, "taken_over", False)
 
 
 def check_policy_fits(policy, cfg: APFConfig) -> None:
@@ -179,6 +182,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
                     why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)")
       else:
         opener.angle = opener.arc.angle(h.rot_door)
+        if 0 < cfg.rl_push_handover_angle <= opener.angle:  # APF opens on from the next period
+          opener.taken_over = True
         # The policy's training episodes ended at its open angle: past it, it would go on
         # pushing a door already at its stop (the wrist force then spikes past the limit).
         trained = getattr(policy, "trained_open_angle", None)  # an onboard.Policy says
