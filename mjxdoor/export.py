@@ -8,9 +8,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import os
 import pathlib
-import subprocess
 
 import jax
 import numpy as np
@@ -19,21 +17,10 @@ import orbax.checkpoint as ocp
 from agents.normalizer import STD_EPS
 from agents.sac.train import Trainer
 from mjxdoor import experiment
+from mjxdoor.provenance import commit as code_commit
 from mjxdoor.onboard import layout
 from mjxdoor.onboard.npzfile import checksum
 from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION
-
-
-def _commit() -> str:
-  """The code's commit: ``MJXDOOR_COMMIT`` if set (a copied working tree, as on a rented GPU
-  machine, may carry a stale ``.git``), else git's HEAD."""
-  if os.environ.get("MJXDOOR_COMMIT"):
-    return os.environ["MJXDOOR_COMMIT"]
-  try:
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True, check=True, cwd=pathlib.Path(__file__).parent).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
 
 
 ACTION_UNITS = {layout.JOINT_ACTIONS: "rad/s for the 7 joints, m/s for v, rad/s for ω",
@@ -127,6 +114,6 @@ def write_run_policy(run_dir, policy_params, normalizer, cfg: experiment.Experim
   run_dir = pathlib.Path(run_dir)
   arrays, names = policy_arrays(policy_params, normalizer, cfg.sac.normalize_observations)
   provenance = {"experiment": cfg.name, "run_dir": str(run_dir), "checkpoint_step": int(step),
-                "commit": _commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat()}
+                "commit": code_commit(), "date": datetime.datetime.now(datetime.timezone.utc).isoformat()}
   out = out or run_dir / "policy.npz"
   return write_policy(out, arrays, names, cfg, getattr(env, "config", None), provenance)

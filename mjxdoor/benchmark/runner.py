@@ -12,13 +12,13 @@ from __future__ import annotations
 import datetime
 import pathlib
 import platform
-import subprocess
 import sys
 import time
 
 import numpy as np
 from tqdm import tqdm
 
+from mjxdoor import provenance
 from mjxdoor.benchmark import controllers as ctl
 from mjxdoor.benchmark.config import RL_CONTROLLERS, BenchmarkConfig
 
@@ -45,14 +45,6 @@ def cell_record(controller: str, opening: str, handle: str, width: float, yaw: f
     rec[m] = _mean(e.get(m) for e in episodes)
   rec["per_episode"] = episodes
   return rec
-
-
-def _commit() -> str:
-  try:
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                          check=True, cwd=pathlib.Path(__file__).parent).stdout.strip()
-  except (OSError, subprocess.CalledProcessError):
-    return "unknown"
 
 
 def cpu_model() -> str:
@@ -114,7 +106,7 @@ def run(cfg: BenchmarkConfig, out_dir=None, progress: bool = True, video_dir=Non
   finally:
     bar.close()
   meta = {"date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-          "commit": _commit(), "cpu": cpu_model(), "python": sys.version.split()[0],
+          "commit": provenance.commit(), "cpu": cpu_model(), "python": sys.version.split()[0],
           "command": command, "config": cfg.to_dict(), "wall_s": wall,
           "policy": None if policy is None else {
               "path": str(policy_path), "checksum": policy.metadata.get("checksum"),

@@ -27,7 +27,7 @@ def layer_arrays(params) -> dict:
 
 
 def metadata(arrays: dict, cfg, provenance: dict) -> dict:
-  from mjxdoor.export import _commit
+  from mjxdoor.provenance import commit as code_commit
   return {
       "format": seg.FORMAT, "schema_version": seg.SCHEMA_VERSION,
       "input": {"height": seg.IMAGE_SHAPE[0], "width": seg.IMAGE_SHAPE[1], "patch": seg.PATCH,
@@ -48,7 +48,7 @@ def metadata(arrays: dict, cfg, provenance: dict) -> dict:
       "outputs": {"mask": "logit per pixel, > 0 is handle", "class": "logits over classes"},
       "decision": {"min_mask_pixels": seg.MIN_MASK_PIXELS, "min_confidence": seg.MIN_CONFIDENCE},
       "model": dataclasses.asdict(cfg.model) if cfg is not None else {},
-      "provenance": {**provenance, "commit": _commit(),
+      "provenance": {**provenance, "commit": code_commit(),
                      "date": datetime.datetime.now(datetime.timezone.utc).isoformat()},
       "checksum": checksum(arrays),
   }

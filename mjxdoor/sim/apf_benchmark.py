@@ -16,11 +16,12 @@ import json
 import os
 import platform
 import re
-import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
+
+from mjxdoor import provenance
 
 OPENINGS = ("push_cw", "push_ccw", "pull_cw", "pull_ccw")
 HANDLES = ("lever", "knob", "bar")
@@ -208,8 +209,7 @@ def main(argv=None) -> int:
         f"p99 {t['p99_ms']:.3f} ms, max {t['max_ms']:.3f} ms; thread CPU time p50 "
         f"{t['cpu_p50_ms']:.3f} ms, p99 {t['cpu_p99_ms']:.3f} ms (load average {t['load_avg']:.1f})")
   record = dict(cpu=_cpu(), timing=t, apf_changes=changes,
-                commit=subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                      text=True).stdout.strip())
+                commit=provenance.commit())
   if not a.timing_only:
     start = time.perf_counter()
     rows = run_grid(a.openings, a.handles, a.widths, a.seeds, a.workers, not a.quiet, a.masks,
