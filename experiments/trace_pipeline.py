@@ -4,13 +4,16 @@
 ``run_task`` on the full-scene robot (renderer masks, the shipped APF config with its wrist
 guard) and prints, for every control period from just before ST4: the door angle, the wrist
 force and torque (norms, and the torque in the sensor frame), the base pose, the joint
-velocities, and in ST4 the policy's own action and the command the guard let through. It shows how an ST4 ends where the grid benchmark only says that it did.
+velocities, and in ST4 the policy's own action and the command the guard let through; then
+the first collision (when, which geoms, how deep) and the subtask it fell in. It shows how an
+ST4 ends, and where a run is lost, where the grid benchmark only says that it was.
 """
 import argparse
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjxdoor.onboard import Policy, segmentation as seg  # noqa: E402
@@ -38,6 +41,18 @@ def main(opening, handle, width, policy, seed=0):
     return command(qd, v, omega)
 
   policy.act, robot.command = logged_act, logged_command
+  first_hit, is_collision = [], robot._is_collision  # pylint: disable=protected-access
+
+  def noting_collision():
+    hit = is_collision()
+    if hit and not first_hit:
+      m, c = robot.m, robot.d.contact
+      name = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+      first_hit.append((t[0], sorted({(name(c.geom1[i]), name(c.geom2[i]), round(1e3 * float(c.dist[i]), 2))
+                                      for i in np.nonzero(c.dist[:robot.d.ncon] < 0)[0]})))
+    return hit
+
+  robot._is_collision = noting_collision  # pylint: disable=protected-access
 
   def on_step():
     t[0] += cfg.control_dt
@@ -61,6 +76,14 @@ def main(opening, handle, width, policy, seed=0):
             f"torque(sensor)={tau_s}  base={base}  qd={qd}")
       if i in actions:  # this period's command came from the policy (ST4)
         print(f"    action={actions[i]}  sent={commands[i]}")
+  if first_hit:
+    when, contacts = first_hit[0]
+    ends = np.cumsum([rec.duration_s for rec in task.records])
+    during = next((rec.name for rec, end in zip(task.records, ends) if when <= end + 1e-9), "?")
+    print(f"first collision in the period ending at t={when + cfg.control_dt:.1f} s ({during}): "
+          + ", ".join(f"{a} / {b} {depth} mm" for a, b, depth in contacts))
+  else:
+    print("no collision")
 
 
 if __name__ == "__main__":

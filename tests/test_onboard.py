@@ -333,6 +333,16 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
     with pytest.raises(PolicyFileError, match="pull_handover_angle"):
       Policy.load(_rewrite(path, tmp_path / "garbled.npz", handover_at(bad)))
 
+  def env_as(value):
+    def change(arrays):
+      meta = json.loads(str(arrays["metadata"]))
+      meta["env"] = value
+      arrays["metadata"] = np.asarray(json.dumps(meta))
+    return change
+  for bad in ("door_any", {"config": [1.0]}):
+    with pytest.raises(PolicyFileError, match="metadata env"):
+      Policy.load(_rewrite(path, tmp_path / "garbled_env.npz", env_as(bad)))
+
 
 def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_path):
   """The C-robot episode of a policy trained to hand pulls over ends at its hand-over angle,

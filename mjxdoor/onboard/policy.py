@@ -96,11 +96,15 @@ class Policy:
       raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's {space}-space "
                             f"velocity limits {top.tolist()} times one factor in (0, 1], got "
                             f"{scale.tolist()}")
-    trained = meta.get("env", {}).get("config", {}) if isinstance(meta.get("env"), dict) else {}
+    env = meta.get("env", {})
+    trained = env.get("config", {}) if isinstance(env, dict) else None
+    if not isinstance(trained, dict):
+      raise PolicyFileError(f"{path}: metadata env must be a table with a config table, got "
+                            f"{env!r}")
     for key in ("open_angle", "pull_handover_angle"):  # what the task's hand-overs rely on
-      value = trained.get(key, 0.0) if isinstance(trained, dict) else None
-      if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) \
-          or value < 0:
+      value = trained.get(key, 0.0)
+      if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 \
+          or not np.isfinite(value):
         raise PolicyFileError(f"{path}: env.config.{key} in its metadata must be a finite "
                               f"angle >= 0 (rad), got {value!r}")
     return cls(layers[:-1], layers[-1], mean, std, meta, scale)
@@ -177,8 +181,7 @@ class Policy:
   def trained_pull_handover_angle(self) -> float:
     """Door angle (rad) at which the policy's training episodes handed pull doors over (the
     environment's ``pull_handover_angle``; 0: it was trained to open them alone)."""
-    angle = self.metadata.get("env", {}).get("config", {}).get("pull_handover_angle", 0.0)
-    return float(angle) if isinstance(angle, (int, float)) else 0.0
+    return float(self.metadata.get("env", {}).get("config", {}).get("pull_handover_angle", 0.0))
 
   @property
   def wrist_guard(self) -> bool:

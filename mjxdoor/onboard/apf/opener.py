@@ -43,6 +43,8 @@ class DoorOpener:
     self.angle = 0.0
     # Until the arc measures it, assume the narrowest door: the base keeps most clearance.
     self.width = rs.DOOR_WIDTH_RANGE[0]
+    self.taken_over = False
+    """Whether this opener took the door from an RL ST4 (``rl_push_handover_angle``)."""
 
   def begin(self, r: Readings, closed_pos=None, closed_rot=None, normal=(1.0, 0.0, 0.0)):
     """Start opening from the readings ``r``. ``closed_pos`` (3,) and ``closed_rot`` (3, 3):

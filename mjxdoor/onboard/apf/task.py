@@ -117,7 +117,7 @@ def _policy_pulls(opener) -> bool:
   takes it over (``rl_push_handover_angle``), if it does."""
   if isinstance(opener, PullThenPush):
     return opener.phase == "pull"
-  return not getattr(opener, "taken_over", False)
+  return not opener.taken_over
 
 
 def check_policy_fits(policy, cfg: APFConfig) -> None:
