@@ -1,8 +1,8 @@
 """One full-pipeline run with an RL ST4, traced period by period from the hand-over on.
 
-``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED]`` runs
-``run_task`` on the full-scene robot (renderer masks, the shipped APF config with its wrist
-guard) and prints, for every control period from just before ST4: the door angle, the wrist
+``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED] [--apf-set
+FIELD=VALUE ...]`` runs ``run_task`` on the full-scene robot (renderer masks, the shipped APF
+config with its wrist guard, changed as ``--apf-set`` says, as in ``apf_benchmark``) and prints, for every control period from just before ST4: the door angle, the wrist
 force and torque (norms, and the torque in the sensor frame), the base pose, the joint
 velocities, and in ST4 the policy's own action and the command the guard let through; then
 the first collision (when, which geoms, how deep) and the subtask it fell in. It shows how an
@@ -20,10 +20,11 @@ from mjxdoor.onboard import Policy, segmentation as seg  # noqa: E402
 from mjxdoor.onboard.apf.config import APFConfig  # noqa: E402
 from mjxdoor.onboard.apf.task import run_task  # noqa: E402
 from mjxdoor.sim import full_scene  # noqa: E402
+from mjxdoor.sim.apf_benchmark import apf_changes  # noqa: E402
 
 
-def main(opening, handle, width, policy, seed=0):
-  cfg = APFConfig()
+def main(opening, handle, width, policy, seed=0, changes=None):
+  cfg = APFConfig(**(changes or {}))
   robot = seg.with_masks(full_scene.make_robot(opening, handle, float(width), int(seed),
                                                control_dt=cfg.control_dt), "renderer", None)
   rows, t = [], [0.0]
@@ -93,5 +94,7 @@ if __name__ == "__main__":
   p.add_argument("width", type=float, help="door width (m)")
   p.add_argument("policy", help="an exported policy (.npz)")
   p.add_argument("seed", type=int, nargs="?", default=0, help="start pose")
+  p.add_argument("--apf-set", action="append", default=[], metavar="FIELD=VALUE",
+                 help="change an APFConfig field (repeatable)")
   a = p.parse_args()
-  main(a.opening, a.handle, a.width, a.policy, a.seed)
+  main(a.opening, a.handle, a.width, a.policy, a.seed, apf_changes(a.apf_set))

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from mjxdoor.door_types import HandleType, OpeningType
+from mjxdoor.onboard import Policy
 from mjxdoor.onboard.apf import readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.st1_approach import Approach
@@ -175,7 +176,7 @@ def test_st4_can_be_run_by_an_exported_policy():
 
 
 def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path, monkeypatch):
-  from mjxdoor.onboard import Policy, PolicyFileError
+  from mjxdoor.onboard import PolicyFileError
   from mjxdoor.sim import apf_benchmark, apf_full
 
   seen, seen_cfg = [], []
@@ -244,3 +245,16 @@ def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angl
   assert taken.max_clear_width > kept.max_clear_width + 0.1
   with pytest.raises(ValueError, match="rl_push_handover_angle"):
     APFConfig(rl_push_handover_angle=-0.1)
+
+
+def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it():
+  """The shipped pipeline generalist pulls a 1.25 m Pull-CCW lever door to APF's release,
+  its base backed off and turned −0.23 rad; APF then pushes the leaf on from its inner face.
+  With the fingertips toed in 0.2 rad the wrist behind them grazed the leaf (0.04 mm) and
+  the run failed; the shipped 0.3 rad clears it."""
+  policy = Policy.load("artifacts/door_any_handover.npz")
+  shipped = run_full("pull_ccw", "lever", 1.25, seed=0, policy=policy, masks="renderer")
+  assert shipped.success and not shipped.collided, shipped.task.reason
+  grazing = run_full("pull_ccw", "lever", 1.25, seed=0, policy=policy, masks="renderer",
+                     cfg=APFConfig(pull_push_toe_in=0.2))
+  assert grazing.collided and not grazing.success

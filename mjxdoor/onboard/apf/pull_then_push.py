@@ -38,11 +38,7 @@ STALL_ANGLE = 0.02
 WAYPOINT_TIME = 6.0
 PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
-PUSH_TOE_IN = 0.2
-"""Pushing, the fingertips turn this far (rad) toward the leaf: the wrist behind the gripper
-is as wide as it, and held parallel it grazed the leaf's face near 84° (two knob doors).
-On the closest door (pull-CW knob, 0.9 m, start 2) its smallest gap was 0.1 mm at 0.07 rad,
-2.9 mm at 0.14 and 5.2 mm at 0.2, while the gripper's side pushes as before."""
+
 
 
 def _rot2(a: float) -> np.ndarray:
@@ -160,7 +156,8 @@ class PullThenPush:
         self.waypoints = [
             (self._point(a1, self.edge + 0.15, -0.10), self._hand_rot(a1)),
             (self._point(a1, self.edge + 0.15, t_leaf + SIDE + 0.04), self._hand_rot(a1)),
-            (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02), self._hand_rot(a1, PUSH_TOE_IN))]
+            (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02),
+             self._hand_rot(a1, cfg.pull_push_toe_in))]
         self._next("around")
       return Step(cmd, gripper=GRIPPER_OPEN)
     if self.phase == "around":
@@ -195,7 +192,7 @@ class PullThenPush:
     step = cfg.open_speed * cfg.control_dt / self.along
     self.push_angle = min(self.push_angle + step, self.angle + LEAD, cfg.open_target_angle + 0.05)
     target = self._point(self.push_angle, self.along, off - PUSH_DEPTH)
-    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle, PUSH_TOE_IN),
+    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle, cfg.pull_push_toe_in),
                       max_linear=cfg.open_speed)
     hist = self.history[-10:]
     stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE
