@@ -2,9 +2,10 @@
 
 ``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED] [--apf-set
 FIELD=VALUE ...]`` runs ``run_task`` on the full-scene robot (renderer masks, the shipped APF
-config with its wrist guard, changed as ``--apf-set`` says, as in ``apf_benchmark``) and prints, for every control period from just before ST4: the door angle, the wrist
-force and torque (norms, and the torque in the sensor frame), the base pose, the joint
-velocities, and in ST4 the policy's own action and the command the guard let through; then
+config with its wrist guard, changed as ``--apf-set`` says, as in ``apf_benchmark``) and
+prints, for every control period from just before ST4: the door angle, the wrist force and
+torque (norms, and the torque in the sensor frame), the base pose, the joint velocities, and
+in ST4 the policy's own action and the command the guard let through; then
 the first collision (when, which geoms, how deep) and the subtask it fell in. It shows how an
 ST4 ends, and where a run is lost, where the grid benchmark only says that it was.
 """

@@ -40,7 +40,6 @@ PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
 
 
-
 def _rot2(a: float) -> np.ndarray:
   return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
 
