@@ -258,3 +258,18 @@ def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it():
   grazing = run_full("pull_ccw", "lever", 1.25, seed=0, policy=policy, masks="renderer",
                      cfg=APFConfig(pull_push_toe_in=0.2))
   assert grazing.collided and not grazing.success
+
+
+def test_from_a_turned_rl_end_pose_the_base_backs_out_lines_up_and_passes():
+  """The guard-trained generalist opens a 0.75 m Push-CCW lever door alone and leaves its base
+  at (−0.21, 0.14) m, turned 0.66 rad. Moving in holding the door from there slid the base
+  into the jamb and left it stuck at the wall; now the hand lets go where it is, the base
+  backs out, lines up with the doorway and drives through without touching anything."""
+  policy = Policy.load("docs/runs/cpu_door_any_handover_guard/policy.npz")
+  staged = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
+  assert staged.success and not staged.collided, staged.task.reason
+  assert [r.name for r in staged.task.records][-2:] == ["PASS", "DRIVE"]
+  as_before = APFConfig(pass_ready_yaw=4.0, drive_align_offset=1.0, drive_align_yaw=4.0)
+  jammed = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer",
+                    cfg=as_before)
+  assert jammed.collided and not jammed.success

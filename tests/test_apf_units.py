@@ -307,14 +307,24 @@ def test_the_base_moves_in_slowly_while_the_hand_holds_the_door():
   from mjxdoor.onboard.apf.pass_through import ADVANCE_SPEED, PassThrough
   cfg = APFConfig()
   assert ADVANCE_SPEED < cfg.base_max_v
-  # The hand holds the door; the base, a third of a metre short of its goal and turned off
-  # the centre line, drives in at no more than ADVANCE_SPEED (0.25 m/s at the old full speed).
-  r = Readings(READY, np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
-               np.array([0.0, -0.05, 0.1]), np.zeros(3))
-  step = PassThrough(cfg, r)(r)
+  from mjxdoor.onboard.apf.base_planner import pass_line
+  line = pass_line(+1)
+
+  def first_step(x, off, yaw):
+    r = Readings(READY, np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
+                 np.array([x, line + off, yaw]), np.zeros(3))
+    return PassThrough(cfg, r, psi_x=+1, psi_y=+1)(r)
+
+  # The hand holds the door; the base, a third of a metre short of its goal and a little
+  # off the doorway's line and turned, drives in at no more than ADVANCE_SPEED (0.25 m/s
+  # at the old full speed), turning onto the line no faster than hold_max_omega (the free
+  # base: base_max_omega).
+  step = first_step(-0.6, 0.01, 0.08)
   assert 0.0 < step.command.v <= ADVANCE_SPEED + 1e-9
-  # Turning onto the centre line, no faster than hold_max_omega (the free base: base_max_omega).
   assert 0.0 < abs(step.command.omega) <= cfg.hold_max_omega + 1e-9
+  # Further off the line than a 0.75 m doorway leaves room for, it stops short of the wall.
+  assert first_step(-0.6, 0.03, 0.0).command.v > 0.0
+  assert first_step(-0.275, 0.03, 0.0).command.v == pytest.approx(0.0, abs=1e-9)
 
 
 def test_drive_to_caps_the_turn_rate_it_is_given():

@@ -84,3 +84,16 @@ def forward(q) -> ArmFrames:
   return ArmFrames(ee_pos=p.copy(), ee_rot=ee[:3, :3].copy(), sensor_rot=flange[:3, :3].copy(),
                    sensor_pos=flange[:3, 3].copy(),
                    jacobian=jac, arm_base=origins[0])
+
+
+def _home_reach() -> float:
+  """How far from the base's axle (m, horizontally) the gripper reaches at q_init: its
+  fingertips, a finger's half width to the side."""
+  f = forward(np.array(rs.HOME_QPOS))
+  tip = f.sensor_pos[:2] + rs.GRIPPER_LENGTH * f.ee_rot[:2, 0]
+  return float(np.hypot(np.linalg.norm(tip), rs.GRIPPER_HALF_WIDTH))
+
+
+HOME_REACH = _home_reach()
+"""The radius the folded arm sweeps when the base turns in place (0.72 m, beyond the base's
+own front corners at 0.39 m)."""

@@ -26,6 +26,15 @@ PUSH_FOLLOW_DEPTH = 0.6
 """Furthest x (m) the base's front edge follows a push door's leaf into the doorway."""
 
 
+def pass_line(psi_y: int) -> float:
+  """The y (door frame) of the line the base drives through the doorway on. Open past about
+  90°, the leaf's thickness stands into the doorway from the hinge jamb (at y = ψy·w/2), so
+  the free gap is centred DOOR_THICKNESS/2 toward the latch jamb: on a 0.75 m door that is
+  half the base's clearance, and a base 1 cm to the hinge side of the centre line touched
+  the leaf."""
+  return -float(psi_y) * rs.DOOR_THICKNESS / 2
+
+
 def front_limit(width: float, angle: float, psi_x: int, margin: float) -> float:
   """Furthest x (door frame) the base's front edge may reach without meeting leaf or jambs."""
   wall_face = -rs.WALL_THICKNESS / 2 - margin

@@ -12,6 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard.apf import arm_model
+
 
 MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force", "rl_pull_handover",
                "rl_push_handover_angle")
@@ -179,6 +182,22 @@ class APFConfig:
   """After release the base drives on until it is this far past the wall plane (m)."""
   home_tolerance: float = 0.05
   """Largest joint error that counts as the arm at q_init (rad)."""
+  pass_ready_yaw: float = 0.3
+  """Largest base heading off the door normal (rad) from which the base moves in while the
+  hand holds the door open; turned further (an RL ST4 left it 0.6–1.1 rad on some push
+  doors), turning onto the centre line while holding swept the base into the jamb, so the
+  hand lets go where the base stands."""
+  drive_align_offset: float = 0.015
+  """On a push door, a base still behind the doorway (axle short of the wall's far face)
+  further than this off the doorway's line (m), or turned more than ``drive_align_yaw``,
+  lines up before it drives through (``staging``), and does not move in holding the door:
+  a 0.75 m doorway leaves the base 0.025 m a side. APF's own ST4 leaves it within 0.01 m."""
+  drive_align_yaw: float = 0.1
+  """Largest heading off the door normal (rad) of a base that drives straight through."""
+  staging_depth: float = 0.85
+  """How far behind the wall plane (m) a base that must line up backs out to: far enough that
+  it can turn in place, the arm folded at q_init (its fingertips 0.72 m ahead of the axle),
+  without touching the wall."""
 
   # ------------------------------------------------------------------ RL ST4 guard (rl_guard)
   rl_guard_force: float = 25.0
@@ -232,6 +251,12 @@ class APFConfig:
       raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
     if self.hold_max_omega > self.base_max_omega:
       raise ValueError("hold_max_omega must not exceed base_max_omega")
+    turn_clear = rs.WALL_THICKNESS / 2 + self.side_margin + max(
+        np.hypot(rs.BASE_LENGTH_FRONT, rs.ROBOT_WIDTH / 2), arm_model.HOME_REACH)
+    if self.staging_depth < turn_clear:
+      raise ValueError(f"staging_depth {self.staging_depth} m is too shallow: a base turning "
+                       f"in place there sweeps the folded arm into the wall (at least "
+                       f"{turn_clear:.2f} m)")
     if self.rl_guard_stop > 1:
       raise ValueError("rl_guard_stop is a fraction of the hard limits: (0, 1]")
     if self.hard_force_limit >= self.sensor_force_range:

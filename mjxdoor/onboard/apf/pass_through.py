@@ -1,6 +1,7 @@
 """After the door is open: the base moves in while the hand holds the door, the gripper lets
 go, the hand backs off the handle, the arm returns to q_init; then autonomous driving (here:
-along the doorway's centre line until ``pass_distance`` past the wall)."""
+along the doorway's line, ``base_planner.pass_line``, until ``pass_distance`` past the wall),
+lined up first (``staging``) where an RL ST4 left the base turned or off the line."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,7 +11,9 @@ from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
+from mjxdoor.onboard.apf.staging import Staging, lined_up, needs_squaring, needs_staging
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, joint_move
+from mjxdoor.onboard.spatial import wrap_angle
 
 Q_INIT = np.array(rs.HOME_QPOS)
 HOME = arm_model.forward(Q_INIT)
@@ -23,6 +26,9 @@ ADVANCE_SPEED = 0.1
 """Base speed while it moves in holding the door (m/s): at full speed, and turning onto the
 centre line, the hand held 0.9 m ahead is swept faster than the arm can take back, and a
 rigid bar grasp passed 100 N within 0.2 s (1.5 m doors)."""
+HAND_OUT = 0.15
+"""How far behind the wall (m) the hand withdraws along the door's normal before it rides
+with the base."""
 CLEAR_TIME = 4.0
 """Longest the hand may take back to its q_init position (s), in a straight line first: a
 joint-space move from beside the leaf could sweep the arm through it."""
@@ -31,10 +37,16 @@ HOME_TIME = 20.0
 
 
 class PassThrough:
-  def __init__(self, cfg: APFConfig, r: Readings, retreat_door=None):
+  def __init__(self, cfg: APFConfig, r: Readings, retreat_door=None, psi_x: int = 1,
+               psi_y: int = 1):
     """``retreat_door``: for a hand that holds nothing (it pushed the leaf), the door-frame
-    direction (3,) to back off in; it skips moving in and letting go."""
+    direction (3,) to back off in; it skips moving in and letting go. On a push door
+    (``psi_x`` > 0) a base turned past ``pass_ready_yaw`` does not move in either: the hand
+    lets go where it is, and, short of the doorway, the base backs straight out to
+    ``staging_depth`` before the arm folds back to q_init (``withdraw``: folded beside the
+    leaf, the forearm swept into it), the hand coming out along the door's normal."""
     self.cfg = cfg
+    self.line_y = base_planner.pass_line(psi_y)
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     h = hand_state(r)
     self.hold_pos, self.hold_rot = h.pos_door.copy(), h.rot_door.copy()
@@ -42,6 +54,12 @@ class PassThrough:
     self.retreat_door = None if retreat_door is None else np.asarray(retreat_door, float)
     if self.retreat_door is not None:
       self.phase = "retreat"
+    self.withdraw = None
+    if (self.retreat_door is None and psi_x > 0
+        and abs(float(wrap_angle(r.base_pose[2]))) > cfg.pass_ready_yaw):
+      self.phase = "release"  # too turned to move in holding the door: let go here
+      if r.base_pose[0] < rs.WALL_THICKNESS / 2:  # and, short of the doorway, back out
+        self.withdraw = Staging(cfg, r.base_pose, self.line_y)
 
   def _next(self, phase: str):
     self.phase, self.t = phase, 0.0
@@ -58,9 +76,12 @@ class PassThrough:
       rot = _door_to_base_rot(self.hold_rot, pose[2])
       base = (0.0, 0.0)
       if self.phase == "advance":
-        # As far in as the arm's reach band allows, on the centre line.
+        # As far in as the arm's reach band allows, on the doorway's line.
         goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.reach_min
-        base = base_planner.drive_to(pose, (goal_x, 0.0), cfg, max_v=ADVANCE_SPEED,
+        if not lined_up(pose, self.line_y, cfg):  # no nearer the doorway than the wall's face
+          short = -rs.WALL_THICKNESS / 2 - cfg.side_margin - rs.BASE_LENGTH_FRONT
+          goal_x = min(goal_x, max(pose[0], short))  # nor back, pulling the door with it
+        base = base_planner.drive_to(pose, (goal_x, self.line_y), cfg, max_v=ADVANCE_SPEED,
                                      max_omega=cfg.hold_max_omega)
         if abs(goal_x - pose[0]) < 0.03 or self.t > ADVANCE_TIME:
           self._next("release")
@@ -74,8 +95,29 @@ class PassThrough:
                 else -to_base(self.retreat_door, pose[2]))
         target = target - RETREAT * min(self.t / 1.5, 1.0) * away
         if self.t > 1.6:
-          self._next("clear")
+          self._next("clear" if self.withdraw is None else "withdraw")
+          self.out_from = (h.pos_door.copy(), h.rot_door.copy(), float(pose[0]))
+          self.q_hold = None
       return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))
+    if self.phase == "withdraw":
+      # The base backs straight out along its heading (the staging's first phase). The hand
+      # comes out of the doorway along the door's normal as the base gains depth, then rides
+      # with the arm held still until the base can turn.
+      base = self.withdraw(pose)
+      pos0, rot0, x0 = self.out_from
+      out = pos0 - np.array([x0 - pose[0], 0.0, 0.0])
+      if self.q_hold is None and out[0] > -(rs.WALL_THICKNESS / 2 + HAND_OUT):
+        cmd = hand_to(h, r, to_base(out - np.r_[pose[:2], 0.0], pose[2]),
+                      _door_to_base_rot(rot0, pose[2]), cfg, self.pi, base=base)
+      else:
+        if self.q_hold is None:
+          self.q_hold = r.q.copy()
+        cmd, _ = joint_move(r, self.q_hold, cfg, base=base)
+      if self.withdraw.failed:
+        return Step(cmd, FAILED, self.withdraw.failed)
+      if self.withdraw.backed_out and abs(base[0]) < 1e-3:
+        self._next("clear")
+      return Step(cmd)
     if self.phase == "clear":
       cmd = hand_to(h, r, HOME.ee_pos, HOME.ee_rot, cfg, self.pi)
       if np.linalg.norm(HOME.ee_pos - h.frames.ee_pos) < 0.03 or self.t > CLEAR_TIME:
@@ -97,15 +139,32 @@ def _door_to_base_rot(rot_door: np.ndarray, base_yaw: float) -> np.ndarray:
 
 
 class Drive:
-  """Autonomous driving, reduced to what this task needs: on through the doorway."""
+  """Autonomous driving, reduced to what this task needs: on through the doorway, lined up
+  with it first (``staging``) where ST4 left the base turned or off its centre line."""
 
-  def __init__(self, cfg: APFConfig):
+  def __init__(self, cfg: APFConfig, r: Readings, psi_x: int, psi_y: int):
     self.cfg, self.t = cfg, 0.0
+    self.line_y = base_planner.pass_line(psi_y)
+    self.staging = None
+    if needs_staging(r.base_pose, psi_x, self.line_y, cfg):
+      self.staging = Staging(cfg, r.base_pose, self.line_y)
+    elif psi_x > 0 and r.base_pose[0] >= rs.WALL_THICKNESS / 2:
+      # Between a push door's jambs already: on along the lane it is in, where nothing
+      # touches it; steering across to the line swung its rear corner into the leaf.
+      self.line_y = float(r.base_pose[1])
+      if needs_squaring(r.base_pose, psi_x, cfg):
+        self.staging = Staging(cfg, r.base_pose, self.line_y, square_only=True)
 
   def __call__(self, r: Readings) -> Step:
     cfg = self.cfg
+    if self.staging is not None and not self.staging.done:
+      base = self.staging(r.base_pose)
+      cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
+      if self.staging.failed:
+        return Step(cmd, FAILED, self.staging.failed)
+      return Step(cmd)
     self.t += cfg.control_dt
-    base = base_planner.drive_to(r.base_pose, (cfg.pass_distance + 0.2, 0.0), cfg)
+    base = base_planner.drive_to(r.base_pose, (cfg.pass_distance + 0.2, self.line_y), cfg)
     cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
     if r.base_pose[0] >= cfg.pass_distance:
       return Step(cmd, DONE, f"through the doorway: base at x = {r.base_pose[0]:.2f} m")

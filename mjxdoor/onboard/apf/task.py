@@ -247,9 +247,10 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
-      current = PassThrough(cfg, r, getattr(opener, "retreat", None))
+      current = PassThrough(cfg, r, getattr(opener, "retreat", None), result.psi_x,
+                            result.psi_y)
     elif name == "PASS":
-      current = Drive(cfg)
+      current = Drive(cfg, r, result.psi_x, result.psi_y)
     elif name == "DRIVE":
       m.finish("DONE")
       result.state = "DONE"

@@ -1,0 +1,96 @@
+"""Lining the base up with a push door's doorway from wherever ST4 left it (``staging``)."""
+import numpy as np
+import pytest
+
+from mjxdoor import robot_spec as rs
+from mjxdoor.onboard.apf import arm_model, base_planner
+from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
+from mjxdoor.onboard.apf.readings import Readings
+from mjxdoor.onboard.apf.staging import (LINEAR_ACCELERATION, STAGING_TIME, TURN_ACCELERATION,
+                                         Staging, lined_up, needs_staging)
+
+CFG = APFConfig()
+LINE = base_planner.pass_line(+1)
+
+
+def _drive(staging: Staging, pose, dt: float = CFG.control_dt):
+  """Integrate a differential drive under ``staging``; the poses and commands it went through."""
+  pose = np.array(pose, float)
+  poses, commands = [pose.copy()], []
+  for _ in range(int(STAGING_TIME / dt) + 1):
+    v, omega = staging(pose)
+    if staging.done or staging.failed:
+      break
+    commands.append((v, omega))
+    pose = pose + dt * np.array([v * np.cos(pose[2]), v * np.sin(pose[2]), omega])
+    poses.append(pose.copy())
+  return np.array(poses), np.array(commands)
+
+
+# Where the guard-trained generalist's ST4 left the base on 0.75 and 1.0 m push doors, and
+# a few beyond them (turned either way, either side of the line, further off).
+@pytest.mark.parametrize("start", [(-0.21, 0.14, 0.66), (-0.25, -0.09, -0.66),
+                                   (-0.01, 0.15, 0.84), (-0.30, -0.11, -0.61),
+                                   (-0.40, 0.30, 0.2), (-0.10, -0.25, 1.1), (-0.3, 0.05, 0.0)])
+def test_staging_ends_on_the_line_square_to_the_doorway_turning_only_clear_of_the_wall(start):
+  staging = Staging(CFG, start, LINE)
+  poses, commands = _drive(staging, start)
+  assert staging.done, staging.failed
+  x, y, yaw = poses[-1]
+  assert abs(y - LINE) < 0.015 and abs(yaw) < 0.03 and x <= -CFG.staging_depth + 0.01
+  # It never moves toward the wall, and it turns only where the folded arm clears the wall.
+  assert poses[:, 0].max() <= start[0] + 1e-9
+  turning = np.abs(commands[:, 1]) > 1e-3
+  in_place = turning & (np.abs(commands[:, 0]) < 1e-3)
+  reach = max(arm_model.HOME_REACH, np.hypot(rs.BASE_LENGTH_FRONT, rs.ROBOT_WIDTH / 2))
+  assert in_place.any()
+  assert (poses[:-1][in_place, 0] + reach < -rs.WALL_THICKNESS / 2).all()
+  # Speeds change within their accelerations (a jerked turn swung the arm: 41 N at the wrist).
+  steps = np.abs(np.diff(np.vstack([[0.0, 0.0], commands]), axis=0))
+  assert (steps[:, 0] <= LINEAR_ACCELERATION * CFG.control_dt + 1e-9).all()
+  assert (steps[:, 1] <= TURN_ACCELERATION * CFG.control_dt + 1e-9).all()
+
+
+def test_staging_gives_up_by_name_on_a_base_that_cannot_back_out_deep_enough():
+  staging = Staging(CFG, (-0.1, 0.0, 1.52), LINE)  # side-on: backing out gains no depth
+  _drive(staging, (-0.1, 0.0, 1.52))
+  assert not staging.done and "backed out" in staging.failed
+
+
+def test_only_a_push_door_base_short_of_the_doorway_and_off_its_line_stages():
+  apf_end = (0.10, LINE + 0.01, 0.0)       # APF's own ST4: between the jambs, on the line
+  rl_end = (-0.21, 0.14, 0.66)             # an RL ST4 on a 0.75 m push door
+  assert not needs_staging(apf_end, +1, LINE, CFG)
+  assert needs_staging(rl_end, +1, LINE, CFG)
+  assert not needs_staging(rl_end, -1, LINE, CFG)  # a pull door's leaf stands in the sweep
+  assert lined_up((-0.3, LINE, 0.05), LINE, CFG) and not lined_up((-0.3, LINE + 0.03, 0.0), LINE, CFG)
+
+
+def test_the_doorway_line_keeps_off_the_hinge_jamb_by_half_the_leaf():
+  # ψy = +1: the hinge is on the left (+y); the line lies toward the latch jamb.
+  assert base_planner.pass_line(+1) == pytest.approx(-rs.DOOR_THICKNESS / 2)
+  assert base_planner.pass_line(-1) == pytest.approx(+rs.DOOR_THICKNESS / 2)
+
+
+def _readings(pose):
+  return Readings(np.array(rs.HOME_QPOS), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
+                  np.array(pose, float), np.zeros(3))
+
+
+def test_a_turned_base_lets_go_where_it_stands_and_backs_out_before_it_drives():
+  turned = _readings((-0.21, 0.14, 0.66))
+  assert PassThrough(CFG, turned, psi_x=+1, psi_y=+1).phase == "release"
+  assert PassThrough(CFG, turned, psi_x=+1, psi_y=+1).withdraw is not None
+  assert PassThrough(CFG, _readings((-0.25, LINE, 0.02)), psi_x=+1, psi_y=+1).phase == "advance"
+  assert Drive(CFG, turned, +1, +1).staging is not None
+  # Between the jambs already, it squares up in place and keeps its lane.
+  inside = Drive(CFG, _readings((0.3, 0.18, 0.9)), +1, +1)
+  assert inside.staging is not None and inside.staging.phase == "square"
+  assert inside.line_y == pytest.approx(0.18)
+  assert Drive(CFG, _readings((0.1, LINE, 0.0)), +1, +1).staging is None
+
+
+def test_config_refuses_a_staging_depth_where_the_folded_arm_would_sweep_the_wall():
+  with pytest.raises(ValueError, match="staging_depth"):
+    APFConfig(staging_depth=0.6)
