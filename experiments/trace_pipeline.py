@@ -8,6 +8,8 @@ torque (norms, and the torque in the sensor frame), the base pose, the joint vel
 in ST4 the policy's own action and the command the guard let through; then
 the first collision (when, which geoms, how deep) and the subtask it fell in. It shows how an
 ST4 ends, and where a run is lost, where the grid benchmark only says that it was.
+``--plot FILE.png`` draws the run from above: the base's footprint every second, coloured
+by subtask, over the walls and the leaf as they stand at the end.
 """
 import argparse
 import os
@@ -24,7 +26,45 @@ from mjxdoor.sim import full_scene  # noqa: E402
 from mjxdoor.sim.apf_benchmark import apf_changes  # noqa: E402
 
 
-def main(opening, handle, width, policy, seed=0, changes=None):
+def plot_top_view(path, robot, rows, records, title):
+  """The base's footprint from above every second, coloured by subtask; walls and leaf."""
+  import matplotlib
+  matplotlib.use("Agg")
+  import matplotlib.pyplot as plt
+  from matplotlib.patches import Polygon
+
+  from mjxdoor import robot_spec as rs
+  fig, ax = plt.subplots(figsize=(7, 6))
+  m, d = robot.m, robot.d
+  for name in ("wall_left", "wall_right", "leaf"):
+    g = m.geom(name).id
+    half, centre, rot = m.geom_size[g][:2], d.geom_xpos[g][:2], d.geom_xmat[g].reshape(3, 3)[:2, :2]
+    corners = centre + np.array([[sx, sy] for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]) * half @ rot.T
+    ax.add_patch(Polygon(corners, closed=True, color="saddlebrown" if name == "leaf" else "grey"))
+  ends = np.cumsum([rec.duration_s for rec in records])
+  colours = dict(zip(("ST1", "ST2", "ST3", "ST4", "PASS", "DRIVE"), plt.cm.tab10.colors))
+  shape = np.array([[rs.BASE_LENGTH_FRONT, rs.ROBOT_WIDTH / 2], [rs.BASE_LENGTH_FRONT, -rs.ROBOT_WIDTH / 2],
+                    [-rs.BASE_LENGTH_REAR, -rs.ROBOT_WIDTH / 2], [-rs.BASE_LENGTH_REAR, rs.ROBOT_WIDTH / 2]])
+  seen = set()
+  for time_s, *_, base, _ in rows[::5]:  # every second at 0.2 s periods
+    name = next((rec.name for rec, end in zip(records, ends) if time_s <= end + 1e-9), records[-1].name)
+    c, s = np.cos(base[2]), np.sin(base[2])
+    ax.add_patch(Polygon(base[:2] + shape @ np.array([[c, s], [-s, c]]), closed=True, fill=False,
+                         color=colours[name], lw=0.8, label=None if name in seen else name))
+    seen.add(name)
+  ax.set_xlim(-2.2, 1.6)
+  ax.set_ylim(-1.5, 1.5)
+  ax.set_aspect("equal")
+  ax.set_xlabel("x, door frame (m)")
+  ax.set_ylabel("y (m)")
+  ax.set_title(title, fontsize=9)
+  ax.legend(loc="lower left", fontsize=8)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def main(opening, handle, width, policy, seed=0, changes=None, plot=None):
   cfg = APFConfig(**(changes or {}))
   robot = seg.with_masks(full_scene.make_robot(opening, handle, float(width), int(seed),
                                                control_dt=cfg.control_dt), "renderer", None)
@@ -86,6 +126,11 @@ def main(opening, handle, width, policy, seed=0, changes=None):
           + ", ".join(f"{a} / {b} {depth} mm" for a, b, depth in contacts))
   else:
     print("no collision")
+  if plot:
+    plot_top_view(plot, robot, rows, task.records,
+                  f"{opening} {handle} {width} m, seed {seed}: {task.state} {task.reason}"
+                  + (", collision" if first_hit else ""))
+    print(f"top view: {plot}")
 
 
 if __name__ == "__main__":
@@ -97,5 +142,6 @@ if __name__ == "__main__":
   p.add_argument("seed", type=int, nargs="?", default=0, help="start pose")
   p.add_argument("--apf-set", action="append", default=[], metavar="FIELD=VALUE",
                  help="change an APFConfig field (repeatable)")
+  p.add_argument("--plot", metavar="FILE.png", help="draw the run from above")
   a = p.parse_args()
-  main(a.opening, a.handle, a.width, a.policy, a.seed, apf_changes(a.apf_set))
+  main(a.opening, a.handle, a.width, a.policy, a.seed, apf_changes(a.apf_set), a.plot)

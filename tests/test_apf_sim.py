@@ -273,3 +273,16 @@ def test_from_a_turned_rl_end_pose_the_base_backs_out_lines_up_and_passes():
   jammed = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer",
                     cfg=as_before)
   assert jammed.collided and not jammed.success
+
+
+def test_trace_pipeline_draws_the_run_from_above(tmp_path, capsys):
+  import importlib.util
+  spec = importlib.util.spec_from_file_location("trace_pipeline", "experiments/trace_pipeline.py")
+  trace = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(trace)
+  png = tmp_path / "top.png"
+  trace.main("push_ccw", "lever", 0.75, "docs/runs/cpu_door_any_handover_guard/policy.npz",
+             plot=str(png))
+  out = capsys.readouterr().out
+  assert out.startswith("DONE") and "no collision" in out
+  assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
