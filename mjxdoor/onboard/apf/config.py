@@ -88,13 +88,15 @@ class APFConfig:
   """Stop opening at this estimated door angle (rad)."""
   pull_release_angle: float = 0.9
   """A pull door is let go at this angle (rad) and pushed on from its inner face."""
-  pull_push_toe_in: float = 0.3
+  pull_push_toe_in: float = 0.4
   """Pushing a pull door on from its inner face, the fingertips turn this far (rad) toward
   the leaf, the wrist away from it: the wrist behind the gripper is as wide as it, and held
   parallel it grazed the leaf's face near 84° (two knob doors). After an RL pull, the base
   backed off and turned (−0.23 rad on a 1.25 m Pull-CCW lever door), 0.2 rad still let the
-  wrist graze the leaf near 61° (0.04 mm); 0.3 cleared it on all four such doors of the
-  pipeline check and kept APF's own 78 pull doors (0.75–1.5 m) open (docs/BENCHMARKS.md)."""
+  wrist graze the leaf near 61° (0.04 mm); 0.3 cleared those, but not the guard-trained
+  policy's 1.25 m Pull-CCW knob doors (base 0.26 m off the centre line: 0.11 mm near 56°);
+  0.4 clears them too and keeps APF's own 60 pull doors of 0.75–1.5 m open
+  (docs/BENCHMARKS.md)."""
   open_enough_angle: float = 1.2
   """A door stalled beyond this estimated angle counts as open (rad) if its clear width lets
   the robot through (``pass_clearance``): a 1.5 m leaf stalls near 75°, when the base may
