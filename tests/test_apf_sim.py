@@ -247,16 +247,21 @@ def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angl
     APFConfig(rl_push_handover_angle=-0.1)
 
 
-def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it():
-  """The shipped pipeline generalist pulls a 1.25 m Pull-CCW lever door to APF's release,
-  its base backed off and turned −0.23 rad; APF then pushes the leaf on from its inner face.
-  With the fingertips toed in 0.2 rad the wrist behind them grazed the leaf (0.04 mm) and
-  the run failed; the shipped 0.4 rad (0.3 did too) clears it."""
-  policy = Policy.load("artifacts/door_any_handover.npz")
-  shipped = run_full("pull_ccw", "lever", 1.25, seed=0, policy=policy, masks="renderer")
+# After an RL pull, APF pushes the leaf on from its inner face, the fingertips toed in.
+# The hand-over generalist's 1.25 m Pull-CCW lever door (base backed off and turned −0.23
+# rad): at 0.2 rad the wrist behind the gripper grazed the leaf (0.04 mm). The guard-trained
+# one's 1.25 m Pull-CCW knob door (base 0.26 m off the centre line): at 0.3 rad it grazed it
+# (0.11 mm near 56°). The shipped 0.4 rad clears both.
+@pytest.mark.parametrize("policy_file, handle, too_little", [
+    ("artifacts/door_any_handover.npz", "lever", 0.2),
+    ("artifacts/door_any_handover_guard.npz", "knob", 0.3)])
+def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it(policy_file, handle,
+                                                                     too_little):
+  policy = Policy.load(policy_file)
+  shipped = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer")
   assert shipped.success and not shipped.collided, shipped.task.reason
-  grazing = run_full("pull_ccw", "lever", 1.25, seed=0, policy=policy, masks="renderer",
-                     cfg=APFConfig(pull_push_toe_in=0.2))
+  grazing = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer",
+                     cfg=APFConfig(pull_push_toe_in=too_little))
   assert grazing.collided and not grazing.success
 
 
@@ -286,15 +291,3 @@ def test_trace_pipeline_draws_the_run_from_above(tmp_path, capsys):
   out = capsys.readouterr().out
   assert out.startswith("DONE") and "no collision" in out
   assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
-
-
-def test_after_a_pull_that_leaves_the_base_off_the_centre_line_the_toe_in_clears_the_leaf():
-  """The guard-trained generalist pulls a 1.25 m Pull-CCW knob door and leaves its base
-  0.26 m off the centre line; APF's push from the leaf's inner face then grazed it with the
-  wrist at 0.3 rad of toe-in (0.11 mm near 56°). The shipped 0.4 rad clears it."""
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
-  shipped = run_full("pull_ccw", "knob", 1.25, seed=0, policy=policy, masks="renderer")
-  assert shipped.success and not shipped.collided, shipped.task.reason
-  grazing = run_full("pull_ccw", "knob", 1.25, seed=0, policy=policy, masks="renderer",
-                     cfg=APFConfig(pull_push_toe_in=0.3))
-  assert grazing.collided and not grazing.success
