@@ -8,7 +8,8 @@ from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
 from mjxdoor.onboard.apf.readings import Readings
 from mjxdoor.onboard.apf.staging import (LINEAR_ACCELERATION, STAGING_TIME, TURN_ACCELERATION,
-                                         Staging, lined_up, needs_staging)
+                                         Staging, lined_up, needs_squaring, needs_staging,
+                                         short_of_doorway)
 
 CFG = APFConfig()
 LINE = base_planner.pass_line(+1)
@@ -65,6 +66,16 @@ def test_only_a_push_door_base_short_of_the_doorway_and_off_its_line_stages():
   assert needs_staging(rl_end, +1, LINE, CFG)
   assert not needs_staging(rl_end, -1, LINE, CFG)  # a pull door's leaf stands in the sweep
   assert lined_up((-0.3, LINE, 0.05), LINE, CFG) and not lined_up((-0.3, LINE + 0.03, 0.0), LINE, CFG)
+
+
+def test_short_of_the_doorway_means_the_axle_short_of_the_walls_far_face():
+  far_face = rs.WALL_THICKNESS / 2
+  assert short_of_doorway((far_face - 1e-3, 0.0, 0.0))
+  assert not short_of_doorway((far_face, 0.0, 0.0))
+  # Past the far face, a lined-up base never stages; a turned one squares up in place instead.
+  turned_in = (far_face + 0.05, 0.1, CFG.max_heading + 0.2)
+  assert not needs_staging(turned_in, +1, LINE, CFG) and needs_squaring(turned_in, +1, CFG)
+  assert not needs_squaring((far_face - 0.05, 0.1, CFG.max_heading + 0.2), +1, CFG)
 
 
 def test_the_doorway_line_keeps_off_the_hinge_jamb_by_half_the_leaf():

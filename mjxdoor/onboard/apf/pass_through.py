@@ -11,7 +11,8 @@ from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
-from mjxdoor.onboard.apf.staging import Staging, lined_up, needs_squaring, needs_staging
+from mjxdoor.onboard.apf.staging import (Staging, lined_up, needs_squaring, needs_staging,
+                                         short_of_doorway)
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, joint_move
 from mjxdoor.onboard.spatial import wrap_angle
 
@@ -58,7 +59,7 @@ class PassThrough:
     if (self.retreat_door is None and psi_x > 0
         and abs(float(wrap_angle(r.base_pose[2]))) > cfg.pass_ready_yaw):
       self.phase = "release"  # too turned to move in holding the door: let go here
-      if r.base_pose[0] < rs.WALL_THICKNESS / 2:  # and, short of the doorway, back out
+      if short_of_doorway(r.base_pose):  # and back out first
         self.withdraw = Staging(cfg, r.base_pose, self.line_y)
 
   def _next(self, phase: str):
@@ -148,7 +149,7 @@ class Drive:
     self.staging = None
     if needs_staging(r.base_pose, psi_x, self.line_y, cfg):
       self.staging = Staging(cfg, r.base_pose, self.line_y)
-    elif psi_x > 0 and r.base_pose[0] >= rs.WALL_THICKNESS / 2:
+    elif psi_x > 0 and not short_of_doorway(r.base_pose):
       # Between a push door's jambs already: on along the lane it is in, where nothing
       # touches it; steering across to the line swung its rear corner into the leaf.
       self.line_y = float(r.base_pose[1])

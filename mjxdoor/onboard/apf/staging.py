@@ -37,6 +37,12 @@ TURN_ACCELERATION = 0.5
 one period swung the arm at q_init so hard that the wrist read 41 N."""
 
 
+def short_of_doorway(base_pose) -> bool:
+  """Whether the base's axle is short of the wall's far face (the wall spans
+  x ∈ ±WALL_THICKNESS/2): not yet between the jambs, or still in them."""
+  return base_pose[0] < rs.WALL_THICKNESS / 2
+
+
 def lined_up(base_pose, line_y: float, cfg: APFConfig) -> bool:
   """Whether the base is on the doorway's line y = ``line_y`` and square to the doorway,
   within ``drive_align_offset`` and ``drive_align_yaw``."""
@@ -48,15 +54,14 @@ def lined_up(base_pose, line_y: float, cfg: APFConfig) -> bool:
 def needs_staging(base_pose, psi_x: int, line_y: float, cfg: APFConfig) -> bool:
   """Whether a base about to drive through a ψx door on the line y = ``line_y`` must line up
   first: a push door, the axle short of the wall's far face, and the base not lined up."""
-  behind = base_pose[0] < rs.WALL_THICKNESS / 2
-  return psi_x > 0 and behind and not lined_up(base_pose, line_y, cfg)
+  return psi_x > 0 and short_of_doorway(base_pose) and not lined_up(base_pose, line_y, cfg)
 
 
 def needs_squaring(base_pose, psi_x: int, cfg: APFConfig) -> bool:
   """Whether a base already between a push door's jambs is turned too far to steer on
   (beyond ``max_heading``): driving ahead, it would swing its front into the leaf (an RL ST4
   left it 0.7–1.1 rad on 1.25–1.5 m doors); turning in place there, its corners stay clear."""
-  return (psi_x > 0 and base_pose[0] >= rs.WALL_THICKNESS / 2
+  return (psi_x > 0 and not short_of_doorway(base_pose)
           and abs(float(wrap_angle(base_pose[2]))) > cfg.max_heading)
 
 
