@@ -291,3 +291,42 @@ def test_trace_pipeline_draws_the_run_from_above(tmp_path, capsys):
   out = capsys.readouterr().out
   assert out.startswith("DONE") and "no collision" in out
   assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_after_a_long_rl_pull_the_base_keeps_the_way_round_the_leaf_within_reach(monkeypatch):
+  """The guard-trained generalist pulls Pull-CW lever doors on to 1.07 rad and leaves its base
+  1.3–1.8 m back. On the 0.75 m door (seed 0) it ends turned 1.1 rad, the leaf's edge out of
+  reach at its side: the base now turns toward the waypoint (``workspace.reach_turn``), where
+  driving along its heading alone left the hand 9 cm short."""
+  from mjxdoor.onboard.apf import workspace
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  clean = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
+  assert clean.success and not clean.collided, clean.task.reason
+  monkeypatch.setattr(workspace, "reach_turn", lambda *args: 0.0)
+  short = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
+  assert "could not get round the leaf" in short.task.reason
+
+
+def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(monkeypatch):
+  """Seed 1 of the same door: pushed open from inside, the base stands turned 0.7 rad toward
+  the open leaf, and the folded hand would stand on its free edge (156 N, the hard limit).
+  The pass now backs the base away until the fold clears the leaf (``back_away``)."""
+  from mjxdoor.onboard.apf import pass_through
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+  assert clean.success and not clean.collided, clean.task.reason
+  monkeypatch.setattr(pass_through, "BACK_AWAY_MAX", 0.0)
+  folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+  assert not folded_into.success and "hard force limit" in folded_into.task.reason
+
+
+def test_going_round_the_leaf_the_base_keeps_each_waypoint_well_within_reach():
+  """On the 1.25 m Pull-CW lever door the same policy's pull leaves the first waypoint round
+  the edge 0.40 m from joint 1, inside the usual reach band but too near for a hand pointing
+  along the leaf: the base now keeps each waypoint at ``around_reach`` (0.6 m)."""
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  kept = run_full("pull_cw", "lever", 1.25, seed=0, policy=policy, masks="renderer")
+  assert kept.success and not kept.collided, kept.task.reason
+  near = run_full("pull_cw", "lever", 1.25, seed=0, policy=policy, masks="renderer",
+                  cfg=APFConfig(around_reach=0.4))
+  assert "could not get round the leaf" in near.task.reason

@@ -5,7 +5,7 @@ import pytest
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
+from mjxdoor.onboard.apf.pass_through import Drive, PassThrough, segment_distance
 from mjxdoor.onboard.apf.readings import Readings
 from mjxdoor.onboard.apf.staging import (LINEAR_ACCELERATION, STAGING_TIME, TURN_ACCELERATION,
                                          Staging, lined_up, needs_squaring, needs_staging,
@@ -105,3 +105,29 @@ def test_a_turned_base_lets_go_where_it_stands_and_backs_out_before_it_drives():
 def test_config_refuses_a_staging_depth_where_the_folded_arm_would_sweep_the_wall():
   with pytest.raises(ValueError, match="staging_depth"):
     APFConfig(staging_depth=0.6)
+
+
+def test_distance_to_an_open_leaf_is_to_its_nearest_point():
+  leaf = ((0.0, 0.37), (-0.75, 0.45))  # a 0.75 m pull door's leaf open past 90°, door frame
+  (ax, ay), (bx, by), (px, py) = leaf[0], leaf[1], (-0.4, 0.0)  # in front of the leaf: its line
+  assert segment_distance((px, py), leaf) == pytest.approx(
+      abs((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / np.hypot(bx - ax, by - ay))
+  assert segment_distance((-1.45, 0.45, 0.7), leaf) == pytest.approx(0.70)  # beyond the edge
+  assert segment_distance((0.3, 0.37), leaf) == pytest.approx(0.3)  # beyond the hinge
+  assert segment_distance((0.0, 0.0), ((0.1, 0.0), (0.1, 0.0))) == pytest.approx(0.1)
+
+
+def test_a_pull_doors_pass_backs_away_from_the_open_leaf_before_the_arm_folds():
+  r = _readings((-1.3, 0.1, 0.7))
+  beside = PassThrough(CFG, r, retreat_door=(1.0, 0.0, 0.0), psi_x=-1, psi_y=+1,
+                       leaf=((0.0, 0.37), (-0.75, 0.5)))
+  plain = PassThrough(CFG, r, retreat_door=(1.0, 0.0, 0.0), psi_x=-1, psi_y=+1)
+  for p in (beside, plain):
+    while p.phase == "retreat":
+      step = p(r)
+  assert beside.phase == "back_away" and plain.phase == "clear"
+  step = beside(r)
+  assert step.command.v < 0 and step.command.omega == 0.0  # straight back
+  far = _readings((-1.9, -0.2, 0.7))  # the axle 1.35 m from the leaf's edge: clear
+  beside(far)
+  assert beside.phase == "clear"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mjxdoor.onboard import handle_detection as hd
-from mjxdoor.onboard.apf import arm_model, ik
+from mjxdoor.onboard.apf import arm_model, ik, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle
 from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
@@ -21,10 +21,24 @@ READY = np.array([0.3, 0.6, 3.0, -1.6, 0.2, 1.0, 1.5])  # a posture away from si
     (dict(kp_force=-0.1), "kp_force"), (dict(control_dt=float("nan")), "control_dt"),
     (dict(reach_min=0.9), "reach_min"), (dict(hard_force_limit=500.0), "sensor"),
     (dict(detection_retries=True), "number"), (dict(joint_velocity_scale=1.5), "fraction"),
-    (dict(force_limit_passive=50.0), "passive"), (dict(hold_max_omega=0.8), "hold_max_omega")])
+    (dict(force_limit_passive=50.0), "passive"), (dict(hold_max_omega=0.8), "hold_max_omega"),
+    (dict(around_reach=0.85), "around_reach")])
 def test_config_rejects_bad_values(change, match):
   with pytest.raises(ValueError, match=match):
     APFConfig(**change)
+
+
+def test_a_hand_target_out_of_reach_at_the_bases_side_turns_the_base_toward_it():
+  arm = np.zeros(3)
+  left, right = np.array([0.3, 0.9, 0.9]), np.array([0.3, -0.9, 0.9])  # beyond μ_max = 0.8
+  assert workspace.reach_turn(left, arm, 0.8, 2.0, 0.25) == pytest.approx(0.25)  # capped
+  assert workspace.reach_turn(right, arm, 0.8, 2.0, 0.25) == pytest.approx(-0.25)
+  slightly = np.array([0.85, 0.05, 0.9])  # just out of reach, nearly ahead: a gentle turn
+  assert workspace.reach_turn(slightly, arm, 0.8, 2.0, 0.25) == pytest.approx(
+      2.0 * np.arctan2(0.05, 0.85))
+  assert workspace.reach_turn(np.array([0.2, 0.5, 0.9]), arm, 0.8, 2.0, 0.25) == 0.0  # in reach
+  # Driving along the heading alone barely helps with a target at the side.
+  assert abs(workspace.reach_speed(left, arm, 0.4, 0.8, 1.2)) < 0.1
 
 
 def test_config_limits_are_high_on_manipulation_axes():

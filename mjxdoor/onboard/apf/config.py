@@ -97,6 +97,12 @@ class APFConfig:
   policy's 1.25 m Pull-CCW knob doors (base 0.26 m off the centre line: 0.11 mm near 56°);
   0.4 clears them too and keeps APF's own 60 pull doors of 0.75–1.5 m open
   (docs/BENCHMARKS.md)."""
+  around_reach: float = 0.6
+  """The reach (m, joint 1 to the hand) at which the base keeps the hand's next waypoint
+  round a pull door's free edge: the hand is free there, and the waypoints are reachable
+  only well inside the band. Pointing along the leaf toward the hinge, the hand stopped
+  6 cm short of a waypoint 0.40 m from joint 1, and as short of one 0.79 m from it (RL pulls
+  to 1.07 rad of 1.25 m Pull-CW and Pull-CCW lever doors), neither of which moved the base."""
   open_enough_angle: float = 1.2
   """A door stalled beyond this estimated angle counts as open (rad) if its clear width lets
   the robot through (``pass_clearance``): a 1.5 m leaf stalls near 75°, when the base may
@@ -249,6 +255,9 @@ class APFConfig:
                        f"{self.rl_pull_handover!r}")
     if self.reach_min >= self.reach_max:
       raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
+    if not self.reach_min <= self.around_reach <= self.reach_max:
+      raise ValueError(f"around_reach {self.around_reach} must lie in the reach band "
+                       f"[{self.reach_min}, {self.reach_max}]")
     if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:
       raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
     if self.hold_max_omega > self.base_max_omega:

@@ -35,18 +35,38 @@ CLEAR_TIME = 4.0
 joint-space move from beside the leaf could sweep the arm through it."""
 HOME_TIME = 20.0
 """Longest the arm may take back to q_init (s)."""
+LEAF_MARGIN = 0.1
+"""How far (m) the folded arm's sweep keeps off a pull door's leaf standing open on the
+robot's side: the base backs away until its axle is ``arm_model.HOME_REACH`` + this from the
+leaf. Pushed open by an RL ST4 turned 0.7 rad toward it, the folded hand stood on the leaf's
+free edge (156 N)."""
+BACK_AWAY_SPEED = 0.1
+"""Base speed (m/s) backing away from the open leaf."""
+BACK_AWAY_MAX = 0.6
+"""Longest back-away (m): turned side-on to the leaf, backing gains little distance."""
+
+
+def segment_distance(point, segment) -> float:
+  """Horizontal distance (m) from ``point`` to the segment ``(a, b)`` (door frame)."""
+  a, b = (np.asarray(e, float)[:2] for e in segment)
+  p = np.asarray(point, float)[:2]
+  t = np.clip(np.dot(p - a, b - a) / max(float(np.dot(b - a, b - a)), 1e-12), 0.0, 1.0)
+  return float(np.linalg.norm(p - (a + t * (b - a))))
 
 
 class PassThrough:
   def __init__(self, cfg: APFConfig, r: Readings, retreat_door=None, psi_x: int = 1,
-               psi_y: int = 1):
+               psi_y: int = 1, leaf=None):
     """``retreat_door``: for a hand that holds nothing (it pushed the leaf), the door-frame
     direction (3,) to back off in; it skips moving in and letting go. On a push door
     (``psi_x`` > 0) a base turned past ``pass_ready_yaw`` does not move in either: the hand
     lets go where it is, and, short of the doorway, the base backs straight out to
     ``staging_depth`` before the arm folds back to q_init (``withdraw``: folded beside the
-    leaf, the forearm swept into it), the hand coming out along the door's normal."""
-    self.cfg = cfg
+    leaf, the forearm swept into it), the hand coming out along the door's normal.
+    ``leaf``: the hinge and free edge (door frame) of a pull door's leaf standing open on the
+    robot's side; before the arm folds, the base backs away from it (``back_away``) until
+    the fold clears it."""
+    self.cfg, self.leaf = cfg, leaf
     self.line_y = base_planner.pass_line(psi_y)
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     h = hand_state(r)
@@ -96,10 +116,24 @@ class PassThrough:
                 else -to_base(self.retreat_door, pose[2]))
         target = target - RETREAT * min(self.t / 1.5, 1.0) * away
         if self.t > 1.6:
-          self._next("clear" if self.withdraw is None else "withdraw")
+          self._next("withdraw" if self.withdraw is not None
+                     else "back_away" if self.leaf is not None else "clear")
           self.out_from = (h.pos_door.copy(), h.rot_door.copy(), float(pose[0]))
           self.q_hold = None
       return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))
+    if self.phase == "back_away":
+      # Straight back along the heading, the hand held where it let go (door frame), until
+      # the folded arm's sweep clears the leaf.
+      pos0, rot0, _ = self.out_from
+      if self.q_hold is None:
+        self.q_hold, self.back_from = r.q.copy(), pose[:2].copy()
+      done = (segment_distance(pose, self.leaf) >= arm_model.HOME_REACH + LEAF_MARGIN
+              or np.linalg.norm(pose[:2] - self.back_from) >= BACK_AWAY_MAX)
+      base = (0.0, 0.0) if done else (-BACK_AWAY_SPEED, 0.0)
+      if done:
+        self._next("clear")
+      return Step(hand_to(h, r, to_base(pos0 - np.r_[pose[:2], 0.0], pose[2]),
+                          _door_to_base_rot(rot0, pose[2]), cfg, self.pi, base=base))
     if self.phase == "withdraw":
       # The base backs straight out along its heading (the staging's first phase). The hand
       # comes out of the doorway along the door's normal as the base gains depth, then rides

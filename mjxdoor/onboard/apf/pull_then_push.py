@@ -93,11 +93,16 @@ class PullThenPush:
     target = to_base(target_door - np.r_[r.base_pose[:2], 0.0], yaw)
     c, s = np.cos(yaw), np.sin(yaw)
     rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot_door
-    # Workspace checker: a hand target too close to (or far from) the arm moves the base.
+    # Workspace checker: a hand target too close to (or far from) the arm moves the base,
+    # and one out of reach at its side turns it. Going round the edge, the hand holds
+    # nothing, and the base keeps each waypoint at ``around_reach``.
     cfg = self.cfg
-    v = workspace.reach_speed(target, h.frames.arm_base, cfg.reach_min, cfg.reach_max,
-                              cfg.base_gain)
-    base = (float(np.clip(v, -cfg.base_max_v, cfg.base_max_v)), 0.0)
+    band = ((cfg.around_reach, cfg.around_reach) if self.phase == "around"
+            else (cfg.reach_min, cfg.reach_max))
+    v = workspace.reach_speed(target, h.frames.arm_base, *band, cfg.base_gain)
+    omega = workspace.reach_turn(target, h.frames.arm_base, cfg.reach_max, cfg.heading_gain,
+                                 cfg.hold_max_omega)
+    base = (float(np.clip(v, -cfg.base_max_v, cfg.base_max_v)), omega)
     cmd = hand_to(h, r, target, rot, cfg, self.pi, max_linear=max_linear, base=base)
     return cmd, float(np.linalg.norm(target_door - h.pos_door))
 
@@ -199,5 +204,6 @@ class PullThenPush:
     if self.angle >= cfg.open_target_angle or (stalled and wide):
       self.phase = "done"
       self.retreat = np.r_[self._a(self.angle), 0.0]
+      self.leaf = (self.hinge.copy(), self.hinge + self.width * self._u(self.angle))
       return Step(cmd, DONE, f"door at {np.degrees(self.angle):.0f}° (estimated), pushed from inside")
     return Step(cmd, note=f"door at {np.degrees(self.angle):.0f}° (estimated)")

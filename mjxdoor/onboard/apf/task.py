@@ -248,7 +248,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       current = opener
     elif name == "ST4":
       current = PassThrough(cfg, r, getattr(opener, "retreat", None), result.psi_x,
-                            result.psi_y)
+                            result.psi_y, leaf=getattr(opener, "leaf", None))
     elif name == "PASS":
       current = Drive(cfg, r, result.psi_x, result.psi_y)
     elif name == "DRIVE":

@@ -27,6 +27,17 @@ def reach_speed(ee_pos, arm_base, reach_min: float, reach_max: float, gain: floa
   return 0.0
 
 
+def reach_turn(ee_pos, arm_base, reach_max: float, gain: float, max_omega: float) -> float:
+  """Base turn rate (rad/s, + left) that swings joint 1 toward a hand target beyond μ_max
+  and off the base's heading: ``reach_speed`` drives only along the heading, and a
+  differential drive cannot slide toward a target at its side (an RL pull can leave the base
+  turned 1.1 rad to the doorway, the leaf's edge beside it). ``gain`` per radian of bearing."""
+  if reach(ee_pos, arm_base) <= reach_max:
+    return 0.0
+  bearing = np.arctan2(ee_pos[1] - arm_base[1], ee_pos[0] - arm_base[0])
+  return float(np.clip(gain * bearing, -max_omega, max_omega))
+
+
 def base_twist_at(point: np.ndarray, v: float, omega: float) -> np.ndarray:
   """Ẋ_mb: the twist (6,) a base command (v, ω) gives a point fixed to the base, base frame."""
   return np.array([v - omega * point[1], omega * point[0], 0.0, 0.0, 0.0, omega])
