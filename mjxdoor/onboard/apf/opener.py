@@ -60,6 +60,7 @@ class DoorOpener:
     self.posture = r.q.copy()
     self.goal_x = None
     self.history: list[float] = []
+    self.path = [self.arc.start_pos[:2].copy()]  # the grasp point's, door frame
     self.pi.reset()
 
   def observe(self, h) -> float:
@@ -67,6 +68,19 @@ class DoorOpener:
     history the stall checks read; whoever moves the hand (this opener, or a policy)."""
     self.angle = self.arc.angle(h.rot_door)
     self.history.append(self.angle)
+    return self.angle
+
+  def observe_policy(self, h) -> float:
+    """``observe`` for a hand a policy moves: the larger of the hand's turn and the turn along
+    a circle fitted to the grasp point's path (``DoorArc.fit_path``). A knob lets the hand
+    yaw behind the leaf, so its turn reads low: the guard-trained policy's 0.75 m Push-CW
+    knob door stood at its 100° stop while the hand's turn read 87°, and the policy pushed
+    on against the stop until ST4 timed out."""
+    self.observe(h)
+    self.path.append(h.pos_door[:2].copy())
+    fitted = self.arc.fit_path(self.path)
+    if fitted is not None and fitted[1] > self.angle:
+      self.angle = self.history[-1] = fitted[1]
     return self.angle
 
   def __call__(self, r: Readings) -> controller.Command:

@@ -181,7 +181,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
         step = Step(_raw(qd, v, w), FAILED if why else "running",
                     why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)")
       else:
-        opener.angle = opener.arc.angle(h.rot_door)
+        opener.observe_policy(h)
         if 0 < cfg.rl_push_handover_angle <= opener.angle:  # APF opens on from the next period
           opener.taken_over = True
         # The policy's training episodes ended at its open angle: past it, it would go on
