@@ -315,9 +315,17 @@ def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(mo
   policy = Policy.load("artifacts/door_any_handover_guard.npz")
   clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
   assert clean.success and not clean.collided, clean.task.reason
-  monkeypatch.setattr(pass_through, "BACK_AWAY_MAX", 0.0)
-  folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+  with monkeypatch.context() as patch:
+    patch.setattr(pass_through, "BACK_AWAY_MAX", 0.0)
+    folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
   assert not folded_into.success and "hard force limit" in folded_into.task.reason
+  # On the 0.9 m door the arm ends in another IK branch (joint 4 4.5 rad from q_init): its
+  # move home sweeps wider, and the base keeps FAR_SWEEP_MARGIN more off the leaf.
+  wide = run_full("pull_cw", "lever", 0.9, seed=0, policy=policy, masks="renderer")
+  assert wide.success and not wide.collided, wide.task.reason
+  monkeypatch.setattr(pass_through, "FAR_FROM_HOME", np.inf)
+  swept = run_full("pull_cw", "lever", 0.9, seed=0, policy=policy, masks="renderer")
+  assert swept.collided and not swept.success
 
 
 def test_going_round_the_leaf_the_base_keeps_each_waypoint_well_within_reach():
@@ -330,3 +338,17 @@ def test_going_round_the_leaf_the_base_keeps_each_waypoint_well_within_reach():
   near = run_full("pull_cw", "lever", 1.25, seed=0, policy=policy, masks="renderer",
                   cfg=APFConfig(around_reach=0.4))
   assert "could not get round the leaf" in near.task.reason
+
+
+def test_a_policy_pushing_a_knob_door_to_its_stop_is_seen_to_have_opened_it(monkeypatch):
+  """The guard-trained generalist opens the 0.75 m Push-CW knob door to its 100° stop, but the
+  hand's turn on the knob read 87°, and the policy pushed on against the stop until ST4 timed
+  out. Read from the grasp point's path (``DoorOpener.observe_policy``), the door is open."""
+  from mjxdoor.onboard.apf.opener import DoorOpener
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  cfg = APFConfig(st4_timeout=12.0)
+  opened = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
+  assert opened.success and not opened.collided, opened.task.reason
+  monkeypatch.setattr(DoorOpener, "observe_policy", DoorOpener.observe)
+  by_the_hand = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
+  assert "not open after 12 s (87° estimated)" in by_the_hand.task.reason

@@ -364,3 +364,26 @@ def test_the_command_ramp_yields_to_the_joint_position_limits():
   out = limit_acceleration(prev, wanted, 0.3, *_limit_velocities(q, cfg))
   assert out[1] == pytest.approx(0.02 / cfg.control_dt) and out[1] < free[1]
   np.testing.assert_allclose(np.delete(out, 1), np.delete(free, 1))  # continuous joints: no bound
+
+
+def test_a_policys_push_reads_the_door_angle_from_the_path_where_the_hands_turn_lags():
+  """``DoorOpener.observe_policy``: on a knob the hand yaws behind the leaf (here by 13 %:
+  87° read at a 100° stop); the turn along the grasp point's fitted path reads the leaf."""
+  from types import SimpleNamespace
+
+  from mjxdoor.onboard.apf.opener import DoorOpener
+  hinge, p0 = np.array([0.02, 0.36]), np.array([-0.1, -0.30, 1.0])
+  r = Readings(np.array(READY), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
+               np.array([-0.8, 0.0, 0.0]), np.zeros(3))
+  rot = lambda a: np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
+  thetas = np.linspace(0.02, 1.75, 60)
+  follow, bumpy = DoorOpener(APFConfig(), +1, +1), DoorOpener(APFConfig(), +1, +1)
+  for opener in (follow, bumpy):
+    opener.begin(r, p0, np.eye(3))
+  for i, theta in enumerate(thetas):
+    pos = np.r_[hinge + rot(theta)[:2, :2] @ (p0[:2] - hinge), 1.0]
+    follow.observe_policy(SimpleNamespace(pos_door=pos, rot_door=rot(0.87 * theta)))
+    off_arc = pos + np.array([0.03 * (i % 2), 0.0, 0.0])  # a slipping grasp: no arc to fit
+    bumpy.observe_policy(SimpleNamespace(pos_door=off_arc, rot_door=rot(0.87 * theta)))
+  assert follow.angle == pytest.approx(1.75, abs=0.01) and follow.history[-1] == follow.angle
+  assert bumpy.angle == pytest.approx(0.87 * 1.75, abs=1e-6)  # the hand's turn, as before

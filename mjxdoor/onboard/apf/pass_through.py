@@ -40,6 +40,13 @@ LEAF_MARGIN = 0.1
 robot's side: the base backs away until its axle is ``arm_model.HOME_REACH`` + this from the
 leaf. Pushed open by an RL ST4 turned 0.7 rad toward it, the folded hand stood on the leaf's
 free edge (156 N)."""
+FAR_FROM_HOME = 1.0
+"""A joint error (rad) past which the move back to q_init sweeps the arm wide: an RL ST4 can
+leave the arm in another inverse-kinematics branch (the elbow flipped, joint 4 4.5 rad from
+q_init), and the straight joint-space move then swept the wrist into the open leaf (0.16 mm,
+the guard-trained policy's 0.9 m Pull-CW lever door, the base backed off to HOME_REACH +
+LEAF_MARGIN); the base then keeps ``FAR_SWEEP_MARGIN`` more off the leaf."""
+FAR_SWEEP_MARGIN = 0.3
 BACK_AWAY_SPEED = 0.1
 """Base speed (m/s) backing away from the open leaf."""
 BACK_AWAY_MAX = 0.6
@@ -126,8 +133,10 @@ class PassThrough:
       # the folded arm's sweep clears the leaf.
       pos0, rot0, _ = self.out_from
       if self.q_hold is None:
+        far = np.max(np.abs(arm_model.joint_error(Q_INIT, r.q))) > FAR_FROM_HOME
         self.q_hold, self.back_from = r.q.copy(), pose[:2].copy()
-      done = (segment_distance(pose, self.leaf) >= arm_model.HOME_REACH + LEAF_MARGIN
+        self.clearance = arm_model.HOME_REACH + LEAF_MARGIN + (FAR_SWEEP_MARGIN if far else 0.0)
+      done = (segment_distance(pose, self.leaf) >= self.clearance
               or np.linalg.norm(pose[:2] - self.back_from) >= BACK_AWAY_MAX)
       base = (0.0, 0.0) if done else (-BACK_AWAY_SPEED, 0.0)
       if done:
