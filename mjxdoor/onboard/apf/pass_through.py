@@ -100,8 +100,7 @@ class PassThrough:
     pose = r.base_pose
     if self.phase in ("advance", "release", "retreat"):
       # The hand keeps the door where it is (door frame), whatever the base does.
-      target = to_base(self.hold_pos - np.r_[pose[:2], 0.0], pose[2])
-      rot = _door_to_base_rot(self.hold_rot, pose[2])
+      target, rot = _in_base(self.hold_pos, self.hold_rot, pose)
       base = (0.0, 0.0)
       if self.phase == "advance":
         # As far in as the arm's reach band allows, on the doorway's line.
@@ -127,22 +126,22 @@ class PassThrough:
                      else "back_away" if self.leaf is not None else "clear")
           self.out_from = (h.pos_door.copy(), h.rot_door.copy(), float(pose[0]))
           self.q_hold = None
+          if self.leaf is not None:  # how far from the leaf the base must stand to fold
+            far = np.max(np.abs(arm_model.joint_error(Q_INIT, r.q))) > FAR_FROM_HOME
+            self.clearance = (arm_model.HOME_REACH + LEAF_MARGIN
+                              + (FAR_SWEEP_MARGIN if far else 0.0))
+            self.back_from = pose[:2].copy()
       return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))
     if self.phase == "back_away":
       # Straight back along the heading, the hand held where it let go (door frame), until
       # the folded arm's sweep clears the leaf.
       pos0, rot0, _ = self.out_from
-      if self.q_hold is None:
-        far = np.max(np.abs(arm_model.joint_error(Q_INIT, r.q))) > FAR_FROM_HOME
-        self.q_hold, self.back_from = r.q.copy(), pose[:2].copy()
-        self.clearance = arm_model.HOME_REACH + LEAF_MARGIN + (FAR_SWEEP_MARGIN if far else 0.0)
       done = (segment_distance(pose, self.leaf) >= self.clearance
               or np.linalg.norm(pose[:2] - self.back_from) >= BACK_AWAY_MAX)
       base = (0.0, 0.0) if done else (-BACK_AWAY_SPEED, 0.0)
       if done:
         self._next("clear")
-      return Step(hand_to(h, r, to_base(pos0 - np.r_[pose[:2], 0.0], pose[2]),
-                          _door_to_base_rot(rot0, pose[2]), cfg, self.pi, base=base))
+      return Step(hand_to(h, r, *_in_base(pos0, rot0, pose), cfg, self.pi, base=base))
     if self.phase == "withdraw":
       # The base backs straight out along its heading (the staging's first phase). The hand
       # comes out of the doorway along the door's normal as the base gains depth, then rides
@@ -151,8 +150,7 @@ class PassThrough:
       pos0, rot0, x0 = self.out_from
       out = pos0 - np.array([x0 - pose[0], 0.0, 0.0])
       if self.q_hold is None and out[0] > -(rs.WALL_THICKNESS / 2 + HAND_OUT):
-        cmd = hand_to(h, r, to_base(out - np.r_[pose[:2], 0.0], pose[2]),
-                      _door_to_base_rot(rot0, pose[2]), cfg, self.pi, base=base)
+        cmd = hand_to(h, r, *_in_base(out, rot0, pose), cfg, self.pi, base=base)
       else:
         if self.q_hold is None:
           self.q_hold = r.q.copy()
@@ -175,6 +173,12 @@ class PassThrough:
         return Step(cmd, FAILED, f"arm did not reach q_init (error {err:.2f} rad)")
       return Step(cmd)
     raise AssertionError(self.phase)
+
+
+def _in_base(pos_door, rot_door, base_pose):
+  """A hand pose held fixed in the door frame, as a target in the base frame at ``base_pose``."""
+  return (to_base(pos_door - np.r_[base_pose[:2], 0.0], base_pose[2]),
+          _door_to_base_rot(rot_door, base_pose[2]))
 
 
 def _door_to_base_rot(rot_door: np.ndarray, base_yaw: float) -> np.ndarray:
