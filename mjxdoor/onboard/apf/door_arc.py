@@ -12,7 +12,11 @@ A round knob also lets the hand yaw a little about the vertical while the leaf p
 behind the leaf at 60° on a 1.4 m door), which that hinge amplifies (16 cm off). The grasp
 point itself stays on the handle, on a circle round the hinge whatever the hand's yaw: once
 the hand has come a long way round, a circle fitted to its path (``fit_path``) gives the
-hinge and the angle from positions alone.
+hinge and the angle from positions alone. The fitted circle's centre is held on the hinge
+line, the face of the leaf that its hinge pins stand on (x = ψx·t/2 in the door frame): an
+arc of 50–60° places a free centre poorly. On the 1.5 m Pull-CW lever door, where an RL pull
+let the grip slide 2 cm along the lever and back, the free centre came 32 cm from the hinge
+and the one on the line 0.2 cm.
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mjxdoor import robot_spec as rs
 from mjxdoor.onboard import spatial
 
 MIN_ANGLE_FOR_RADIUS = 0.12
@@ -33,22 +38,23 @@ MAX_FIT_RESIDUAL = 0.01
 the path is no arc."""
 
 
-def fit_circle(points) -> tuple[np.ndarray, float, float] | None:
-  """Least-squares circle through 2-D ``points`` (N, 2): centre (2,), radius, RMS residual
-  (m); None for fewer than 3 points or points on a line. The algebraic (Kåsa) fit: linear in
-  (cx, cy, r² − |c|²), no iterations."""
+def fit_circle_on_line(points, centre_x: float) -> tuple[np.ndarray, float, float] | None:
+  """Least-squares circle through 2-D ``points`` (N, 2) whose centre lies on the line
+  x = ``centre_x``: centre (2,), radius, RMS residual (m); None for fewer than 2 points or
+  points all at one y. The algebraic (Kåsa) fit, linear in (cy, r² − cy²) once x is measured
+  from that line: no iterations."""
   pts = np.asarray(points, float)
-  if len(pts) < 3:
+  if len(pts) < 2:
     return None
-  x, y = pts[:, 0], pts[:, 1]
-  a = np.c_[2 * x, 2 * y, np.ones(len(pts))]
-  if np.linalg.matrix_rank(a, tol=1e-6) < 3:
+  x, y = pts[:, 0] - centre_x, pts[:, 1]
+  a = np.c_[2 * y, np.ones(len(pts))]
+  if np.linalg.matrix_rank(a, tol=1e-6) < 2:
     return None
-  cx, cy, k = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
-  r2 = k + cx * cx + cy * cy
+  cy, k = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
+  r2 = k + cy * cy
   if not np.isfinite(r2) or r2 <= 0:
     return None
-  centre, radius = np.array([cx, cy]), float(np.sqrt(r2))
+  centre, radius = np.array([centre_x, cy]), float(np.sqrt(r2))
   residual = float(np.sqrt(np.mean((np.linalg.norm(pts - centre, axis=1) - radius) ** 2)))
   return centre, radius, residual
 
@@ -71,6 +77,12 @@ class DoorArc:
                float(np.arctan2(n[1], n[0])), radius_prior)
 
   @property
+  def hinge_x(self) -> float:
+    """The hinge line's x in the door frame (m): the pins stand on the face the leaf swings
+    toward, the far face of a push door and the robot's face of a pull door."""
+    return self.psi_x * rs.DOOR_THICKNESS / 2
+
+  @property
   def rotation(self) -> int:
     """+1 when opening turns the leaf counter-clockwise seen from above."""
     return self.psi_x * self.psi_y
@@ -91,9 +103,10 @@ class DoorArc:
 
   def fit_path(self, path) -> tuple[np.ndarray, float] | None:
     """Hinge (2,) and door angle (rad) from the hand's path ``path`` (N, 2) in the door frame,
-    from the closed door to now: a circle fitted to it, whose centre is the hinge. None
-    unless the path is an arc of a plausible radius, long enough and close to its circle."""
-    fit = fit_circle(path)
+    from the closed door to now: a circle fitted to it, whose centre is the hinge, on the
+    hinge line. None unless the path is an arc of a plausible radius, long enough and close
+    to its circle."""
+    fit = fit_circle_on_line(path, self.hinge_x)
     if fit is None:
       return None
     centre, radius, residual = fit
