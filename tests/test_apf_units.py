@@ -9,8 +9,9 @@ import pytest
 from mjxdoor.onboard import handle_detection as hd
 from mjxdoor.onboard.apf import arm_model, ik, workspace
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle
+from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle_on_line
 from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
+from mjxdoor.onboard.apf.pull_then_push import PullThenPush
 from mjxdoor.onboard.apf.readings import Readings, fault
 
 DT = 0.2
@@ -126,8 +127,51 @@ def test_door_arc_takes_hinge_and_angle_from_the_path_when_the_hand_yaws_behind_
   bumpy[::2] += 0.03
   assert arc.fit_path(bumpy) is None
   assert arc.fit_path(hinge + 3.0 * (path - hinge)) is None
-  assert fit_circle(np.c_[np.linspace(0, 1, 5), np.linspace(0, 2, 5)]) is None  # a line
-  assert fit_circle(path[:2]) is None
+  assert fit_circle_on_line(np.c_[np.linspace(0, 1, 5), np.full(5, 0.3)], 0.0) is None  # one y
+  assert fit_circle_on_line(path[:1], -0.02) is None
+
+
+# The grasp point's path on the 1.5 m Pull-CW lever door (hinge at (-0.02, 0.75)) while the
+# guard-trained policy pulled it to 0.80 rad, recorded in the C simulation: the grip slid
+# 2 cm along the lever toward the hinge and back.
+SLID_LEVER_PATH = np.array([
+    [-0.109, -0.62], [-0.215, -0.607], [-0.249, -0.602], [-0.303, -0.589], [-0.352, -0.576],
+    [-0.388, -0.565], [-0.419, -0.552], [-0.452, -0.538], [-0.489, -0.522], [-0.53, -0.504],
+    [-0.575, -0.484], [-0.621, -0.461], [-0.668, -0.436], [-0.716, -0.41], [-0.763, -0.383],
+    [-0.807, -0.356], [-0.851, -0.325], [-0.894, -0.293], [-0.94, -0.255], [-0.978, -0.224],
+    [-1.02, -0.185], [-1.065, -0.139]])
+
+
+def test_the_hinge_fit_holds_its_centre_on_the_hinge_line_against_a_grip_that_slid():
+  hinge = np.array([-0.02, 0.75])
+  arc = DoorArc.start(-1, 1, np.r_[SLID_LEVER_PATH[0], 0.9], np.eye(3), (1.0, 0.0, 0.0), 0.8)
+  assert arc.hinge_x == pytest.approx(hinge[0])
+  centre, angle = arc.fit_path(SLID_LEVER_PATH)
+  assert np.linalg.norm(centre - hinge) < 0.01 and angle == pytest.approx(0.80, abs=0.01)
+  # A free centre, fitted the same way, lands a third of a metre away.
+  x, y = SLID_LEVER_PATH.T
+  free = np.linalg.lstsq(np.c_[2 * x, 2 * y, np.ones(len(x))], x * x + y * y, rcond=None)[0][:2]
+  assert np.linalg.norm(free - hinge) > 0.3
+
+
+def _pushing(cfg, felt):
+  """A Pull-CW 0.9 m door's PullThenPush in its push phase, its angle estimate at the goal."""
+  opener = PullThenPush(cfg, -1, 1)
+  opener.begin(_readings())
+  opener.phase, opener.release_angle, opener.hinge = "push", 0.9, np.array([-0.02, 0.45])
+  opener.width, opener.edge, opener.along, opener.push_angle = 0.9, 0.89, 0.77, 0.9
+  opener.angle, opener.felt = cfg.open_target_angle, felt
+  return opener
+
+
+def test_a_pull_doors_push_that_never_met_the_leaf_fails_rather_than_passing():
+  cfg = APFConfig()
+  blind = _pushing(cfg, felt=False).step(_readings())
+  assert blind.status == "failed" and "never met the leaf" in blind.note
+  assert _pushing(cfg, felt=True).step(_readings()).status == "done"
+  touched = _pushing(cfg, felt=False)
+  touched.step(_readings(force=np.array([cfg.contact_force + 5.0, 0.0, 0.0])))
+  assert touched.felt
 
 
 def _readings(**change):

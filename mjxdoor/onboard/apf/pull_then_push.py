@@ -173,6 +173,7 @@ class PullThenPush:
         if not self.waypoints:
           self.along = self.edge - 0.12
           self.push_angle = a1
+          self.felt = False  # whether the push has met the leaf yet
           self._next("push")
       elif self.t > WAYPOINT_TIME:
         return Step(cmd, FAILED, f"pull door: hand could not get round the leaf ({err:.2f} m off)")
@@ -190,6 +191,7 @@ class PullThenPush:
     hand_angle = float(self.rotation * np.angle(np.exp(1j * rel)))
     if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
       self.angle = hand_angle
+      self.felt = True
     else:
       self.angle = max(self.angle, hand_angle)
     self.history.append(self.angle)
@@ -202,6 +204,13 @@ class PullThenPush:
     stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE
     wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.pass_clearance
     if self.angle >= cfg.open_target_angle or (stalled and wide):
+      if not self.felt:
+        # The hand swept the whole arc without meeting the leaf: it came round on the leaf's
+        # near side, as when the edge lies farther out than the pull's estimate. The leaf
+        # still stands where the pull left it, and the pass would drive into it (167 N on
+        # the 1.5 m Pull-CCW lever door, estimated 1.29 m wide).
+        return Step(cmd, FAILED, "pull door: the push never met the leaf (its estimate, "
+                    f"{self.width:.2f} m wide, is off)")
       self.phase = "done"
       self.retreat = np.r_[self._a(self.angle), 0.0]
       self.leaf = (self.hinge.copy(), self.hinge + self.width * self._u(self.angle))
