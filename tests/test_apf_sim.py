@@ -352,3 +352,19 @@ def test_a_policy_pushing_a_knob_door_to_its_stop_is_seen_to_have_opened_it(monk
   monkeypatch.setattr(DoorOpener, "observe_policy", DoorOpener.observe)
   by_the_hand = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
   assert "not open after 12 s (87° estimated)" in by_the_hand.task.reason
+
+
+def test_a_grip_that_slid_along_a_lever_still_finds_the_leafs_edge(monkeypatch):
+  """The guard-trained generalist's pull of the 1.5 m Pull-CW lever door let the grip slide
+  along the lever: a circle with a free centre fitted to its path came 32 cm off the hinge,
+  and the leaf's width estimated from the hand's turn instead (1.18 m) sent the hand round on
+  the leaf's near side. The circle held on the hinge line finds the edge; with free fits
+  alone the push now fails by name instead of passing into the leaf (155 N)."""
+  from mjxdoor.onboard.apf import door_arc
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  found = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
+  assert found.success and not found.collided, found.task.reason
+  free = door_arc.fit_circle
+  monkeypatch.setattr(door_arc, "fit_circle", lambda points, centre_x=None: free(points))
+  missed = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
+  assert "the push never met the leaf" in missed.task.reason

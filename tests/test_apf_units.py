@@ -9,7 +9,7 @@ import pytest
 from mjxdoor.onboard import handle_detection as hd
 from mjxdoor.onboard.apf import arm_model, ik, workspace
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle_on_line
+from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle
 from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
 from mjxdoor.onboard.apf.pull_then_push import PullThenPush
 from mjxdoor.onboard.apf.readings import Readings, fault
@@ -127,31 +127,45 @@ def test_door_arc_takes_hinge_and_angle_from_the_path_when_the_hand_yaws_behind_
   bumpy[::2] += 0.03
   assert arc.fit_path(bumpy) is None
   assert arc.fit_path(hinge + 3.0 * (path - hinge)) is None
-  assert fit_circle_on_line(np.c_[np.linspace(0, 1, 5), np.full(5, 0.3)], 0.0) is None  # one y
-  assert fit_circle_on_line(path[:1], -0.02) is None
+  assert fit_circle(np.c_[np.linspace(0, 1, 5), np.linspace(0, 2, 5)]) is None  # a line
+  assert fit_circle(path[:2]) is None
+  assert fit_circle(np.c_[np.linspace(0, 1, 5), np.full(5, 0.3)], 0.0) is None  # one y
+  assert fit_circle(path[:1], -0.02) is None
 
 
-# The grasp point's path on the 1.5 m Pull-CW lever door (hinge at (-0.02, 0.75)) while the
-# guard-trained policy pulled it to 0.80 rad, recorded in the C simulation: the grip slid
-# 2 cm along the lever toward the hinge and back.
-SLID_LEVER_PATH = np.array([
+# Grasp-point paths recorded in the C simulation while the guard-trained policy pulled, the
+# grip sliding along the lever: on the 1.5 m Pull-CW door (hinge at (-0.02, 0.75)) 2 cm
+# toward the hinge and back, to 0.80 rad; on the 1.25 m Pull-CCW door (hinge at
+# (-0.02, -0.625)) 3 cm toward the hinge, to 0.78 rad.
+SLID_THERE_AND_BACK = np.array([
     [-0.109, -0.62], [-0.215, -0.607], [-0.249, -0.602], [-0.303, -0.589], [-0.352, -0.576],
     [-0.388, -0.565], [-0.419, -0.552], [-0.452, -0.538], [-0.489, -0.522], [-0.53, -0.504],
     [-0.575, -0.484], [-0.621, -0.461], [-0.668, -0.436], [-0.716, -0.41], [-0.763, -0.383],
     [-0.807, -0.356], [-0.851, -0.325], [-0.894, -0.293], [-0.94, -0.255], [-0.978, -0.224],
     [-1.02, -0.185], [-1.065, -0.139]])
+SLID_INWARD = np.array([
+    [-0.111, 0.495], [-0.214, 0.48], [-0.248, 0.472], [-0.303, 0.456], [-0.357, 0.438],
+    [-0.411, 0.417], [-0.462, 0.392], [-0.513, 0.367], [-0.565, 0.339], [-0.612, 0.31],
+    [-0.659, 0.279], [-0.699, 0.249], [-0.738, 0.217], [-0.777, 0.18], [-0.817, 0.139],
+    [-0.856, 0.093]])
 
 
-def test_the_hinge_fit_holds_its_centre_on_the_hinge_line_against_a_grip_that_slid():
+def test_the_hinge_fit_puts_the_leaf_edge_no_nearer_than_it_is_when_the_grip_slid():
+  # There and back: the free centre lands a third of a metre off (and is refused, its radius
+  # beyond any door's); the centre held on the hinge line is right.
+  arc = DoorArc.start(-1, 1, np.r_[SLID_THERE_AND_BACK[0], 0.9], np.eye(3), (1.0, 0.0, 0.0), 0.8)
   hinge = np.array([-0.02, 0.75])
-  arc = DoorArc.start(-1, 1, np.r_[SLID_LEVER_PATH[0], 0.9], np.eye(3), (1.0, 0.0, 0.0), 0.8)
   assert arc.hinge_x == pytest.approx(hinge[0])
-  centre, angle = arc.fit_path(SLID_LEVER_PATH)
+  assert np.linalg.norm(fit_circle(SLID_THERE_AND_BACK)[0] - hinge) > 0.3
+  centre, angle = arc.fit_path(SLID_THERE_AND_BACK)
   assert np.linalg.norm(centre - hinge) < 0.01 and angle == pytest.approx(0.80, abs=0.01)
-  # A free centre, fitted the same way, lands a third of a metre away.
-  x, y = SLID_LEVER_PATH.T
-  free = np.linalg.lstsq(np.c_[2 * x, 2 * y, np.ones(len(x))], x * x + y * y, rcond=None)[0][:2]
-  assert np.linalg.norm(free - hinge) > 0.3
+  # Inward: the held centre comes 5 cm short of the hinge's side (a leaf 10 cm too narrow,
+  # whose edge the hand would try to go round through the leaf); the free one is taken.
+  arc = DoorArc.start(-1, -1, np.r_[SLID_INWARD[0], 0.9], np.eye(3), (1.0, 0.0, 0.0), 0.8)
+  hinge_y = -0.625
+  assert -fit_circle(SLID_INWARD, arc.hinge_x)[0][1] < -hinge_y - 0.04
+  centre, angle = arc.fit_path(SLID_INWARD)
+  assert -centre[1] > -hinge_y - 0.01 and angle == pytest.approx(0.78, abs=0.05)
 
 
 def _pushing(cfg, felt):

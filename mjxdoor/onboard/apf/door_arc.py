@@ -12,11 +12,9 @@ A round knob also lets the hand yaw a little about the vertical while the leaf p
 behind the leaf at 60° on a 1.4 m door), which that hinge amplifies (16 cm off). The grasp
 point itself stays on the handle, on a circle round the hinge whatever the hand's yaw: once
 the hand has come a long way round, a circle fitted to its path (``fit_path``) gives the
-hinge and the angle from positions alone. The fitted circle's centre is held on the hinge
-line, the face of the leaf that its hinge pins stand on (x = ψx·t/2 in the door frame): an
-arc of 50–60° places a free centre poorly. On the 1.5 m Pull-CW lever door, where an RL pull
-let the grip slide 2 cm along the lever and back, the free centre came 32 cm from the hinge
-and the one on the line 0.2 cm.
+hinge and the angle from positions alone; one fit holds the circle's centre on the hinge
+line, the face of the leaf that its hinge pins stand on (x = ψx·t/2 in the door frame),
+since an arc of 50–60° places a free centre poorly once the grip slides along a lever.
 """
 from __future__ import annotations
 
@@ -38,23 +36,26 @@ MAX_FIT_RESIDUAL = 0.01
 the path is no arc."""
 
 
-def fit_circle_on_line(points, centre_x: float) -> tuple[np.ndarray, float, float] | None:
-  """Least-squares circle through 2-D ``points`` (N, 2) whose centre lies on the line
-  x = ``centre_x``: centre (2,), radius, RMS residual (m); None for fewer than 2 points or
-  points all at one y. The algebraic (Kåsa) fit, linear in (cy, r² − cy²) once x is measured
-  from that line: no iterations."""
+def fit_circle(points, centre_x: float | None = None) -> tuple[np.ndarray, float, float] | None:
+  """Least-squares circle through 2-D ``points`` (N, 2): centre (2,), radius, RMS residual
+  (m); with ``centre_x``, the centre held on the line x = ``centre_x``. None where the
+  points cannot fix the circle (too few, on a line, or all at one y for a held centre). The
+  algebraic (Kåsa) fit: linear in (cx, cy, r² − |c|²), or in (cy, r² − cy²) once x is
+  measured from the line; no iterations."""
   pts = np.asarray(points, float)
-  if len(pts) < 2:
+  held = centre_x is not None
+  x0 = centre_x if held else 0.0
+  x, y = pts[:, 0] - x0, pts[:, 1]
+  a = np.stack([2 * y, np.ones(len(pts))] if held else [2 * x, 2 * y, np.ones(len(pts))], axis=1)
+  if len(pts) < a.shape[1] or np.linalg.matrix_rank(a, tol=1e-6) < a.shape[1]:
     return None
-  x, y = pts[:, 0] - centre_x, pts[:, 1]
-  a = np.c_[2 * y, np.ones(len(pts))]
-  if np.linalg.matrix_rank(a, tol=1e-6) < 2:
-    return None
-  cy, k = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
-  r2 = k + cy * cy
+  solution = np.linalg.lstsq(a, x * x + y * y, rcond=None)[0]
+  cx = 0.0 if held else solution[0]
+  cy, k = solution[-2:]
+  r2 = k + cx * cx + cy * cy
   if not np.isfinite(r2) or r2 <= 0:
     return None
-  centre, radius = np.array([centre_x, cy]), float(np.sqrt(r2))
+  centre, radius = np.array([cx + x0, cy]), float(np.sqrt(r2))
   residual = float(np.sqrt(np.mean((np.linalg.norm(pts - centre, axis=1) - radius) ** 2)))
   return centre, radius, residual
 
@@ -103,10 +104,26 @@ class DoorArc:
 
   def fit_path(self, path) -> tuple[np.ndarray, float] | None:
     """Hinge (2,) and door angle (rad) from the hand's path ``path`` (N, 2) in the door frame,
-    from the closed door to now: a circle fitted to it, whose centre is the hinge, on the
-    hinge line. None unless the path is an arc of a plausible radius, long enough and close
-    to its circle."""
-    fit = fit_circle_on_line(path, self.hinge_x)
+    from the closed door to now: a circle fitted to it, whose centre is the hinge. None
+    unless the path is an arc of a plausible radius, long enough and close to its circle.
+
+    Two circles are fitted, one with its centre held on the hinge line and one free, and of
+    those that pass, the one whose hinge lies farther toward its own side (the wider leaf)
+    is taken. A grip sliding along a lever toward the hinge shrinks the path's radius, which
+    brings the held centre, and the leaf's edge with it, short (by 10 cm on the 1.25 m
+    Pull-CCW lever door, where the free one was right); a free centre scatters either way
+    (32 cm off on the 1.5 m Pull-CW lever door, where the held one was right). Going round
+    the edge, an edge put too far out costs a little reach; one put too near drives the
+    hand into the leaf."""
+    fits = [self._arc_of(path, fit_circle(path, centre_x))
+            for centre_x in (self.hinge_x, None)]
+    fits = [f for f in fits if f is not None]
+    if not fits:
+      return None
+    return max(fits, key=lambda f: self.psi_y * f[0][1])
+
+  def _arc_of(self, path, fit) -> tuple[np.ndarray, float] | None:
+    """(hinge, angle) from one fitted circle, or None where it fails ``fit_path``'s checks."""
     if fit is None:
       return None
     centre, radius, residual = fit
