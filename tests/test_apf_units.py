@@ -136,7 +136,7 @@ def test_door_arc_takes_hinge_and_angle_from_the_path_when_the_hand_yaws_behind_
 # Grasp-point paths recorded in the C simulation while the guard-trained policy pulled, the
 # grip sliding along the lever: on the 1.5 m Pull-CW door (hinge at (-0.02, 0.75)) 2 cm
 # toward the hinge and back, to 0.80 rad; on the 1.25 m Pull-CCW door (hinge at
-# (-0.02, -0.625)) 3 cm toward the hinge, to 0.78 rad.
+# (-0.02, -0.625)) 2 cm toward the hinge, to 0.78 rad.
 SLID_THERE_AND_BACK = np.array([
     [-0.109, -0.62], [-0.215, -0.607], [-0.249, -0.602], [-0.303, -0.589], [-0.352, -0.576],
     [-0.388, -0.565], [-0.419, -0.552], [-0.452, -0.538], [-0.489, -0.522], [-0.53, -0.504],
