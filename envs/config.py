@@ -197,9 +197,8 @@ class DoorEnvConfig:
     lo, hi = self.width_range
     if not (0 < lo <= hi):
       raise ValueError(f"width_range {self.width_range}: need 0 < min <= max")
-    if lo < 0.7 or hi > 2.0:
-      raise ValueError(f"width_range {self.width_range}: the robot (0.66 m wide) needs doors "
-                       "of 0.7 m and more; the scene supports up to 2.0 m")
+    for w in (lo, hi):
+      rs.check_door_width(w, f"width_range {self.width_range}:")
     ylo, yhi = self.yaw_range
     if not (ylo <= yhi):
       raise ValueError(f"yaw_range {self.yaw_range}: need min <= max")

@@ -4,6 +4,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from mjxdoor.robot_spec import SUPPORTED_DOOR_WIDTHS
+from mjxdoor.sim.apf_cli import door_width
+
 
 def _throughput(args) -> int:
   from mjxdoor import throughput
@@ -24,8 +27,12 @@ def _train(args) -> int:
   from agents.sac import runner
   from mjxdoor import experiment
   if args.resume:
-    result = runner.train(None, args.resume, resume=True, progress=not args.quiet)
+    result = runner.train(None, args.resume, resume=True, progress=not args.quiet,
+                          from_checkpoint=args.from_checkpoint)
   else:
+    if args.from_checkpoint is not None:
+      print("mjxdoor: error: --from-checkpoint goes with --resume DIR", file=sys.stderr)
+      return 2
     if not args.experiment:
       print("mjxdoor: error: train needs an EXPERIMENT (or --resume DIR)", file=sys.stderr)
       return 2
@@ -54,6 +61,13 @@ def _export(args) -> int:
   from mjxdoor import export
   path = export.export(args.run_dir, args.checkpoint, args.out)
   print(f"wrote {path}")
+  return 0
+
+
+def _resign(args) -> int:
+  from mjxdoor.onboard import npzfile
+  path = npzfile.resign(args.file, args.out)
+  print(f"wrote {path}: its checksum now covers the metadata and the arrays")
   return 0
 
 
@@ -123,6 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
                   help="override a config value, e.g. train.num_envs=64 (repeatable)")
   tr.add_argument("--out", help="run directory (default runs/<experiment name>)")
   tr.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last checkpoint")
+  tr.add_argument("--from-checkpoint", type=int, metavar="STEP",
+                  help="with --resume: continue from this checkpoint instead of the newest "
+                       "(e.g. when the newest is damaged); newer ones are moved to "
+                       "DIR/set_aside/, never deleted")
   tr.add_argument("--quiet", action="store_true")
   tr.add_argument("--distributed", action="store_true",
                   help="multi-host: join the other processes through jax.distributed (one "
@@ -148,13 +166,19 @@ def build_parser() -> argparse.ArgumentParser:
   ex.add_argument("--checkpoint", type=int, help="checkpoint step (default: the latest)")
   ex.add_argument("--out", help="output file (default RUN_DIR/policy.npz)")
   ex.set_defaults(func=_export)
+  rs = sub.add_parser("resign", help="convert a policy, segmentation or hand-over file of the "
+                      "older container (checksum over the arrays only) to the current one")
+  rs.add_argument("file")
+  rs.add_argument("--out", required=True, help="the converted file (must not exist yet)")
+  rs.set_defaults(func=_resign)
   bo = sub.add_parser("bench-onboard", help="latency of the numpy policy on this CPU")
   bo.add_argument("--policy", help="an exported policy (default: random weights, same sizes)")
   bo.add_argument("--calls", type=_positive, default=20000)
   bo.set_defaults(func=_bench_onboard)
   rp = sub.add_parser("run-policy", help="an exported policy on the simulated robot (MuJoCo C)")
   rp.add_argument("--policy", required=True)
-  rp.add_argument("--width", type=float, default=1.0, help="door width (m)")
+  rp.add_argument("--width", type=door_width, default=1.0,
+                  help="door width (m), %.1f–%.1f" % SUPPORTED_DOOR_WIDTHS)
   rp.add_argument("--yaw", type=float, default=0.0, help="initial base yaw (rad)")
   rp.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
   rp.add_argument("--seed", type=int, default=0)
@@ -186,7 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
   import mjxdoor  # noqa: F401  (XLA CPU flag before JAX starts)
-  args = build_parser().parse_args(argv)
+  try:
+    args = build_parser().parse_args(argv)
+  except SystemExit as e:  # argparse printed the usage error (or --help): its exit status
+    return int(e.code or 0)
   if args.command == "throughput":
     import envs
     if args.env not in envs.names():
@@ -195,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
       return 2
   try:
     return args.func(args)
-  except (ValueError, FileNotFoundError) as e:  # bad config, missing run or checkpoint
+  except (ValueError, FileNotFoundError, FileExistsError) as e:  # bad config, missing run or checkpoint
     print(f"mjxdoor: error: {e}", file=sys.stderr)
     return 2
 

@@ -14,12 +14,13 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from agents.checkpoint import first_line, quiet_orbax
 from agents.normalizer import STD_EPS
 from agents.sac.train import Trainer
 from mjxdoor import experiment
 from mjxdoor.provenance import commit as code_commit
 from mjxdoor.onboard import layout
-from mjxdoor.onboard.npzfile import checksum
+from mjxdoor.onboard import npzfile
 from mjxdoor.onboard.policy import FORMAT, NORMALIZER_CLIP, SCHEMA_VERSION
 
 
@@ -73,13 +74,8 @@ def write_policy(path, arrays: dict, names: list[str], cfg: experiment.Experimen
                          "clip": NORMALIZER_CLIP, "std_eps": STD_EPS},
           "env": {"name": cfg.env, "config": json.loads(json.dumps(
               dataclasses.asdict(env_config), default=str)) if env_config else {}},
-          "provenance": provenance, "checksum": checksum(arrays)}
-  path = pathlib.Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  tmp = path.with_name(path.name + ".tmp.npz")
-  np.savez(tmp, metadata=np.asarray(json.dumps(meta, indent=1)), **arrays)
-  tmp.replace(path)  # atomic: a reader never sees half a file
-  return path
+          "provenance": provenance}
+  return npzfile.write(path, meta, arrays)  # atomic: a reader never sees half a file
 
 
 def export(run_dir, step: int | None = None, out=None) -> pathlib.Path:
@@ -87,19 +83,26 @@ def export(run_dir, step: int | None = None, out=None) -> pathlib.Path:
   if not (run_dir / "config.toml").exists():
     raise ValueError(f"{run_dir} is not a run directory (no config.toml)")
   cfg = experiment.load(str(run_dir / "config.toml"))
+  directory = (run_dir / "checkpoints").resolve()
+  if not directory.is_dir():  # checked first: orbax would create the directory
+    raise ValueError(f"no checkpoint in {run_dir}: it has no checkpoints/ directory")
   env = cfg.make_env()
   trainer = Trainer(env, cfg.sac, cfg.train)
-  mgr = ocp.CheckpointManager((run_dir / "checkpoints").resolve())
-  steps = list(mgr.all_steps())
-  if not steps:
-    raise ValueError(f"no checkpoint in {run_dir / 'checkpoints'}")
-  step = max(steps) if step is None else step
-  if step not in steps:
-    raise ValueError(f"no checkpoint {step} in {run_dir}; available: {sorted(steps)}")
-  try:
-    saved = mgr.restore(step, args=ocp.args.StandardRestore())
-  except Exception as e:
-    raise ValueError(f"checkpoint {step} in {run_dir} could not be read: {e}") from e
+  with quiet_orbax():
+    mgr = ocp.CheckpointManager(directory, options=ocp.CheckpointManagerOptions(create=False,
+                                                                               read_only=True))
+    steps = list(mgr.all_steps())
+    if not steps:
+      raise ValueError(f"no checkpoint in {directory}")
+    step = max(steps) if step is None else step
+    if step not in steps:
+      raise ValueError(f"no checkpoint {step} in {run_dir}; available: {sorted(steps)}")
+    try:
+      saved = mgr.restore(step, args=ocp.args.StandardRestore())
+    except Exception as e:
+      raise ValueError(f"checkpoint {step} in {run_dir} could not be read "
+                       f"({first_line(e)}); export another step with --checkpoint "
+                       f"(available: {sorted(steps)})") from None
   # Policy and normaliser come before the environment state among the saved leaves.
   template = trainer.learner_state(jax.random.PRNGKey(0))
   leaves, treedef = jax.tree.flatten(template)

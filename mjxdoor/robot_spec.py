@@ -101,6 +101,19 @@ LIDAR_NOISE_STD = 0.04
 
 # Door figures (ROBOT.md "Doors").
 DOOR_WIDTH_RANGE = (0.75, 1.5)
+"""The widths (m) of training and of the benchmarks' full range (the paper's doors)."""
+SUPPORTED_DOOR_WIDTHS = (0.7, 2.0)
+"""Door widths (m) every command accepts: the 0.66 m robot needs a 0.7 m doorway to pass
+(ROBOT.md), and the scene builds leaves up to 2.0 m. The one home of this range."""
+
+
+def check_door_width(width, what: str = "door width") -> float:
+  """``width`` as a float, or ValueError naming it and the supported range."""
+  lo, hi = SUPPORTED_DOOR_WIDTHS
+  if isinstance(width, bool) or not isinstance(width, (int, float)) or not lo <= width <= hi:
+    raise ValueError(f"{what} {width!r} m is outside the supported {lo}–{hi} m (the "
+                     f"{ROBOT_WIDTH} m robot needs {lo} m to pass; the scene builds up to {hi} m)")
+  return float(width)
 DOOR_HEIGHT = 2.05
 DOOR_THICKNESS = 0.04
 DOOR_GAP = 0.005  # clearance between the leaf and each jamb

@@ -94,9 +94,7 @@ class SceneConfig:
   def __post_init__(self):
     object.__setattr__(self, "opening", OpeningType.parse(self.opening))
     object.__setattr__(self, "handle", HandleType.parse(self.handle))
-    lo, hi = 0.5, 2.0
-    if not (isinstance(self.width, (int, float)) and lo <= self.width <= hi):
-      raise ValueError(f"door width {self.width!r} m outside [{lo}, {hi}]")
+    rs.check_door_width(self.width)
     if not 0.6 <= self.handle_height <= 1.3:
       raise ValueError(f"handle height {self.handle_height} m outside [0.6, 1.3]")
     if self.closer_torque < 0 or self.hinge_damping < 0 or self.hinge_friction < 0:

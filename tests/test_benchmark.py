@@ -111,7 +111,7 @@ def test_policy_problems_are_reported(tmp_path, monkeypatch, policy_file):
     controllers.resolve_policy(tmp_path)
   bad = tmp_path / "bad.npz"
   bad.write_bytes(b"not a zip file")
-  with pytest.raises(ValueError, match="not a readable policy file"):
+  with pytest.raises(ValueError, match="not an .npz policy file"):
     benchmark.run(bconfig.from_dict({"controllers": ["rl-c"], "policy": str(bad)}), progress=False)
 
 

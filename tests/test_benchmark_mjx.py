@@ -49,5 +49,5 @@ def test_hand_over_starts_put_the_arm_in_the_recorded_postures(tmp_path):
   assert abs(handed.mean() - grasp.mean()) > 0.03 * grasp.mean()
   with pytest.raises(ValueError, match="rl-mjx controller only"):
     bconfig.from_dict(base | {"controllers": ["rl-c"], "start_postures": "x.npz"})
-  with pytest.raises(ValueError, match="not a readable hand-over postures file"):
+  with pytest.raises(ValueError, match="no such hand-over postures file"):
     bconfig.from_dict(base | {"start_postures": str(tmp_path / "missing.npz")})

@@ -45,7 +45,7 @@ def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
   with pytest.raises(handover.HandoverFileError, match="checksum"):
     handover.load(tmp_path / "bad.npz")
   (tmp_path / "junk.npz").write_bytes(b"not a zip")
-  with pytest.raises(handover.HandoverFileError, match="not a readable"):
+  with pytest.raises(handover.HandoverFileError, match="not an .npz hand-over postures file"):
     handover.load(tmp_path / "junk.npz")
   one_type = {k: v[rec["opening"] == 0] for k, v in rec.items()}
   partial = handover.write(tmp_path / "push_ccw_only.npz", one_type, {})

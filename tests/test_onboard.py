@@ -12,7 +12,7 @@ import envs
 from agents.checkpoint import Checkpointer
 from agents.sac.train import Trainer
 from mjxdoor import experiment, export
-from mjxdoor.onboard import Policy, PolicyFileError, build_observation, layout
+from mjxdoor.onboard import Policy, PolicyFileError, build_observation, layout, npzfile
 
 BLOCKED = ("jax", "jaxlib", "flax", "brax", "mujoco", "optax", "orbax")
 
@@ -63,7 +63,10 @@ def test_the_policy_a_run_writes_equals_the_export_of_its_checkpoint(exported, t
     for k in a.files:
       if k != "metadata":
         np.testing.assert_array_equal(a[k], b[k])
-  assert Policy.load(direct).metadata["checksum"] == Policy.load(path).metadata["checksum"]
+  # One network, one record: the files differ only in when they were written.
+  when = lambda p: {**Policy.load(p).metadata, "checksum": None,
+                    "provenance": {**Policy.load(p).metadata["provenance"], "date": None}}
+  assert when(direct) == when(path)
 
 
 def test_export_round_trip_and_parity_with_flax(exported):
@@ -83,10 +86,15 @@ def test_export_round_trip_and_parity_with_flax(exported):
                              np.asarray(trainer.policy_fn(ts)(jnp.asarray(env_obs))), atol=1e-5)
 
 
-def _rewrite(path, out, change):
+def _rewrite(path, out, change, resign=True):
+  """``path`` changed by ``change(arrays)`` (the metadata among them, as its JSON string),
+  written to ``out``: signed anew as export would, or with ``resign=False`` as tampering."""
   with np.load(path, allow_pickle=False) as f:
     arrays = {k: f[k] for k in f.files}
   change(arrays)
+  if resign:
+    meta = json.loads(str(arrays.pop("metadata")))
+    arrays["metadata"] = np.asarray(json.dumps(npzfile.sign(meta, arrays)))
   np.savez(out, **arrays)
   return out
 
@@ -95,13 +103,13 @@ def test_malformed_policy_files_are_refused(exported, tmp_path):
   path = exported[0]
   data = path.read_bytes()
   (tmp_path / "truncated.npz").write_bytes(data[: len(data) // 2])
-  with pytest.raises(PolicyFileError, match="not a readable policy file"):
+  with pytest.raises(PolicyFileError, match="not a readable .npz policy file: damaged or truncated"):
     Policy.load(tmp_path / "truncated.npz")
 
   def tamper(a):
     a["hidden_0_bias"] = a["hidden_0_bias"] + 1
   with pytest.raises(PolicyFileError, match="checksum"):
-    Policy.load(_rewrite(path, tmp_path / "tampered.npz", tamper))
+    Policy.load(_rewrite(path, tmp_path / "tampered.npz", tamper, resign=False))
 
   def version(a):
     meta = json.loads(str(a["metadata"]))
@@ -112,10 +120,7 @@ def test_malformed_policy_files_are_refused(exported, tmp_path):
 
   def nan_weights(a):
     a["mean_bias"] = a["mean_bias"] * np.nan
-    meta = json.loads(str(a.pop("metadata")))
-    from mjxdoor.onboard.npzfile import checksum
-    meta["checksum"] = checksum(a)
-    a["metadata"] = np.asarray(json.dumps(meta))
+    # signed anew by _rewrite: the file is whole, its values are not
   with pytest.raises(PolicyFileError, match="non-finite"):
     Policy.load(_rewrite(path, tmp_path / "nan.npz", nan_weights))
 
@@ -406,7 +411,6 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
   then puts the robot's guard between policy and robot, as the task does (here: the base
   held to APF's hold speeds against a policy that always asks for full speed)."""
   from mjxdoor.onboard.apf.config import APFConfig
-  from mjxdoor.onboard.npzfile import checksum
   from mjxdoor.sim import run_policy
 
   def full_speed(guarded):
@@ -415,7 +419,6 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
       arrays["mean_bias"] = np.full_like(arrays["mean_bias"], 5.0)  # tanh(5): every action ~1
       meta = json.loads(str(arrays["metadata"]))
       meta["env"]["config"]["wrist_guard"] = guarded
-      meta["checksum"] = checksum({k: v for k, v in arrays.items() if k != "metadata"})
       arrays["metadata"] = np.asarray(json.dumps(meta))
     return edit
 
@@ -450,7 +453,6 @@ def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velo
   is refused by name."""
   from mjxdoor import export as ex
   from mjxdoor.onboard import hand_action
-  from mjxdoor.onboard.npzfile import checksum
   from mjxdoor.sim import run_policy
   record = ex._layout_record(False, 0.4, False, layout.HAND_ACTIONS)["action"]  # pylint: disable=protected-access
   assert record["space"] == "hand" and [f["name"] for f in record["fields"]][:2] == [
@@ -464,7 +466,6 @@ def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velo
       if constant is not None:  # every action this constant, whatever the observation
         arrays["mean_kernel"] = np.zeros_like(arrays["mean_kernel"])
         arrays["mean_bias"] = np.arctanh(np.asarray(constant, np.float32))
-        meta["checksum"] = checksum({k: v for k, v in arrays.items() if k != "metadata"})
       arrays["metadata"] = np.asarray(json.dumps(meta))
     return edit
 

@@ -384,8 +384,8 @@ def _rewrite(path, out, change, fix_checksum=False):
   change(arrays)
   if fix_checksum:
     meta = json.loads(str(arrays.pop("metadata")))
-    from mjxdoor.onboard.npzfile import checksum
-    meta["checksum"] = checksum(arrays)
+    from mjxdoor.onboard.npzfile import sign
+    meta = sign(meta, arrays)
     arrays["metadata"] = np.asarray(json.dumps(meta))
   np.savez(out, **arrays)
   return out
@@ -416,7 +416,8 @@ def test_corrupted_or_mismatched_files_are_refused(tmp_path):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "v.npz", meta_change(schema_version=3)))
   with pytest.raises(seg.SegmentationFileError, match="refine"):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "r.npz",
-                                      meta_change(refine=lambda r: {**r, "logit_scale": 1.0})))
+                                      meta_change(refine=lambda r: {**r, "logit_scale": 1.0}),
+                                      fix_checksum=True))
 
   def wrong_refine(a):
     a["refine2_kernel"] = a["refine2_kernel"][:, :, :-1]
@@ -429,10 +430,11 @@ def test_corrupted_or_mismatched_files_are_refused(tmp_path):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "f.npz", meta_change(format="mjxdoor-policy")))
   with pytest.raises(seg.SegmentationFileError, match="input"):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "p.npz",
-                                      meta_change(input=lambda i: {**i, "patch": 2})))
+                                      meta_change(input=lambda i: {**i, "patch": 2}), fix_checksum=True))
   with pytest.raises(seg.SegmentationFileError, match="classes"):
     seg.HandleSegmenter.load(_rewrite(path, tmp_path / "c.npz",
-                                      meta_change(classes=["none", "knob", "lever", "bar"])))
+                                      meta_change(classes=["none", "knob", "lever", "bar"]),
+                                      fix_checksum=True))
 
   def wrong_shape(a):
     a["enc2_kernel"] = a["enc2_kernel"][:, :, :-1]

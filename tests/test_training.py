@@ -157,6 +157,9 @@ def test_sigkill_loses_nothing_saved(tmp_path):
   proc.wait()
   saved = Checkpointer(ckpt_dir).all_steps()
   assert saved, "no checkpoint was written before the kill"
+  # TensorBoard kept the rows logged before the kill (flushed with each one), as the CSV did.
+  events = list((out / "tb").glob("events.*"))
+  assert events and events[0].stat().st_size > 500, [e.stat().st_size for e in events]
   # Resume (shorter total so the test ends) from the last complete checkpoint.
   cfg_text = (out / "config.toml").read_text().replace("total_env_steps = 40000",
                                                        f"total_env_steps = {max(saved) + 640}")

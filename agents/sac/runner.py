@@ -3,6 +3,10 @@
 The host only logs and checkpoints between compiled chunks (``Trainer.run_chunk``). A run
 directory holds ``config.toml``, ``metrics.csv``, ``eval.csv``, ``eval_grid.json``,
 ``tb/`` (TensorBoard), ``checkpoints/`` and, at the end, ``curves.png``.
+
+``wall_s`` in both CSVs counts the whole run: a resumed run continues from the ``wall_s`` of
+the row at the checkpoint it resumed from (its restart itself is not counted). TensorBoard
+events are flushed with every metrics row, so a killed run keeps what it logged.
 """
 from __future__ import annotations
 
@@ -46,6 +50,14 @@ class _CsvLog:
       self._write_all(rows)
     elif not path.exists() or resume_step is None:
       self._write_all([])
+
+  def last(self, column: str) -> float:
+    """``column`` of the last row (0 for none): where a resumed run's counters go on from."""
+    if not self.enabled or not self.path.exists():
+      return 0.0
+    with open(self.path, newline="", encoding="utf-8") as f:
+      rows = list(csv.DictReader(f))
+    return float(rows[-1][column]) if rows else 0.0
 
   def _write_all(self, rows):
     with open(self.path, "w", newline="", encoding="utf-8") as f:
@@ -191,11 +203,13 @@ def _format_grids(res, openings, tc) -> str:
 
 
 def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
-          progress: bool = True, max_chunks: int | None = None) -> dict:
+          progress: bool = True, max_chunks: int | None = None,
+          from_checkpoint: int | None = None) -> dict:
   """Train ``cfg`` into ``run_dir`` (or continue the run there with ``resume``).
 
   ``max_chunks`` stops early (for tests and interruption experiments); a stopped run is
-  continued with ``resume=True``.
+  continued with ``resume=True``, from its newest checkpoint or from ``from_checkpoint``
+  (a step: the newer checkpoints are moved to ``RUN_DIR/set_aside/``, never deleted).
   """
   t_start = time.perf_counter()  # the wall-clock budget counts compilation too
   primary = distributed.is_primary()  # process 0 writes files; all take part in checkpoints
@@ -208,6 +222,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     cfg = exp.load(str(config_path))
   elif cfg is None:
     raise ValueError("train() needs a config unless resuming")
+  if from_checkpoint is not None and not resume:
+    raise ValueError("--from-checkpoint goes with --resume")
   # A missing or unreadable init_from is refused before anything is built, compiled or written.
   warm = (saved_leaves(pathlib.Path(cfg.train.init_from) / "checkpoints")
           if cfg.train.init_from and not resume else None)
@@ -226,8 +242,12 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     ts = warm_start(ts, tc.init_from, *warm, grown=grown_inputs(env, tc.init_from))
   ckpt = Checkpointer(ckpt_dir, tc.max_checkpoints, tc.checkpoint_replay_buffer)
   resume_step = None
-  if resume and ckpt.latest_step() is not None:
-    ts, resume_step = ckpt.restore(ts)
+  if resume and (ckpt.latest_step() is not None or from_checkpoint is not None):
+    ts, resume_step = ckpt.restore(ts, from_checkpoint)
+    aside = ckpt.set_aside_after(resume_step) if primary else None
+    if aside is not None:
+      print(f"mjxdoor: resuming from checkpoint {resume_step}; the newer checkpoints were "
+            f"moved to {aside}", flush=True)
   metrics_log = _CsvLog(run_dir / "metrics.csv", METRIC_COLUMNS, resume_step, primary)
   openings = _eval_openings(env)
   per_type = [f"success_{o.value}" for o in openings] if len(openings) > 1 else []
@@ -275,6 +295,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       writer.add_scalar("eval/grid_success", succ, int(ts.env_steps))
       for k in (*per_type, *per_handle):
         writer.add_scalar(f"eval/{k}", row[k], int(ts.env_steps))
+      writer.flush()
     return res, row
 
   start_steps = int(ts.env_steps)
@@ -282,7 +303,9 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   next_eval = (start_steps // tc.eval_every + 1) * tc.eval_every if tc.eval_every else None
   next_ckpt = ((start_steps // tc.checkpoint_every + 1) * tc.checkpoint_every
                if tc.checkpoint_every else None)
-  t0 = t_start  # logged wall-clock includes building, compiling and prefilling
+  # Logged wall-clock includes building, compiling and prefilling, and goes on from where the
+  # resumed checkpoint's row left it.
+  t0 = t_start - (metrics_log.last("wall_s") if resume_step is not None else 0.0)
   bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
              disable=not (progress and primary), dynamic_ncols=True, desc=cfg.name)
   chunks, last, reached, latest_eval = 0, {}, None, (None, None)
@@ -304,6 +327,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
         for k, v in row.items():
           if k != "env_steps" and np.isfinite(v):
             writer.add_scalar(f"train/{k}", v, steps)
+        writer.flush()  # a kill keeps every row logged so far, as metrics.csv does
       last = row
       bar.update(per_chunk)
       bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import shlex
 
 from mjxdoor.benchmark.config import CONTROLLERS
+from mjxdoor.sim.apf_cli import door_width
 
 OPENINGS = ["push_ccw", "push_cw", "pull_ccw", "pull_cw"]
 
@@ -73,7 +74,7 @@ def _grid_args(p, controllers: bool = True) -> None:
   if controllers:
     p.add_argument("--controllers", nargs="+", metavar="NAME",
                    help=f"default: rl-c apf; any of {', '.join(CONTROLLERS)}")
-    p.add_argument("--widths", nargs="+", type=float, metavar="M",
+    p.add_argument("--widths", nargs="+", type=door_width, metavar="M",
                    help="door widths (default: the paper's 0.75 0.9 1.0 1.25)")
     p.add_argument("--yaws", nargs="+", type=float, metavar="RAD",
                    help="initial base yaws (default: the paper's -0.3 0 0.3)")
@@ -107,7 +108,7 @@ def add_commands(sub) -> None:
   bm.set_defaults(func=_benchmark)
   rd = sub.add_parser("render", help="a video of one episode (rl-c or apf on the MuJoCo C robot)")
   rd.add_argument("--controller", default="rl-c", choices=["rl-c", "apf"])
-  rd.add_argument("--width", type=float, default=0.9, help="door width (m)")
+  rd.add_argument("--width", type=door_width, default=0.9, help="door width (m)")
   rd.add_argument("--yaw", type=float, default=0.0, help="initial base yaw (rad)")
   _grid_args(rd, controllers=False)
   rd.add_argument("--out", default="episode.gif", help=".gif (or .mp4 with imageio-ffmpeg)")

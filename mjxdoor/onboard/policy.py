@@ -20,13 +20,16 @@ class PolicyFileError(ValueError):
 
 
 def _bad_inputs(obs: np.ndarray) -> str:
+  """Where (N, 53) observations are non-finite: the rows, then each field and index."""
   bad = ~np.isfinite(obs)
+  rows = np.nonzero(bad.any(1))[0]
   names = []
   for name, sl in layout.OBS_SLICES.items():
-    idx = np.nonzero(bad[..., sl].reshape(-1, sl.stop - sl.start).any(0))[0]
+    idx = np.nonzero(bad[:, sl].any(0))[0]
     if idx.size:
       names.append(f"{name}[{', '.join(str(i) for i in idx[:5])}]")
-  return ", ".join(names)
+  more = f" and {len(rows) - 5} more" if len(rows) > 5 else ""
+  return f"row {', '.join(str(r) for r in rows[:5])}{more}: {', '.join(names)}"
 
 
 class Policy:
@@ -62,11 +65,19 @@ class Policy:
     if fields and fields != layout.observation_fields(door_signs, wrench):
       raise PolicyFileError(f"{path}: observation fields {fields} are not the robot's layout "
                             f"{layout.observation_fields(door_signs, wrench)}")
-    names = meta["layers"]
-    missing = [n for n in [*(f"{l}_kernel" for l in names), *(f"{l}_bias" for l in names),
-                           "obs_mean", "obs_std"] if n not in arrays]
+    names = meta.get("layers")
+    if not isinstance(names, list) or not names or names[-1] != "mean" \
+        or not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
+      raise PolicyFileError(f"{path}: metadata layers must list distinct layer names ending "
+                            f"with 'mean', got {names!r}")
+    used = [*(f"{l}_{p}" for l in names for p in ("kernel", "bias")), "obs_mean", "obs_std"]
+    missing = [n for n in used if n not in arrays]
     if missing:
       raise PolicyFileError(f"{path}: missing arrays {missing}")
+    unused = sorted(set(arrays) - set(used))
+    if unused:
+      raise PolicyFileError(f"{path}: arrays {unused} are used by no layer of the declared "
+                            f"network {names}")
     for name, a in arrays.items():
       if not np.all(np.isfinite(a)):
         raise PolicyFileError(f"{path}: array {name!r} holds non-finite values")
@@ -151,7 +162,11 @@ class Policy:
     if self.door_signs:
       if door_signs is None:
         raise ValueError("this policy is told the opening type: pass door_signs=(ψx, ψy)")
-      signs = np.broadcast_to(np.asarray(door_signs, np.float64), (len(obs), 2))
+      signs = np.asarray(door_signs, np.float64)
+      if signs.shape not in ((2,), (len(obs), 2)):
+        raise ValueError(f"door_signs must have shape (2,) or ({len(obs)}, 2), got "
+                         f"{signs.shape}")
+      signs = np.broadcast_to(signs, (len(obs), 2))
       if not np.all(np.abs(signs) == 1.0):
         raise ValueError(f"door_signs must be ±1 (ψx, ψy), got {np.unique(signs).tolist()}")
       extras.append(signs)

@@ -74,8 +74,10 @@ class SplitConfig:
     for lo, hi in self.hue_bands:
       if not 0.0 <= lo < hi <= 1.0:
         raise ValueError(f"hue band {(lo, hi)} outside [0, 1]")
-    if not 0.5 <= self.widths[0] <= self.widths[1] <= 2.0:
-      raise ValueError(f"door widths {self.widths} outside [0.5, 2.0] m")
+    if not self.widths[0] <= self.widths[1]:
+      raise ValueError(f"door widths {self.widths}: need min <= max")
+    for w in self.widths:
+      rs.check_door_width(w, "segmentation door width")
     if not all(0.0 <= f < 1.0 for f in (self.none_fraction, self.broken_fraction,
                                          self.shadow_fraction)):
       raise ValueError("fractions must lie in [0, 1)")

@@ -2,19 +2,18 @@
 
 Same style as the policy file: float32 kernels and biases by layer name, a JSON ``metadata``
 record naming format, schema version, the input definition, classes, architecture and
-provenance, and a SHA-256 checksum over the arrays (``mjxdoor.onboard.npzfile.checksum``).
+provenance, and a SHA-256 checksum over the metadata and arrays (``mjxdoor.onboard.npzfile``).
 """
 from __future__ import annotations
 
 import dataclasses
 import datetime
-import json
 import pathlib
 
 import numpy as np
 
 from mjxdoor.onboard import segmentation as seg
-from mjxdoor.onboard.npzfile import checksum
+from mjxdoor.onboard import npzfile
 
 
 def layer_arrays(params) -> dict:
@@ -50,7 +49,6 @@ def metadata(arrays: dict, cfg, provenance: dict) -> dict:
       "model": dataclasses.asdict(cfg.model) if cfg is not None else {},
       "provenance": {**provenance, "commit": code_commit(),
                      "date": datetime.datetime.now(datetime.timezone.utc).isoformat()},
-      "checksum": checksum(arrays),
   }
 
 
@@ -58,9 +56,4 @@ def write(path, params, cfg, provenance: dict) -> pathlib.Path:
   """Write atomically (a reader never sees half a file)."""
   arrays = layer_arrays(params)
   meta = metadata(arrays, cfg, provenance)
-  path = pathlib.Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  tmp = path.with_name(path.name + ".tmp.npz")
-  np.savez(tmp, metadata=np.asarray(json.dumps(meta, indent=1)), **arrays)
-  tmp.replace(path)
-  return path
+  return npzfile.write(path, meta, arrays)

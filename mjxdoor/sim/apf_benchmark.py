@@ -187,7 +187,8 @@ def _cpu() -> str:
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--seeds", type=int, default=3, help="start poses per cell")
-  p.add_argument("--widths", type=float, nargs="+", default=list(WIDTHS))
+  from mjxdoor.sim.apf_cli import door_width
+  p.add_argument("--widths", type=door_width, nargs="+", default=list(WIDTHS))
   p.add_argument("--openings", nargs="+", default=list(OPENINGS), choices=OPENINGS)
   p.add_argument("--handles", nargs="+", default=list(HANDLES), choices=HANDLES)
   p.add_argument("--workers", type=int, default=2)

@@ -11,15 +11,25 @@ import logging
 
 import numpy as np
 
+from mjxdoor import robot_spec as rs
+
 OPENINGS = ["push_cw", "push_ccw", "pull_cw", "pull_ccw"]
 HANDLES = ["lever", "knob", "bar"]
+
+
+def door_width(value: str) -> float:
+  try:
+    return rs.check_door_width(float(value))
+  except ValueError as e:
+    raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
   p = subparsers.add_parser("apf", help="the whole task (ST1–ST4) by the APF pipeline, simulated")
   p.add_argument("--door", default="push_ccw", choices=OPENINGS, help="opening type")
   p.add_argument("--handle", default="lever", choices=HANDLES)
-  p.add_argument("--width", type=float, default=0.9, help="door width (m), 0.75–1.5")
+  p.add_argument("--width", type=door_width, default=0.9,
+                 help="door width (m), %.1f–%.1f" % rs.SUPPORTED_DOOR_WIDTHS)
   p.add_argument("--st4", default="apf", choices=["apf", "rl"], help="ST4 controller")
   p.add_argument("--policy", help="exported policy (.npz) for --st4 rl")
   p.add_argument("--video", help="write the run to this .gif (or .mp4 with imageio-ffmpeg)")

@@ -100,13 +100,8 @@ def write(path, arrays: dict, provenance: dict) -> pathlib.Path:
   arrays = {k: np.asarray(arrays[k], np.float64 if k in ("q", "width", "door_angle")
                           else np.int64) for k in ARRAYS}
   meta = {"format": FORMAT, "schema_version": SCHEMA_VERSION, "openings": OPENINGS,
-          "handles": HANDLES, **provenance, "checksum": npzfile.checksum(arrays)}
-  path = pathlib.Path(path)
-  path.parent.mkdir(parents=True, exist_ok=True)
-  tmp = path.with_name(path.name + ".tmp.npz")  # a file already there stays whole until replaced
-  np.savez(tmp, metadata=json.dumps(meta), **arrays)
-  tmp.replace(path)
-  return path
+          "handles": HANDLES, **provenance}
+  return npzfile.write(path, meta, arrays)  # a file already there stays whole until replaced
 
 
 def load(path) -> dict:
@@ -132,7 +127,8 @@ def load(path) -> dict:
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
   p.add_argument("--out", default="artifacts/handover_postures.npz")
-  p.add_argument("--widths", type=float, nargs="+", default=list(WIDTHS))
+  from mjxdoor.sim.apf_cli import door_width
+  p.add_argument("--widths", type=door_width, nargs="+", default=list(WIDTHS))
   p.add_argument("--seeds", type=int, default=3)
   p.add_argument("--workers", type=int, default=2)
   p.add_argument("--masks", default="renderer", help="ST1's masks: renderer, learned or bbox")
