@@ -50,20 +50,75 @@ def test_reset_and_step_sizes_and_finiteness(env, first):
     assert name in s1.metrics
 
 
-@pytest.mark.parametrize("name", [n for n in envs.names() if n != "door_push_ccw"])
-def test_every_registered_env_resets_and_steps(name):
+HANDOVER = 0.2
+
+
+@pytest.fixture(scope="module")
+def ajar_any():
+  """One ``door_any`` program for every opening type, started ajar (where ST3 hands over)
+  with pulls handed over past ``HANDOVER``: its reset, its step, and 32 worlds reset, left
+  standing still for a step, and pushed by a constant action for one."""
+  env = envs.make("door_any", initial_angle_range=(0.1, 0.25), pull_handover_angle=HANDOVER,
+                  open_angle=1.75)
+  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  s0 = reset(jax.random.split(jax.random.PRNGKey(5), 32))
+  return env, s0, step(s0, jnp.zeros((32, 9))), step(s0, jnp.full((32, 9), 0.3))
+
+
+def test_door_any_resets_and_steps_every_opening_type(ajar_any):
+  _, s0, _, pushed_on = ajar_any
+  kinds = {tuple(p) for p in np.asarray(s0.info["psi"]).tolist()}
+  assert kinds == {(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)}
+  assert pushed_on.obs.shape == (32, OBS_SIZE) and _finite(pushed_on.obs)
+  assert _finite(pushed_on.reward) and _finite(pushed_on.metrics)
+
+
+def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(ajar_any):
+  """Episodes may start where ST3 hands over: the leaf ajar, the hand still at its handle."""
+  env, s0, still, _ = ajar_any
+  angle = np.asarray(s0.pipeline_state.qpos[:, env._ids.hinge_qpos])  # pylint: disable=protected-access
+  assert ((angle >= 0.1) & (angle <= 0.25)).all() and np.ptp(angle) > 0.05
+  np.testing.assert_allclose(np.asarray(s0.info["prev_angle"]), angle)
+  # Standing still, nothing pulls: the grasp is where the hand already was, and the door
+  # neither moves nor earns opening reward for the angle it started with (a pull handed
+  # over earns the credit of the next test, nothing else).
+  handed = np.asarray(still.metrics["handed_over"]) > 0
+  assert float(still.metrics["grasp_force"].max()) < 3.0
+  assert not still.metrics["collision"].any() and not np.asarray(still.done)[~handed].any()
+  np.testing.assert_allclose(np.asarray(still.metrics["door_angle"]), angle, atol=2e-3)
+  assert float(np.abs(np.asarray(still.metrics["reward/opening"])[~handed]).max()) < 2e-3
+  with pytest.raises(ValueError, match="initial_angle_range"):
+    envs.make("door_pull_ccw", initial_angle_range=(0.2, 0.1))
+
+
+def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not(ajar_any):
+  """``pull_handover_angle``: a pull door past it ends the episode a success, its opening term
+  credited with the rest of the way to ``open_angle``; a push door past it goes on, and so
+  does a pull short of it."""
+  _, s0, s, _ = ajar_any
+  pull = np.asarray(s0.info["psi"][:, 0]) < 0
+  angle = np.asarray(s.metrics["door_angle"])
+  past = angle >= HANDOVER
+  assert (pull & past).any() and (pull & ~past).any() and (~pull & past).any()
+  handed = pull & past
+  np.testing.assert_array_equal(np.asarray(s.metrics["handed_over"]) > 0, handed)
+  np.testing.assert_array_equal(np.asarray(s.done) > 0, handed)
+  np.testing.assert_array_equal(np.asarray(s.info["success"]), handed)
+  credit = np.where(handed, 1.75 - angle, 0.0)
+  np.testing.assert_allclose(np.asarray(s.metrics["reward/opening"]), credit, atol=3e-3)
+
+
+@pytest.mark.parametrize("name", [n for n in envs.names() if n not in ("door_push_ccw", "door_any")])
+def test_every_single_type_env_builds_and_traces_to_the_robots_sizes(name):
+  """The single-type environments are ``door_any`` with one opening (whose physics the test
+  above steps): each builds, and its reset and step trace to the robot's sizes (traced only,
+  not compiled: compiling each costs a minute on the CPU)."""
   env = envs.make(name)
-
-  @jax.jit
-  def reset_step(keys):
-    s = jax.vmap(env.reset)(keys)
-    return s, jax.vmap(env.step)(s, jnp.full((keys.shape[0], 9), 0.3))
-
-  s0, s1 = reset_step(jax.random.split(jax.random.PRNGKey(3), 2))
-  assert s1.obs.shape == (2, OBS_SIZE) and _finite(s1.obs) and _finite(s1.reward)
-  assert not bool(s1.done.any())
-  # The robot starts holding the handle: the grasp point sits at the handle.
-  assert float(jnp.max(s0.metrics["door_angle"])) < 1e-3
+  assert [o.value for o in env.config.openings] == [name.removeprefix("door_")]
+  s0 = jax.eval_shape(jax.vmap(env.reset), jax.random.split(jax.random.PRNGKey(3), 2))
+  s1 = jax.eval_shape(jax.vmap(env.step), s0, jax.ShapeDtypeStruct((2, 9), jnp.float32))
+  assert s1.obs.shape == (2, OBS_SIZE) and s1.reward.shape == s1.done.shape == (2,)
+  assert {f"reward/{term}" for term in rewards.TERMS} <= set(s1.metrics)
 
 
 def test_grasp_starts_at_the_handle(env, first):
@@ -74,10 +129,12 @@ def test_grasp_starts_at_the_handle(env, first):
   assert float(gap.max()) < 0.01
 
 
-def test_width_yaw_drawn_per_reset_cover_ranges(env):
-  keys = jax.random.split(jax.random.PRNGKey(7), 512)
-  info = jax.jit(jax.vmap(lambda k: env.reset(k).info))(keys)
-  w, y = np.asarray(info["width"]), np.asarray(info["yaw0"])
+def test_width_yaw_drawn_per_reset_cover_ranges(env, fns):
+  reset, _ = fns  # the module's compiled reset, N worlds a call
+  keys = jax.random.split(jax.random.PRNGKey(7), 512).reshape(-1, N, 2)
+  infos = [reset(k).info for k in keys]
+  w = np.concatenate([np.asarray(i["width"]) for i in infos])
+  y = np.concatenate([np.asarray(i["yaw0"]) for i in infos])
   lo, hi = env.config.width_range
   assert w.min() >= lo and w.max() <= hi and w.min() < lo + 0.02 and w.max() > hi - 0.02
   ylo, yhi = env.config.yaw_range
@@ -85,13 +142,17 @@ def test_width_yaw_drawn_per_reset_cover_ranges(env):
   assert len(np.unique(w)) == len(w)
 
 
-def test_auto_reset_redraws_the_door():
-  env = envs.make("door_push_ccw", episode_steps=1)
+def test_the_time_limit_truncates_and_auto_reset_redraws_the_door():
+  """At ``episode_steps`` an episode ends as a truncation, not a termination, and the
+  batched wrapper starts the next one on a freshly drawn door."""
+  env = envs.make("door_push_ccw", episode_steps=2)
   batched = VmapAutoReset(env)
   s = jax.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(5), N))
   step = jax.jit(batched.step)
   widths = [np.asarray(s.info["width"])]
-  for _ in range(2):
+  for episode in range(2):
+    s = step(s, jnp.zeros((N, 9)))
+    assert not bool(s.done.any()) and int(s.info["step"][0]) == 1
     s = step(s, jnp.zeros((N, 9)))
     widths.append(np.asarray(s.info["width"]))
     assert bool((s.done > 0).all()) and bool((s.info["truncation"] > 0).all())
@@ -222,16 +283,6 @@ def test_nonfinite_world_is_reset_not_spread(env, fns, first):
   assert _finite(s1.obs) and _finite(s1.reward)
 
 
-def test_time_limit_is_truncation_not_termination():
-  env = envs.make("door_push_ccw", episode_steps=2)
-  s = jax.jit(env.reset)(jax.random.PRNGKey(0))
-  step = jax.jit(env.step)
-  s = step(s, jnp.zeros(9))
-  assert float(s.done) == 0.0
-  s = step(s, jnp.zeros(9))
-  assert float(s.done) == 1.0 and float(s.info["truncation"]) == 1.0
-
-
 @pytest.mark.parametrize("overrides, match", [
     ({"width_range": (-1.0, 1.0)}, "width_range"),
     ({"width_range": (1.4, 0.8)}, "width_range"),
@@ -258,14 +309,6 @@ def test_unknown_env_name():
     envs.make("door_sliding")
   assert envs.names() == sorted(["door_any", "door_pull_ccw", "door_pull_cw", "door_push_ccw",
                                  "door_push_cw"])
-
-
-def test_door_any_draws_every_opening_type():
-  env = envs.make("door_any")
-  psi = jax.jit(jax.vmap(lambda k: env.reset(k).info["psi"]))(
-      jax.random.split(jax.random.PRNGKey(2), 64))
-  kinds = {tuple(p) for p in np.asarray(psi).tolist()}
-  assert kinds == {(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)}
 
 
 # ---------------------------------------------------------------- the grasp force
@@ -436,44 +479,6 @@ def test_torque_stop_ends_the_episode_unopened(pushed):
   np.testing.assert_allclose(np.asarray(x.metrics["reward/interaction"]), expected, rtol=1e-5)
   with pytest.raises(ValueError, match="torque_stop"):
     envs.make("door_push_ccw", torque_stop=-1.0)
-
-
-@pytest.mark.parametrize("name", ["door_push_cw", "door_pull_ccw"])
-def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(name):
-  """Episodes may start where ST3 hands over: the leaf ajar, the hand still at its handle."""
-  env = envs.make(name, initial_angle_range=(0.1, 0.25))
-  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
-  s0 = reset(jax.random.split(jax.random.PRNGKey(5), N))
-  angle = np.asarray(s0.pipeline_state.qpos[:, env._ids.hinge_qpos])  # pylint: disable=protected-access
-  assert ((angle >= 0.1) & (angle <= 0.25)).all() and np.ptp(angle) > 0.01
-  np.testing.assert_allclose(np.asarray(s0.info["prev_angle"]), angle)
-  still = step(s0, jnp.zeros((N, 9)))
-  # Standing still, nothing pulls: the grasp is where the hand already was, and the door
-  # neither moves nor earns opening reward for the angle it started with.
-  assert float(still.metrics["grasp_force"].max()) < 3.0
-  assert not still.metrics["collision"].any() and not still.done.any()
-  np.testing.assert_allclose(np.asarray(still.metrics["door_angle"]), angle, atol=2e-3)
-  assert float(np.abs(still.metrics["reward/opening"]).max()) < 2e-3
-  with pytest.raises(ValueError, match="initial_angle_range"):
-    envs.make(name, initial_angle_range=(0.2, 0.1))
-
-
-def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not():
-  """``pull_handover_angle``: a pull door past it ends the episode a success, its opening term
-  credited with the rest of the way to ``open_angle``; a push door at the same angle goes on."""
-  env = envs.make("door_any", initial_angle_range=(0.3, 0.3), pull_handover_angle=0.25,
-                  open_angle=1.75)
-  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
-  s0 = reset(jax.random.split(jax.random.PRNGKey(4), 8))
-  s = step(s0, jnp.zeros((8, 9)))
-  pull = np.asarray(s0.info["psi"][:, 0]) < 0
-  assert pull.any() and (~pull).any()
-  np.testing.assert_array_equal(np.asarray(s.metrics["handed_over"]) > 0, pull)
-  np.testing.assert_array_equal(np.asarray(s.done) > 0, pull)
-  np.testing.assert_array_equal(np.asarray(s.info["success"]), pull)
-  angle = np.asarray(s.metrics["door_angle"])
-  credit = np.where(pull, 1.75 - angle, 0.0)
-  np.testing.assert_allclose(np.asarray(s.metrics["reward/opening"]), credit, atol=3e-3)
 
 
 def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_asked():
