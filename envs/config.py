@@ -10,10 +10,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import layout
+from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.scene import PhysicsConfig
+
+_SAFETY = APFConfig()
 
 ANY_OPENING = "any"
 ANY_HANDLE = "any"
@@ -39,6 +43,10 @@ class RewardConfig:
   """w_pos, on the joint-position-near-limit penalty in [−1, 0]."""
   action: float = 0.05
   """w_act, on the action-magnitude penalty in [−1, 0]."""
+  smoothness: float = 0.0
+  """w_smo, on the action-change penalty in [−1, 0]: the mean squared change of the
+  actions (each in [−1, 1]) from the last period, over 4 (not in the paper: 0 reproduces
+  it). What the joint-acceleration comparison of the paper measures, as a cost."""
   interaction: float = 0.0
   """w_int, on the grasp-force penalty in [−interaction_cap, 0] (not in the paper: 0
   reproduces it)."""
@@ -70,7 +78,7 @@ class RewardConfig:
 
   def __post_init__(self):
     for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
-              "interaction", "safety_stop"):
+              "smoothness", "interaction", "safety_stop"):
       if getattr(self, f) < 0:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
@@ -105,9 +113,10 @@ class DoorEnvConfig:
   lidar_rays_per_sector: int = 2
   """Beams per 9° sector; the observation keeps each sector's closest return."""
   lidar_noise_std: float = rs.LIDAR_NOISE_STD
-  closer_torque: float = 0.0
-  hinge_damping: float = rs.HINGE_DAMPING
-  hinge_friction: float = rs.HINGE_FRICTION
+  door_dynamics: str = "real"
+  """``"real"``: every reset draws the door's mass, hinge, closer and handle spring from real
+  hardware's ranges (``mjxdoor.door_model``); ``"fixed"``: every door the same, no closer
+  (as before the door model)."""
   success_width: float = rs.ROBOT_WIDTH
   """Clear width (m) that counts as open: the robot's width."""
   open_angle: float = math.pi / 2
@@ -120,16 +129,16 @@ class DoorEnvConfig:
   opening term is credited with the rest of the way to ``open_angle``: a pull handed over
   is worth what a pull opened alone is. 0: the policy opens pull doors alone (the paper's
   setup); push doors are never handed over."""
-  collision_revokes_success: bool = False
+  collision_revokes_success: bool = True
   """A collision after the door counts open takes the episode's success back: a success is
-  the door opened with nothing touched until the episode ends, as the onboard pipeline judges
-  a run (any touch before the robot is through fails it). False: the paper's criterion, the
-  door opened before any collision, whatever happens after."""
-  force_stop: float = 0.0
+  the door opened with nothing touched until the episode ends, as the paper and the onboard
+  pipeline judge a run (any touch before the robot is through fails it). False: the door
+  opened before any collision, whatever happens after."""
+  force_stop: float = _SAFETY.hard_force_limit
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
   onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
-  wrist); a policy trained with it learns to stay below. 0: never (the paper's setup)."""
-  torque_stop: float = 0.0
+  wrist); a policy trained with it learns to stay below. 0: never."""
+  torque_stop: float = _SAFETY.hard_torque_limit
   """Peak wrist torque (N·m) within a control period that ends the episode unopened, as the
   monitor stops the robot at its hard torque limit (``APFConfig``: 15 N·m): the grasp
   weld's torque plus its force's moment about the wrist sensor. 0: never."""
@@ -220,8 +229,7 @@ class DoorEnvConfig:
       raise ValueError("lidar_rays_per_sector must be >= 1")
     if self.lidar_noise_std < 0:
       raise ValueError("lidar_noise_std must be >= 0")
-    if self.closer_torque < 0 or self.hinge_damping < 0 or self.hinge_friction < 0:
-      raise ValueError("closer_torque, hinge_damping and hinge_friction must be >= 0")
+    door_model.check_mode(self.door_dynamics)
     if not 0 < self.success_width < lo:
       raise ValueError(f"success_width {self.success_width} must lie in (0, min width {lo})")
     if self.force_stop < 0:

@@ -1,10 +1,12 @@
 """ST4 door opening and passing as a brax ``Env`` on MJX (SPEC §4).
 
 One environment instance simulates one world; batch it with ``jax.vmap``. The door width,
-the base's initial yaw, the door's initial angle and (for ``opening="any"``, ``handle="any"``)
-the opening and handle types are drawn at every reset and kept in ``state.info``; the
-model fields that depend on them are rebuilt inside ``step`` (``_world_model``), so one batch
-holds many different doors at once.
+its dynamics (``mjxdoor.door_model``: leaf mass, hinge, closer, handle spring), the base's
+initial yaw, the door's initial angle and (for ``opening="any"``, ``handle="any"``) the
+opening and handle types are drawn at every reset and kept in ``state.info``; the model
+fields that depend on them are rebuilt inside ``step`` (``_world_model``), so one batch holds
+many different doors at once. Every command passes through the robot's drivers' velocity and
+acceleration limits (``onboard.drive_limits``) at each physics step.
 """
 from __future__ import annotations
 
@@ -20,10 +22,10 @@ from mujoco import mjx
 
 from envs import rewards, wrist_guard
 from envs.config import DoorEnvConfig
-from mjxdoor import kinematics, scene
+from mjxdoor import door_model, kinematics, scene
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType
-from mjxdoor.onboard import hand_action, layout, lidar, spatial
+from mjxdoor.onboard import drive_limits, hand_action, layout, lidar, spatial
 from mjxdoor.onboard.apf.config import APFConfig
 
 
@@ -80,9 +82,7 @@ class DoorEnv(Env):
     scene_cfg = scene.SceneConfig(
         width=float(np.mean(config.width_range)), opening=first,
         handle=HandleType.LEVER if self._mixed_handles else self._handles[0],
-        latched=False, grasped=True, finger_joints=False, closer_torque=config.closer_torque,
-        hinge_damping=config.hinge_damping, hinge_friction=config.hinge_friction,
-        physics=config.physics)
+        latched=False, grasped=True, finger_joints=False, physics=config.physics)
     mj_model = scene.load_model(scene_cfg)
     # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
@@ -152,6 +152,7 @@ class DoorEnv(Env):
     cfg = self._cfg
     rng, k_w, k_y, k_o, k_a, k_obs = jax.random.split(rng, 6)
     width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
+    door = self.draw_door(jax.random.fold_in(k_w, 1154), width)
     yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
     k_o, k_h = jax.random.split(k_o)
     psi = self._psi_table[draw_opening(k_o, self._psi_table.shape[0], cfg.opening_weights)]
@@ -164,21 +165,33 @@ class DoorEnv(Env):
       posture = jnp.where(jax.random.uniform(k_s) < cfg.start_postures_share,
                           jax.random.randint(k_p, (), 0, 1 << 30), -1)
     return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle, handle=handle,
-                         posture=posture)
+                         posture=posture, door=door)
+
+  def draw_door(self, key, width) -> jax.Array:
+    """The dynamics of one world's door (``door_model.FIELDS``, (6,)) for
+    ``config.door_dynamics``: drawn from ``key`` for real doors, today's for fixed ones."""
+    if self._cfg.door_dynamics == "fixed":
+      return jnp.asarray(door_model.FIXED.as_tuple(), jnp.float32)
+    u = jax.random.uniform(key, (door_model.UNIFORMS,))
+    return jnp.stack(door_model.from_uniform(u, width, xp=jnp)).astype(jnp.float32)
 
   def reset_to(self, rng, width, yaw, psi, obs_key=None, angle=0.0, handle=0,
-               posture=-1) -> State:
+               posture=-1, door=None) -> State:
     """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy),
     door ``angle`` (rad, 0: closed) and ``handle`` (an index into ``config.handles``).
     ``posture`` ≥ 0 picks (modulo their count) one of ``config.start_postures`` recorded for
-    this opening and handle type; −1: the grasp posture."""
+    this opening and handle type; −1: the grasp posture. ``door``: its dynamics
+    (``door_model.FIELDS``); None draws one from ``rng`` (``draw_door``)."""
     with jax.named_scope("reset"):
       ids = self._ids
       width, yaw = jnp.asarray(width, jnp.float32), jnp.asarray(yaw, jnp.float32)
       psi, angle = jnp.asarray(psi, jnp.float32), jnp.asarray(angle, jnp.float32)
       handle = jnp.asarray(handle, jnp.int32)
+      if door is None:
+        door = self.draw_door(jax.random.fold_in(rng, 1154), width)
+      door = jnp.asarray(door, jnp.float32)
       identity = jnp.asarray([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
-      m = self._world_model(width, psi, identity, handle)
+      m = self._world_model(width, psi, identity, handle, door)
       # The base stands so that the hand, in its grasp posture, is at the handle of the leaf
       # turned by ``angle`` about its hinge (whose axis is ψx·ψy·z).
       lay = scene.door_layout(width, psi[0], psi[1])
@@ -197,7 +210,7 @@ class DoorEnv(Env):
           d.xpos[ids.handle_body], d.xmat[ids.handle_body], d.xquat[ids.handle_body],
           d.xpos[ids.gripper_body], d.xmat[ids.gripper_body], d.xquat[ids.gripper_body],
           jnp.asarray(self.mj_model.eq_data[ids.grasp_eq, 0:3]), jnp)
-      m = self._world_model(width, psi, relpose, handle)
+      m = self._world_model(width, psi, relpose, handle, door)
       d = mjx.forward(m, d)
     info = {
         "rng": rng,
@@ -205,9 +218,11 @@ class DoorEnv(Env):
         "yaw0": yaw,
         "psi": psi,
         "handle": handle,
+        "door": door,
         "relpose": relpose,
         "step": jnp.zeros((), jnp.int32),
-        "base_cmd": jnp.zeros(2),
+        "sent": jnp.zeros(rs.ARM_DOF + 2),
+        "prev_action": jnp.zeros(layout.ACTION_SIZE),
         "prev_angle": angle,
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
         "success": jnp.zeros((), bool),
@@ -233,7 +248,8 @@ class DoorEnv(Env):
 
   def step(self, state: State, action: jax.Array) -> State:
     cfg, ids, info = self._cfg, self._ids, state.info
-    m = self._world_model(info["width"], info["psi"], info["relpose"], info["handle"])
+    m = self._world_model(info["width"], info["psi"], info["relpose"], info["handle"],
+                          info["door"])
     action = jnp.clip(action, -1.0, 1.0)
     cmd = action * self._action_scale
     guard_info = {}
@@ -247,8 +263,8 @@ class DoorEnv(Env):
                                    cmd[rs.ARM_DOF:])
         cmd = jnp.concatenate([arm, cmd[rs.ARM_DOF:]])
     with jax.named_scope("physics"):
-      d, base_cmd, collided, grasp_force, wrist_torque = self._simulate(
-          m, state.pipeline_state, cmd, info["base_cmd"])
+      d, sent, collided, grasp_force, wrist_torque = self._simulate(
+          m, state.pipeline_state, cmd, info["sent"], info["door"])
     finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
     # A world whose physics blew up keeps its last finite state and ends; it is reset by the
     # auto-reset wrapper and counted, so it never poisons the batch.
@@ -273,7 +289,7 @@ class DoorEnv(Env):
           collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
           joint_limit=self._limits, action=action, grasp_force=grasp_force,
-          wrist_torque=wrist_torque, stopped=stopped,
+          wrist_torque=wrist_torque, stopped=stopped, prev_action=info["prev_action"],
           cfg=cfg.reward)
       handed_over = jnp.zeros((), bool)
       if cfg.pull_handover_angle > 0:
@@ -293,7 +309,8 @@ class DoorEnv(Env):
         **info,
         "rng": rng,
         "step": step,
-        "base_cmd": base_cmd,
+        "sent": sent,
+        "prev_action": action,
         "prev_angle": angle,
         "prev_potential": potential,
         "success": info["success"] | opened_now,
@@ -365,13 +382,16 @@ class DoorEnv(Env):
     table = jnp.stack([jnp.stack(scene.grasp_point_in_handle(h, psi_y)) for h in self._handles])
     return table[handle]
 
-  def _world_model(self, width, psi, relpose, handle=0) -> mjx.Model:
+  def _world_model(self, width, psi, relpose, handle=0, door=None) -> mjx.Model:
     """The model of one world: its door width, opening type, handle type (an index into
-    ``config.handles``) and grasp (see module doc)."""
+    ``config.handles``), door dynamics (``door_model.FIELDS``) and grasp (see module doc)."""
     ids, m = self._ids, self._mjx_model
     px, py = psi[0], psi[1]
+    if door is None:
+      door = jnp.asarray(door_model.FIXED.as_tuple(), jnp.float32)
+    dyn = dict(zip(door_model.FIELDS, door))
     lay = {k: jnp.stack(v) if isinstance(v, tuple) else v
-           for k, v in scene.door_layout(width, px, py).items()}
+           for k, v in scene.door_layout(width, px, py, areal_density=dyn["areal_density"]).items()}
     leaf_half = lay["leaf_half"]
     grasp_point = self._grasp_point(py, handle)
     changes = {
@@ -390,14 +410,20 @@ class DoorEnv(Env):
         "site_pos": m.site_pos.at[ids.grasp_site].set(grasp_point),
         "jnt_axis": m.jnt_axis.at[ids.hinge_joint].set(jnp.stack([0.0, 0.0, px * py])),
         "eq_data": m.eq_data.at[ids.grasp_eq, 3:10].set(relpose),
+        "dof_damping": m.dof_damping.at[ids.hinge_dof].set(dyn["hinge_damping"]),
+        # Never 0: the model's friction row exists in every world (MJX's shapes are fixed).
+        "dof_frictionloss": m.dof_frictionloss.at[ids.hinge_dof].set(
+            jnp.maximum(dyn["hinge_friction"], 1e-3)),
     }
+    if ids.handle_joint >= 0:
+      changes["jnt_stiffness"] = m.jnt_stiffness.at[ids.handle_joint].set(dyn["handle_spring"])
     if self._mixed_handles:
       # A lever turns about −ψy·x, a knob about −x; a bar's joint is locked by its range.
       axis = jnp.where(self._is_lever[handle], jnp.stack([-py, 0.0, 0.0]),
                        jnp.asarray([-1.0, 0.0, 0.0]))
       changes["jnt_axis"] = changes["jnt_axis"].at[ids.handle_joint].set(axis)
       changes["jnt_range"] = m.jnt_range.at[ids.handle_joint].set(self._handle_range_table[handle])
-      changes["dof_damping"] = m.dof_damping.at[ids.handle_dof].set(
+      changes["dof_damping"] = changes["dof_damping"].at[ids.handle_dof].set(
           self._handle_damping_table[handle])
       for f, table in self._handle_body_tables.items():
         changes[f] = changes.get(f, getattr(m, f)).at[ids.handle_body].set(table[handle])
@@ -406,35 +432,39 @@ class DoorEnv(Env):
           jnp.stack([-py, 0.0, 0.0]))
     return m.tree_replace(changes)
 
-  def _simulate(self, m, d, cmd, base_cmd):
-    """Physics substeps of one control period, with the base's no-slip velocity servo.
+  def _simulate(self, m, d, cmd, sent, door):
+    """Physics substeps of one control period: the drivers ramp the (9,) command ``sent``
+    towards ``cmd`` at the acceleration limits, the base's servo keeps it from slipping
+    sideways, the door's closer pushes on the hinge.
 
     Also returns whether any contact penetrated, and the peak force (N) the grasp weld
     transmitted between hand and handle and the peak torque (N·m) it put on the wrist: what
     the wrist force/torque sensor would feel, less the gripper's own weight and inertia."""
     ids, cfg = self._ids, self._cfg
     dt = cfg.physics.timestep
-    max_step = jnp.asarray([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * dt
-    target = cmd[rs.ARM_DOF:]
+    target = drive_limits.clip_to_limits(cmd, jnp)
+    dyn = dict(zip(door_model.FIELDS, door))
 
     def substep(carry, _):
-      d, base_cmd, collided, peak, peak_torque = carry
-      # Acceleration-limited (v, ω), then world-frame velocities with zero lateral slip.
-      base_cmd = base_cmd + jnp.clip(target - base_cmd, -max_step, max_step)
+      d, sent, collided, peak, peak_torque = carry
+      # Acceleration-limited commands, then world-frame base velocities with no lateral slip.
+      sent = drive_limits.ramp(sent, target, dt, jnp)
+      v, omega = sent[rs.ARM_DOF], sent[rs.ARM_DOF + 1]
       yaw = d.qpos[ids.base_qpos[2]]
-      base_ctrl = jnp.stack([base_cmd[0] * jnp.cos(yaw), base_cmd[0] * jnp.sin(yaw),
-                             base_cmd[1]])
-      ctrl = d.ctrl.at[ids.arm_act].set(cmd[:rs.ARM_DOF]).at[ids.base_act].set(base_ctrl)
-      d = mjx.step(m, d.replace(ctrl=ctrl))
+      base_ctrl = jnp.stack([v * jnp.cos(yaw), v * jnp.sin(yaw), omega])
+      ctrl = d.ctrl.at[ids.arm_act].set(sent[:rs.ARM_DOF]).at[ids.base_act].set(base_ctrl)
+      closer = door_model.hinge_torque(d.qpos[ids.hinge_qpos], d.qvel[ids.hinge_dof],
+                                       dyn["closer_moment"], dyn["closer_damping"], jnp)
+      d = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=d.qfrc_applied.at[ids.hinge_dof].set(closer)))
       collided = collided | jnp.any(d._impl.contact.dist < 0.0)  # pylint: disable=protected-access
       force, torque = self._grasp_wrench(d)
-      return (d, base_cmd, collided, jnp.maximum(peak, jnp.linalg.norm(force)),
+      return (d, sent, collided, jnp.maximum(peak, jnp.linalg.norm(force)),
               jnp.maximum(peak_torque, jnp.linalg.norm(torque))), None
 
     zero = jnp.zeros(())
-    (d, base_cmd, collided, peak, peak_torque), _ = jax.lax.scan(
-        substep, (d, base_cmd, jnp.zeros((), bool), zero, zero), None, length=cfg.substeps)
-    return d, base_cmd, collided, peak, peak_torque
+    (d, sent, collided, peak, peak_torque), _ = jax.lax.scan(
+        substep, (d, sent, jnp.zeros((), bool), zero, zero), None, length=cfg.substeps)
+    return d, sent, collided, peak, peak_torque
 
   def _guarded(self, m, d, cmd, info):
     """The command (9,) after the onboard wrist guard, from the wrist reading and posture at
@@ -554,6 +584,7 @@ class _Ids:
     self.arm_qpos, self.arm_dof = idx.arm_qpos, idx.arm_dof
     self.arm_act, self.base_act = idx.arm_act, idx.base_act
     self.hinge_joint, self.hinge_qpos = idx.hinge_joint, idx.hinge_qpos
+    self.hinge_dof = int(m.jnt_dofadr[idx.hinge_joint])
     try:
       self.handle_joint = jnt("handle_joint")
     except KeyError:

@@ -80,10 +80,13 @@ def _bench_onboard(args) -> int:
 def _run_policy(args) -> int:
   from mjxdoor.onboard import Policy
   from mjxdoor.sim import run_policy
+  from mjxdoor import door_model
   policy = Policy.load(args.policy)
+  door = door_model.of(args.door_dynamics, args.width, args.seed)
+  print(f"door: {door.describe(args.width)}")
   result = run_policy.run_episode(policy, args.width, args.yaw, args.door, seed=args.seed,
-                                  video=args.video)
-  print(result.summary())
+                                  video=args.video, door=door)
+  print(result.summary() + (f"\nstopped: {result.stopped}" if result.stopped else ""))
   return 0
 
 
@@ -92,7 +95,8 @@ def _sim2sim(args) -> int:
   from mjxdoor.sim import sim2sim
   r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door,
                       lidar_rays_per_sector=args.lidar_rays,
-                      collision_revokes_success=args.collision_revokes_success)
+                      collision_revokes_success=not args.paper_success,
+                      door_dynamics=args.door_dynamics)
   print(sim2sim.report(r))
   if args.json:
     with open(args.json, "w", encoding="utf-8") as f:
@@ -181,7 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
                   help="door width (m), %.1f–%.1f" % SUPPORTED_DOOR_WIDTHS)
   rp.add_argument("--yaw", type=float, default=0.0, help="initial base yaw (rad)")
   rp.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
-  rp.add_argument("--seed", type=int, default=0)
+  rp.add_argument("--seed", type=int, default=0, help="LiDAR noise and, for real doors, the door")
+  rp.add_argument("--door-dynamics", default="real", choices=["real", "fixed"],
+                  help="real: a door drawn from real hardware's ranges by --seed; fixed: no closer")
   rp.add_argument("--video", help="write the episode to this .gif (or .mp4 with imageio-ffmpeg)")
   rp.set_defaults(func=_run_policy)
   ss = sub.add_parser("sim2sim", help="a policy's grid success in MJX and on the MuJoCo C robot")
@@ -190,12 +196,14 @@ def build_parser() -> argparse.ArgumentParser:
   ss.add_argument("--door", default="push_ccw", choices=["push_ccw", "push_cw", "pull_ccw", "pull_cw"])
   ss.add_argument("--json", help="write the per-cell results here")
   ss.add_argument("--lidar-rays", type=_positive, help="LiDAR beams per sector in MJX (default: the env's)")
-  ss.add_argument("--collision-revokes-success", action="store_true",
-                  help="the pipeline's criterion: a collision after the door counts open fails "
-                       "the episode")
+  ss.add_argument("--paper-success", action="store_true",
+                  help="count a door opened before any collision a success, whatever happens "
+                       "after (default: any collision fails the episode)")
+  ss.add_argument("--door-dynamics", default="real", choices=["real", "fixed"])
   ss.set_defaults(func=_sim2sim)
-  from mjxdoor.sim import apf_cli  # apf
+  from mjxdoor.sim import apf_cli, compare  # apf, compare
   apf_cli.add_parser(sub)
+  compare.add_parser(sub)
   ts = sub.add_parser("train-seg", help="train the handle segmentation network (ST1)")
   ts.add_argument("experiment", help="a segmentation experiment file, e.g. seg_handles")
   ts.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

@@ -37,6 +37,10 @@ GEN3_JOINTS: tuple[ArmJoint, ...] = (
     ArmJoint("joint_7", (0.0, -0.10593, -0.00017505), -PI / 2, None, 1.2218, 9.0, 0.500, 0.040),
 )
 ARM_DOF = len(GEN3_JOINTS)
+ARM_MAX_ACCELERATION: tuple[float, ...] = (5.2, 5.2, 5.2, 5.2, 10.0, 10.0, 10.0)
+"""Joint acceleration limits (rad/s²) of the Gen3's low-level velocity control: 297.9°/s² for
+the large actuators, 573°/s² for the small ones (ROBOT.md). The driver ramps every commanded
+joint velocity at these rates (``mjxdoor.onboard.drive_limits``)."""
 # The Gen3's Cartesian speed limits (user guide: 0.5 m/s translation; rotation limited here
 # to 1 rad/s, below what its wrist joints allow): what a hand-space action of ±1 commands.
 HAND_MAX_V = 0.5
@@ -83,8 +87,20 @@ BASE_MAX_ACC = 2.5
 BASE_MAX_ALPHA = 3.2
 BASE_VELOCITY_GAIN = 4000.0  # N per m/s of the planar velocity servo
 BASE_YAW_GAIN = 400.0  # N·m per rad/s
-BASE_MAX_FORCE = 600.0
-BASE_MAX_TORQUE = 200.0
+# What the two driven wheels can push with. Omo R1's motor torque is not published, so the
+# limit is traction: rubber on a dry indoor floor (μ ≈ 0.8, the top of rubber-on-tile's
+# 0.6–0.8) under the share of the robot's weight its drive wheels carry (the axle sits near
+# the front, under the arm: ≈ 0.75 of it). At μ = 0.6 (150 N) the welded arm's random pushes
+# saturate the base hard enough to tear the grasp weld in 2 of 8 stability seeds
+# (``mjxdoor.stability``); at 0.8 none does.
+ROBOT_MASS = (BASE_MASS + ARM_BASE_MASS + sum(j.link_mass for j in GEN3_JOINTS) + GRIPPER_MASS
+              + FT_SENSOR_MASS)  # ≈ 34 kg
+WHEEL_TRACTION = 0.8
+DRIVE_WHEEL_LOAD_SHARE = 0.75
+GRAVITY = 9.81
+BASE_MAX_FORCE = WHEEL_TRACTION * DRIVE_WHEEL_LOAD_SHARE * ROBOT_MASS * GRAVITY  # ≈ 199 N
+"""Largest planar force (N) of the base's servo, per axis: the wheels' traction limit."""
+BASE_MAX_TORQUE = BASE_MAX_FORCE * WHEEL_TRACK / 2  # ≈ 59 N·m: the wheels pushing opposite ways
 # The arm stands on a column behind the LiDAR, on a plate reaching forward, so that its home
 # posture holds the tool at handle height and it reaches as far past the base front as it can.
 ARM_MOUNT_XYZ = (0.12, 0.0, 0.57)

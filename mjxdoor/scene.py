@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 
@@ -76,10 +77,10 @@ class SceneConfig:
   arm_qpos: tuple[float, ...] = rs.HOME_QPOS
   """Arm start posture, stored in the ``start`` keyframe."""
   handle_height: float = rs.HANDLE_HEIGHT
-  closer_torque: float = 0.0
-  """Nearly constant closing torque of a door closer (N·m); 0 for none."""
-  hinge_damping: float = rs.HINGE_DAMPING
-  hinge_friction: float = rs.HINGE_FRICTION
+  door: door_model.DoorDynamics = door_model.FIXED
+  """The leaf's mass, the hinge, the closer, the handle spring (``mjxdoor.door_model``). The
+  closer's torque is not in the MJCF: whoever steps the model applies
+  ``door_model.hinge_torque`` (the simulated robot and the MJX environment both do)."""
   latched: bool = True
   """Whether the latch equality (hinge held at 0) starts active."""
   grasped: bool = False
@@ -97,8 +98,8 @@ class SceneConfig:
     rs.check_door_width(self.width)
     if not 0.6 <= self.handle_height <= 1.3:
       raise ValueError(f"handle height {self.handle_height} m outside [0.6, 1.3]")
-    if self.closer_torque < 0 or self.hinge_damping < 0 or self.hinge_friction < 0:
-      raise ValueError("closer torque, hinge damping and friction must be >= 0")
+    if not isinstance(self.door, door_model.DoorDynamics):
+      raise ValueError(f"door must be a door_model.DoorDynamics, got {self.door!r}")
     if len(self.base_pose) != 3 or len(self.arm_qpos) != rs.ARM_DOF:
       raise ValueError("base_pose needs (x, y, yaw) and arm_qpos 7 joint angles")
 
@@ -110,7 +111,8 @@ def _f(*values: float) -> str:
   return " ".join(f"{v:.6g}" for v in values)
 
 
-def door_layout(width, psi_x, psi_y, handle_height: float = rs.HANDLE_HEIGHT):
+def door_layout(width, psi_x, psi_y, handle_height: float = rs.HANDLE_HEIGHT,
+                areal_density=rs.DOOR_AREAL_DENSITY):
   """Width-dependent placements, in one place for the MJCF and the batched MJX model.
 
   Returns a dict of positions: ``hinge`` (door body in the world), ``leaf_pos`` and
@@ -132,7 +134,7 @@ def door_layout(width, psi_x, psi_y, handle_height: float = rs.HANDLE_HEIGHT):
   half_len = rs.WALL_LENGTH / 2
   wall_left = (0.0, width / 2 + half_len, rs.WALL_HEIGHT / 2)
   wall_right = (0.0, -(width / 2 + half_len), rs.WALL_HEIGHT / 2)
-  leaf_mass = rs.DOOR_AREAL_DENSITY * width * rs.DOOR_HEIGHT
+  leaf_mass = door_model.leaf_mass(width, areal_density)
   h = rs.DOOR_HEIGHT
   leaf_inertia = (leaf_mass / 12 * (leaf_width ** 2 + h ** 2), leaf_mass / 12 * (t ** 2 + h ** 2),
                   leaf_mass / 12 * (t ** 2 + leaf_width ** 2))
@@ -165,7 +167,7 @@ def _handle_xml(cfg: SceneConfig) -> str:
         <body name="handle" pos="{_f(*handle_pos)}">
           {rosette}
           <joint name="handle_joint" type="hinge" axis="{_f(-s, 0, 0)}" range="0 {rs.LEVER_RANGE:.6g}"
-                 stiffness="{rs.HANDLE_SPRING}" damping="0.05" armature="0.001"/>
+                 stiffness="{cfg.door.handle_spring:.6g}" damping="0.05" armature="0.001"/>
           <geom name="handle_stem" type="capsule" fromto="-0.01 0 0 {-so:.6g} 0 0" size="0.009" {common} mass="0.1"/>
           <geom name="handle_grip" type="capsule" fromto="{_f(-so, 0, 0, -so, s * rs.LEVER_LENGTH, 0)}" size="0.011" {common} mass="0.15"/>
           {site}
@@ -175,7 +177,7 @@ def _handle_xml(cfg: SceneConfig) -> str:
         <body name="handle" pos="{_f(*handle_pos)}">
           {rosette}
           <joint name="handle_joint" type="hinge" axis="-1 0 0" range="{-rs.KNOB_RANGE:.6g} {rs.KNOB_RANGE:.6g}"
-                 stiffness="{rs.HANDLE_SPRING}" damping="0.05" armature="0.001"/>
+                 stiffness="{cfg.door.handle_spring:.6g}" damping="0.05" armature="0.001"/>
           <geom name="handle_stem" type="capsule" fromto="-0.01 0 0 {-so + 0.02:.6g} 0 0" size="0.01" {common} mass="0.1"/>
           <geom name="handle_grip" type="sphere" pos="{-so:.6g} 0 0" size="0.03" {common} mass="0.15"/>
           {site}
@@ -265,12 +267,10 @@ def _touch_pairs() -> str:
 
 def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
   """MJCF of the whole scene for ``cfg``."""
-  lay = door_layout(cfg.width, cfg.opening.psi_x, cfg.opening.psi_y, cfg.handle_height)
+  lay = door_layout(cfg.width, cfg.opening.psi_x, cfg.opening.psi_y, cfg.handle_height,
+                    cfg.door.areal_density)
   p = cfg.physics
   rot = cfg.opening.rotation_sign
-  # A closer modelled as a soft spring wound far past closed: nearly constant torque.
-  closer_ref = -10.0
-  closer_k = cfg.closer_torque / (0.0 - closer_ref) if cfg.closer_torque > 0 else 0.0
   h = rs.DOOR_HEIGHT
   leaf_mass = lay["leaf_mass"]
   x0, y0, yaw0 = cfg.base_pose
@@ -354,8 +354,8 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
     </body>
     <body name="door" pos="{_f(*lay['hinge'])}">
       <joint name="door_hinge" type="hinge" axis="0 0 {rot}" range="{_f(*rs.HINGE_RANGE)}"
-             damping="{cfg.hinge_damping:.6g}" frictionloss="{cfg.hinge_friction:.6g}"
-             stiffness="{closer_k:.6g}" springref="{closer_ref}" armature="0.05"/>
+             damping="{cfg.door.hinge_damping:.6g}" frictionloss="{max(cfg.door.hinge_friction, 1e-3):.6g}"
+             armature="0.05"/>
       <inertial pos="{_f(*lay['leaf_pos'])}" mass="{leaf_mass:.6g}" diaginertia="{_f(*lay['leaf_inertia'])}"/>
       <geom name="leaf" type="box" pos="{_f(*lay['leaf_pos'])}" size="{_f(*lay['leaf_half'])}"
             material="leaf" group="{OBSTACLE_GROUP}" mass="0"/>

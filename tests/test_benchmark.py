@@ -194,7 +194,9 @@ def test_rl_c_end_to_end_writes_schema_json_md_png(tmp_path, policy_file):
     assert set(c) == CELL_KEYS and c["controller"] == "rl-c" and c["episodes"] == 2
     assert [e["seed"] for e in c["per_episode"]] == [7, 8]
     assert c["success_rate"] == np.mean([e["success"] for e in c["per_episode"]])
-    direct = [run_policy.run_episode(policy, c["width"], 0.2, steps=4, seed=s) for s in (7, 8)]
+    from mjxdoor import door_model  # each seed's real door, as the benchmark drew it
+    direct = [run_policy.run_episode(policy, c["width"], 0.2, steps=4, seed=s,
+                                     door=door_model.of("real", c["width"], s)) for s in (7, 8)]
     assert c["peak_force"] == pytest.approx(np.mean([r.peak_force for r in direct]))
     assert c["mean_joint7_acc"] == pytest.approx(np.mean([r.mean_joint7_acc for r in direct]))
   assert strict["meta"]["policy"]["checksum"] == policy.metadata["checksum"]

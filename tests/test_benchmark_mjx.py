@@ -37,7 +37,8 @@ def test_hand_over_starts_put_the_arm_in_the_recorded_postures(tmp_path):
   holds a different posture (other gravity torques) than from the grasp posture."""
   policy = write_policy(tmp_path / "zero.npz", scale=0.0)
   base = {"controllers": ["rl-mjx"], "widths": [1.0], "yaws": [0.0], "episodes": 2,
-          "steps": 2, "policy": str(policy), "openings": ["pull_ccw"]}
+          "steps": 2, "policy": str(policy), "openings": ["pull_ccw"],
+          "door_dynamics": "fixed"}  # (a real door's closer would load the arm per episode)
   effort = {}
   for name, extra in (("grasp", {}), ("handover", {"start_postures": "artifacts/handover_postures.npz"})):
     cell, = benchmark.run(bconfig.from_dict(base | extra), tmp_path / name, progress=False)["cells"]

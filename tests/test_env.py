@@ -57,9 +57,10 @@ HANDOVER = 0.2
 def ajar_any():
   """One ``door_any`` program for every opening type, started ajar (where ST3 hands over)
   with pulls handed over past ``HANDOVER``: its reset, its step, and 32 worlds reset, left
-  standing still for a step, and pushed by a constant action for one."""
+  standing still for a step, and pushed by a constant action for one. Fixed doors: no closer
+  pushes the ajar leaf back against the hand (``tests/test_door_model.py`` has the closer)."""
   env = envs.make("door_any", initial_angle_range=(0.1, 0.25), pull_handover_angle=HANDOVER,
-                  open_angle=1.75)
+                  open_angle=1.75, door_dynamics="fixed")
   reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(5), 32))
   return env, s0, step(s0, jnp.zeros((32, 9))), step(s0, jnp.full((32, 9), 0.3))
@@ -127,6 +128,37 @@ def test_grasp_starts_at_the_handle(env, first):
   d = s0.pipeline_state
   gap = jnp.linalg.norm(d.site_xpos[:, ids.ee_site] - d.site_xpos[:, ids.grasp_site], axis=-1)
   assert float(gap.max()) < 0.01
+
+
+def test_every_reset_draws_its_own_door_and_its_model_carries_it(env, first):
+  """Real doors (the default): each world's dynamics differ and its model has them."""
+  from mjxdoor import door_model
+  s0, _, _ = first
+  doors = np.asarray(s0.info["door"])
+  assert doors.shape == (N, len(door_model.FIELDS)) and len(np.unique(doors[:, 0])) == N
+  lo, hi = door_model.HINGE_DAMPING_RANGE
+  assert ((doors[:, 3] >= lo) & (doors[:, 3] <= hi)).all()
+  one = jax.tree.map(lambda x: x[1], s0.info)
+  m = env._world_model(one["width"], one["psi"], one["relpose"], one["handle"], one["door"])  # pylint: disable=protected-access
+  dof = env._ids.hinge_dof  # pylint: disable=protected-access
+  assert float(m.dof_damping[dof]) == pytest.approx(float(doors[1, 3]))
+  assert float(m.dof_frictionloss[dof]) == pytest.approx(float(doors[1, 4]))
+  mass = door_model.leaf_mass(float(one["width"]), float(doors[1, 0]))
+  assert float(m.body_mass[env._ids.door_body]) == pytest.approx(mass, rel=1e-5)  # pylint: disable=protected-access
+
+
+def test_commands_reach_the_actuators_through_the_drivers_limits(env, first):
+  """From rest, one period of an action ramps each command at its acceleration limit: the
+  same ramp, step by step, as ``drive_limits`` in numpy (the C robot's)."""
+  from mjxdoor.onboard import drive_limits
+  s0, s1, a = first
+  target = drive_limits.clip_to_limits(np.asarray(a[0], np.float64) * np.asarray(env._action_scale))  # pylint: disable=protected-access
+  sent = np.zeros(9)
+  for _ in range(env.config.substeps):
+    sent = drive_limits.ramp(sent, target, env.config.physics.timestep)
+  np.testing.assert_allclose(np.asarray(s1.info["sent"][0]), sent, atol=1e-5)
+  assert (np.abs(sent) <= drive_limits.MAX_ACCELERATION * env.config.control_dt + 1e-9).all()
+  assert (np.abs(sent) < np.abs(target) - 1e-3).any()  # some axis was held back
 
 
 def test_width_yaw_drawn_per_reset_cover_ranges(env, fns):
@@ -488,7 +520,8 @@ def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_as
   act = jnp.zeros(9).at[7].set(1.0)
   for revokes in (False, True):
     env = envs.make("door_push_ccw", success_width=0.05, initial_angle_range=(0.2, 0.2),
-                    collision_revokes_success=revokes)
+                    collision_revokes_success=revokes, door_dynamics="fixed",
+                    force_stop=0.0, torque_stop=0.0)  # (full speed passes the monitor's 90 N)
 
     def roll(key, env=env):
       def body(s, _):

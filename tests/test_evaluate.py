@@ -83,7 +83,10 @@ def test_grid_evaluator_repeats_the_grid_for_each_opening_type():
 def test_grid_evaluator_meets_every_handle_type_in_every_cell():
   """``handle="any"``: episode e of each cell has handle type e mod 3, and each type's success
   is read from its own episodes."""
-  env = envs.make("door_push_ccw", handle="any", episode_steps=8)
+  # A plain door, the monitor off and a later touch forgiven: full speed into the door passes
+  # the monitor's 90 N and strikes the leaf once open (tests/test_env.py has both).
+  env = envs.make("door_push_ccw", handle="any", episode_steps=8, force_stop=0.0, torque_stop=0.0,
+                  door_dynamics="fixed", collision_revokes_success=False)
   push = lambda params, obs: jnp.zeros(obs.shape[:-1] + (env.action_size,)).at[..., 7].set(1.0)
   evaluate = make_grid_evaluator(env, push, (0.8, 1.2), (0.0,), episodes=3, per_episode=True)
   res = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(0)))

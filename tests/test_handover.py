@@ -56,8 +56,9 @@ def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
 
 
 def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
+  # Fixed doors: no closer pushes an ajar leaf back against the hand standing still.
   env = envs.make("door_any", handle="any", start_postures=str(SHIPPED),
-                  start_postures_share=0.5, initial_angle_range=(0.0, 0.2))
+                  start_postures_share=0.5, initial_angle_range=(0.0, 0.2), door_dynamics="fixed")
   rec = handover.load(SHIPPED)
   names = [o.value for o in env.config.openings]
   n = 16

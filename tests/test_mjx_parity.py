@@ -55,14 +55,18 @@ MIN_OPENING = 0.02
 ≈0.034 rad), so the hinge comparison is of a moving door, not a resting one."""
 
 WORLD_FIELDS = ("body_pos", "body_ipos", "body_mass", "body_inertia", "geom_pos",
-                "geom_size", "geom_rbound", "geom_aabb", "site_pos", "jnt_axis", "eq_data")
-"""The model fields ``DoorEnv._world_model`` rewrites per world (door width, opening type,
-grasp pose); everything else in the MJX model comes unchanged from ``env.mj_model``."""
+                "geom_size", "geom_rbound", "geom_aabb", "site_pos", "jnt_axis", "eq_data",
+                "dof_damping", "dof_frictionloss", "jnt_stiffness")
+"""The model fields ``DoorEnv._world_model`` rewrites per world (door width and dynamics,
+opening type, grasp pose); everything else in the MJX model comes unchanged from
+``env.mj_model``."""
 
 ARM_AMPLITUDE = 0.3
 """Arm joint velocity command amplitude (rad/s), well inside every ctrlrange (>= 1.22)."""
 BASE_SPEED = 0.1
 """Forward base speed (m/s) along the initial heading: pushes the (push-type) door open."""
+BASE_ACCELERATION = 0.5
+"""How fast (m/s²) the base reaches ``BASE_SPEED``: its servo stays below its force limit."""
 
 
 def control_sequence(env, yaw0, arm_amplitude=ARM_AMPLITUDE, base_speed=BASE_SPEED):
@@ -78,8 +82,12 @@ def control_sequence(env, yaw0, arm_amplitude=ARM_AMPLITUDE, base_speed=BASE_SPE
   u = np.zeros((N_STEPS, env.mj_model.nu))
   for j, act in enumerate(ids.arm_act):
     u[:, act] = arm_amplitude * np.sin(2 * np.pi * 2.0 * t + 0.7 * j)
-  u[:, ids.base_act[0]] = base_speed * np.cos(yaw0)
-  u[:, ids.base_act[1]] = base_speed * np.sin(yaw0)
+  # The base speeds up gently (a step, or even the driver's full 2.5 m/s², asks its servo
+  # for more than the wheels' traction for a step: the simulators treat a clamped servo
+  # differently, and the comparison is of the physics within the actuators' range).
+  speed = np.minimum(base_speed, BASE_ACCELERATION * (t + env.mj_model.opt.timestep))
+  u[:, ids.base_act[0]] = speed * np.cos(yaw0)
+  u[:, ids.base_act[1]] = speed * np.sin(yaw0)
   lo, hi = env.mj_model.actuator_ctrlrange.T
   assert np.all((u > lo) & (u < hi)), "controls must stay inside ctrlrange (no clipping)"
   return u
@@ -153,9 +161,14 @@ class Parity:
 def parity():
   """One world from ``reset_to`` and the MJX and C rollouts of the reference controls."""
   env = envs.make("door_push_ccw")
-  state = jax.jit(env.reset_to)(jax.random.PRNGKey(0), 1.0, 0.1, jnp.array([1.0, 1.0]))
+  # A door of its own (no closer: its torque is applied by the env's step, not by
+  # mjx.step; tests/test_door_model.py has it): heavier, more damped and stiffer than the
+  # model's own, so that the per-world door fields must reach the C model.
+  door = jnp.asarray([15.0, 0.0, 0.0, 3.0, 1.5, 2.0])
+  state = jax.jit(env.reset_to)(jax.random.PRNGKey(0), 1.0, 0.1, jnp.array([1.0, 1.0]), door=door)
   info = state.info
-  m = env._world_model(info["width"], info["psi"], info["relpose"])  # pylint: disable=protected-access
+  m = env._world_model(info["width"], info["psi"], info["relpose"], info["handle"],  # pylint: disable=protected-access
+                       info["door"])
   d = state.pipeline_state
   yaw0 = float(info["yaw0"])
   ctrls = control_sequence(env, yaw0)

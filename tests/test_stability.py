@@ -11,15 +11,17 @@ import pytest
 from mjxdoor import scene, stability
 
 SECONDS = 20.0
-# Seeds whose runs touch the wall or leaf, so the penetration bound is really exercised.
-SEEDS = (1, 3)
+# Seeds whose runs touch the wall or leaf, so the penetration bound is really exercised
+# (with the base's traction-limited servo, seeds 0-7 all pass; 1 and 6 touch).
+SEEDS = (1, 6)
 # A step almost four times the default (with the longer line search that keeps it finite
-# for this seed): it sinks into contacts, the weld tears and energy is pumped in, which the
-# check must see.
+# for this seed): it sinks into contacts and the weld tears, which the check must see.
 COARSE = scene.PhysicsConfig(timestep=0.05, ls_iterations=8)
 COARSE_SEED = 1
-# Explicit Euler at that step diverges within seconds (the velocity servos' explicit damping).
-UNSTABLE = scene.PhysicsConfig(timestep=0.05, integrator="euler")
+# Explicit Euler at that step with one solver iteration diverges within seconds (the
+# velocity servos' explicit damping); its energy runs away first.
+UNSTABLE = scene.PhysicsConfig(timestep=0.05, integrator="euler", iterations=1, ls_iterations=1)
+UNSTABLE_SEED = 1
 
 
 def test_start_state_is_the_grasp():
@@ -60,13 +62,12 @@ def test_coarse_step_is_caught():
   assert r.finite
   assert r.max_penetration > stability.PENETRATION_BOUND
   assert r.max_weld_error > stability.WELD_BOUND
-  assert r.max_kinetic_energy > stability.ENERGY_BOUND
   assert not r.passes()
 
 
 def test_divergence_is_caught():
-  r = stability.check(UNSTABLE, seconds=SECONDS)
-  assert not r.finite
+  r = stability.check(UNSTABLE, seconds=SECONDS, seed=UNSTABLE_SEED)
+  assert not r.finite and r.max_kinetic_energy > stability.ENERGY_BOUND
   assert r.seconds < SECONDS
   assert not r.passes()
 

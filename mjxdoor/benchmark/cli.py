@@ -30,7 +30,8 @@ def _command_line(args, positional: tuple[str, ...] = ()) -> str:
 def _flags(args) -> dict:
   names = {"controllers": "controllers", "widths": "widths", "yaws": "yaws",
            "episodes": "episodes", "openings": "opening", "handle": "handle", "steps": "steps",
-           "seed": "seed", "policy": "policy", "start_postures": "start_postures"}
+           "seed": "seed", "policy": "policy", "start_postures": "start_postures",
+           "door_dynamics": "door_dynamics"}
   return {k: getattr(args, a, None) for k, a in names.items()}
 
 
@@ -85,6 +86,9 @@ def _grid_args(p, controllers: bool = True) -> None:
     p.add_argument("--opening", metavar="TYPE", type=lambda s: [s],
                    help=f"default push_ccw; one of {', '.join(OPENINGS)}")
   p.add_argument("--handle", help="lever (default), knob or bar")
+  p.add_argument("--door-dynamics", choices=["real", "fixed"],
+                 help="real (default): each episode's door drawn from real hardware's ranges "
+                      "(closer, hinge, mass); fixed: every door alike, no closer")
   p.add_argument("--steps", type=int, help="control steps of 0.2 s per episode (default 100)")
   p.add_argument("--seed", type=int, help="seed of the first episode (default 0)")
   p.add_argument("--policy", help="exported .npz or run directory (default: "

@@ -38,6 +38,10 @@ class BenchmarkConfig:
   openings: tuple[str, ...] = (paper_results.GRID_OPENING,)
   """Opening types (``push_ccw``, ``push_cw``, ``pull_ccw``, ``pull_cw``)."""
   handle: str = "lever"
+  door_dynamics: str = "real"
+  """``real``: each episode's door drawn from real hardware's ranges (``mjxdoor.door_model``;
+  on the C robot the same door for every controller of a cell's episode); ``fixed``: every
+  door alike, no closer."""
   steps: int = 100
   """Control steps (0.2 s) per episode at most."""
   seed: int = 0
@@ -95,7 +99,8 @@ def validate(cfg: BenchmarkConfig) -> None:
   try:
     envs.registry.config(f"door_{cfg.openings[0]}", handle=cfg.handle,
                          width_range=(min(cfg.widths), max(cfg.widths)),
-                         yaw_range=(min(cfg.yaws), max(cfg.yaws)), episode_steps=cfg.steps)
+                         yaw_range=(min(cfg.yaws), max(cfg.yaws)), episode_steps=cfg.steps,
+                         door_dynamics=cfg.door_dynamics)
   except ValueError as e:
     raise ValueError(f"grid widths {list(cfg.widths)} / yaws {list(cfg.yaws)} not supported: "
                      f"{e}") from None
@@ -123,6 +128,7 @@ class _Fields:
   episodes: int = 1
   openings: tuple[str, ...] = ()
   handle: str = ""
+  door_dynamics: str = ""
   steps: int = 1
   seed: int = 0
   policy: str | None = None

@@ -69,13 +69,15 @@ def episode_record(result, seed: int, episode: int) -> dict:
 def c_episode(controller: str, cfg: BenchmarkConfig, opening: str, width: float, yaw: float,
               seed: int, policy=None, video=None) -> dict:
   """One episode on the MuJoCo C robot (``rl-c`` or ``apf``)."""
+  from mjxdoor import door_model
+  door = door_model.of(cfg.door_dynamics, width, seed)  # the same door for both controllers
   if controller == "rl-c":
     from mjxdoor.sim import run_policy
     r = run_policy.run_episode(policy, width, yaw, opening, steps=cfg.steps, seed=seed,
-                               handle=cfg.handle, video=video)
+                               handle=cfg.handle, video=video, door=door)
   elif controller == "apf":
     r = apf_function()(width, yaw, opening=opening, handle=cfg.handle, seed=seed,
-                       steps=cfg.steps, video=video)
+                       steps=cfg.steps, video=video, door=door)
   else:
     raise ValueError(f"{controller!r} does not run on the MuJoCo C robot")
   return episode_record(r, seed, seed - cfg.seed)
@@ -89,7 +91,8 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   from mjxdoor.sim.run_policy import EpisodeResult
   from mjxdoor.sim.sim2sim import jax_act, policy_env_settings
   env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
-                  start_postures=cfg.start_postures, **policy_env_settings(policy))
+                  start_postures=cfg.start_postures, door_dynamics=cfg.door_dynamics,
+                  **policy_env_settings(policy))
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))

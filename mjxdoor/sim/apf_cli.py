@@ -33,7 +33,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
   p.add_argument("--st4", default="apf", choices=["apf", "rl"], help="ST4 controller")
   p.add_argument("--policy", help="exported policy (.npz) for --st4 rl")
   p.add_argument("--video", help="write the run to this .gif (or .mp4 with imageio-ffmpeg)")
-  p.add_argument("--seed", type=int, default=0, help="start pose (lateral offset, yaw)")
+  p.add_argument("--seed", type=int, default=0,
+                 help="start pose (lateral offset, yaw) and, for real doors, the door")
+  p.add_argument("--door-dynamics", default="real", choices=["real", "fixed"],
+                 help="real: the door's closer, hinge and mass drawn by --seed from real "
+                      "hardware's ranges; fixed: every door alike, no closer")
   p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
                  help="ST1's handle mask: the shipped segmentation network (default), the "
                       "renderer's ground truth, or the network mask's bounding box")
@@ -59,6 +63,8 @@ def report(r) -> str:
   if t.opening:
     lines.append(f"psi_x = {t.psi_x:+d}, psi_y = {t.psi_y:+d}: {t.opening} "
                  f"({'correct' if r.opening_correct else 'WRONG, true ' + r.opening})")
+  if r.door is not None:
+    lines.append(f"door: {r.door.describe(r.width)}")
   lines.append(f"widest clear width {r.max_clear_width:.2f} m (robot 0.66 m); base ends at "
                f"x = {r.final_base_x:.2f} m")
   mt = r.metrics
@@ -79,7 +85,9 @@ def run(args) -> int:
       raise ValueError("--st4 rl needs --policy FILE")
     from mjxdoor.onboard import Policy
     policy = Policy.load(args.policy)
+  from mjxdoor import door_model
+  door = door_model.of(args.door_dynamics, args.width, args.seed)
   r = run_full(args.door, args.handle, args.width, args.seed, policy=policy, video=args.video,
-               masks=args.masks, segmentation_model=args.seg_model)
+               masks=args.masks, segmentation_model=args.seg_model, door=door)
   print(report(r))
   return 0 if r.success else 1

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard.apf.config import APFConfig
@@ -33,6 +34,7 @@ class FullResult:
   wall_s: float
   masks: str = "renderer"
   """Where ST1's handle mask came from (``segmentation.MASK_SOURCES``)."""
+  door: door_model.DoorDynamics | None = None
 
   @property
   def opening_correct(self) -> bool:
@@ -53,26 +55,33 @@ class FullResult:
 def run_full(opening: str = "push_ccw", handle: str = "lever", width: float = 1.0,
              seed: int = 0, cfg: APFConfig = APFConfig(), policy=None, video=None,
              max_time: float = 180.0, masks: str | None = None,
-             segmentation_model=None) -> FullResult:
+             segmentation_model=None, door: door_model.DoorDynamics = door_model.FIXED,
+             yaw: float | None = None, on_step=None) -> FullResult:
   """Success = the task ends DONE (robot through the doorway, arm at q_init) with no collision
   and the clear width reached ≥ the robot's width. ST1's handle mask and class come from
   ``masks`` (``segmentation.with_masks``: by default the shipped network's, ``"renderer"``
-  for the simulator's ground truth, ``"bbox"`` for the box baseline)."""
+  for the simulator's ground truth, ``"bbox"`` for the box baseline). ``door``: its
+  dynamics; ``yaw``: the start yaw instead of the one drawn from ``seed``; ``on_step(robot,
+  t)``: called after every period (``compare`` records the ST4 window with it)."""
   from mjxdoor.onboard import segmentation as seg
   start = time.perf_counter()
-  robot = seg.with_masks(full_scene.make_robot(opening, handle, width, seed,
-                                               control_dt=cfg.control_dt),
+  robot = seg.with_masks(full_scene.make_robot(opening, handle, width, seed, door=door,
+                                               yaw=yaw, control_dt=cfg.control_dt),
                          masks, segmentation_model)
   m, d = robot.m, robot.d
   true_grasp = d.site_xpos[m.site("grasp_target").id].copy()
   log = InteractionLog(robot, video)
   widest = [0.0]
+  t = [0.0]
 
-  def on_step():
+  def each_step():
     log.record()
     widest[0] = max(widest[0], rs.clear_width(width, robot.door_angle()))
+    t[0] += cfg.control_dt
+    if on_step:
+      on_step(robot, t[0])
 
-  task = run_task(robot, cfg, policy=policy, max_time=max_time, on_step=on_step, seed=seed)
+  task = run_task(robot, cfg, policy=policy, max_time=max_time, on_step=each_step, seed=seed)
   log.close()
   robot.close()
   success = task.passed and not robot.collided and widest[0] >= rs.ROBOT_WIDTH
@@ -81,4 +90,4 @@ def run_full(opening: str = "push_ccw", handle: str = "lever", width: float = 1.
                     max_clear_width=widest[0], final_base_x=float(robot.odometry()[0][0]),
                     true_grasp_door=true_grasp, true_normal_door=np.array([-1.0, 0.0, 0.0]),
                     metrics=log.metrics(), wall_s=time.perf_counter() - start,
-                    masks=getattr(robot, "source", "renderer"))
+                    masks=getattr(robot, "source", "renderer"), door=door)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard.apf import readings as rd
@@ -21,18 +22,23 @@ from mjxdoor.sim.run_policy import EpisodeResult
 
 def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str = "lever",
                 seed: int = 0, steps: int = 100, video=None,
-                cfg: APFConfig = APFConfig()) -> EpisodeResult:
-  """One APF ST4 episode; ψx, ψy are the opening type's (ST3's job is done at this start)."""
+                cfg: APFConfig = APFConfig(),
+                door: door_model.DoorDynamics = door_model.FIXED) -> EpisodeResult:
+  """One APF ST4 episode on ``door``; ψx, ψy are the opening type's (ST3's job is done at
+  this start). A collision anywhere, or the safety monitor's stop, fails it."""
   kind = OpeningType.parse(opening)
-  robot = SimRobot.st4(width, yaw, kind, handle, seed=seed, control_dt=cfg.control_dt)
+  robot = SimRobot.st4(width, yaw, kind, handle, seed=seed, control_dt=cfg.control_dt,
+                       door=door)
   opener = DoorOpener(cfg, kind.psi_x, kind.psi_y)
   opener.begin(rd.Readings.from_robot(robot))
   log = InteractionLog(robot, video)
   opened_at = None
+  stopped = ""
   n = 0
   for n in range(1, steps + 1):
     r = rd.Readings.from_robot(robot)
-    if rd.fault(r, cfg):
+    stopped = rd.fault(r, cfg) or ""
+    if stopped:
       robot.command(np.zeros(rs.ARM_DOF), 0.0, 0.0)
       break
     cmd = opener(r)
@@ -44,4 +50,6 @@ def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str
       opened_at = n * robot.control_dt
     if robot.collided or angle >= np.pi / 2:
       break
-  return log.result(success=opened_at is not None, time_to_open_s=opened_at, steps=n)
+  stopped = stopped or rd.fault(rd.Readings.from_robot(robot), cfg) or ""
+  return log.result(success=opened_at is not None and not stopped and not robot.collided,
+                    time_to_open_s=opened_at, steps=n, stopped=stopped)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjxdoor import scene
+from mjxdoor import door_model, scene
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.sim.robot import SimRobot
 
@@ -26,10 +26,16 @@ def start_pose(seed: int) -> tuple[float, float, float]:
           float(rng.uniform(-YAW_RANGE, YAW_RANGE)))
 
 
-def make_robot(opening: str, handle: str, width: float, seed: int = 0, **kw) -> SimRobot:
-  """A ``SimRobot`` at the start of the whole task (ST1)."""
+def make_robot(opening: str, handle: str, width: float, seed: int = 0,
+               door: door_model.DoorDynamics = door_model.FIXED, yaw: float | None = None,
+               **kw) -> SimRobot:
+  """A ``SimRobot`` at the start of the whole task (ST1) in front of ``door``; ``yaw``
+  replaces the start yaw drawn from ``seed``."""
   handle_type = HandleType.parse(handle)
+  pose = start_pose(seed)
+  if yaw is not None:
+    pose = (pose[0], pose[1], float(yaw))
   cfg = scene.SceneConfig(width=width, opening=OpeningType.parse(opening), handle=handle_type,
-                          base_pose=start_pose(seed), latched=handle_type is not HandleType.BAR,
-                          grasped=False, finger_joints=True, hand_contacts=True)
+                          base_pose=pose, latched=handle_type is not HandleType.BAR,
+                          grasped=False, finger_joints=True, hand_contacts=True, door=door)
   return SimRobot(cfg, seed=seed, mechanisms=True, **kw)

@@ -48,8 +48,9 @@ class InteractionLog:
       self.recorder.close()
       self.recorder = None
 
-  def result(self, *, success: bool, time_to_open_s, steps: int) -> EpisodeResult:
+  def result(self, *, success: bool, time_to_open_s, steps: int,
+             stopped: str = "") -> EpisodeResult:
     self.close()
     return EpisodeResult(success=success, time_to_open_s=time_to_open_s,
                          collided=self.robot.collided, final_angle=self.robot.door_angle(),
-                         steps=steps, **self.metrics())
+                         steps=steps, stopped=stopped, **self.metrics())

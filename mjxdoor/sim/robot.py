@@ -3,16 +3,19 @@
 Readings: joint states, wrist force/torque (gravity-compensated), a 360° LiDAR scan, base
 odometry in the door frame, the grasp point's pose in the base frame, RGB-D images.
 Commands: joint velocities, base (v, ω), gripper opening; ``step()`` advances one control
-period with the same no-slip, acceleration-limited base servo as the MJX environment.
+period with the drivers' velocity and acceleration limits (``onboard.drive_limits``), the
+same no-slip base servo and the same door closer (``door_model.hinge_torque``) as the MJX
+environment.
 """
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 
-from mjxdoor import kinematics, scene
+from mjxdoor import door_model, kinematics, scene
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
+from mjxdoor.onboard import drive_limits
 
 LIDAR_BEAMS = 720  # 0.5° resolution over a full turn
 LIDAR_ANGLES = np.linspace(-np.pi, np.pi, LIDAR_BEAMS, endpoint=False)
@@ -45,9 +48,9 @@ class SimRobot:
                     for n in ("wrist_force", "wrist_torque")}
     self._groups = np.array([int(g == scene.OBSTACLE_GROUP) for g in range(6)], np.uint8)
     self._pair_count = m.npair
-    self._cmd = np.zeros(rs.ARM_DOF)
-    self._base_target = np.zeros(2)
-    self._base_cmd = np.zeros(2)
+    self._target = np.zeros(rs.ARM_DOF + 2)  # joint velocities, base (v, ω): as commanded
+    self._sent = np.zeros(rs.ARM_DOF + 2)  # what the drivers hold, ramped towards it
+    self._hinge_dof = int(m.jnt_dofadr[idx.hinge_joint])
     self._gripper_mass = self._subtree_mass("gripper")
     self.collided = False
     self.mechanisms = mechanisms
@@ -66,11 +69,12 @@ class SimRobot:
     mujoco.mj_forward(m, self.d)
 
   @classmethod
-  def st4(cls, width: float, yaw: float, opening="push_ccw", handle="lever", **kw) -> "SimRobot":
+  def st4(cls, width: float, yaw: float, opening="push_ccw", handle="lever",
+          door: door_model.DoorDynamics = door_model.FIXED, **kw) -> "SimRobot":
     """The ST4 start of the learning environment: handle grasped, latch released."""
     opening = OpeningType.parse(opening)
     cfg = scene.SceneConfig(width=width, opening=opening, handle=HandleType.parse(handle),
-                            latched=False, grasped=True, finger_joints=False)
+                            latched=False, grasped=True, finger_joints=False, door=door)
     robot = cls(cfg, **kw)
     kinematics.place_for_grasp(robot.m, robot.d, yaw, opening.psi_y, cfg.handle_height)
     return robot
@@ -184,10 +188,13 @@ class SimRobot:
   def command(self, joint_vel, v: float, omega: float):
     """Joint velocities (rad/s) and base (m/s, rad/s), clipped to the limits, held until
     the next command."""
-    limits = np.array([j.max_velocity for j in rs.GEN3_JOINTS])
-    self._cmd = np.clip(np.asarray(joint_vel, float), -limits, limits)
-    self._base_target = np.array([np.clip(v, -rs.BASE_MAX_V, rs.BASE_MAX_V),
-                                  np.clip(omega, -rs.BASE_MAX_OMEGA, rs.BASE_MAX_OMEGA)])
+    self._target = drive_limits.clip_to_limits(
+        np.concatenate([np.asarray(joint_vel, float), [float(v), float(omega)]]))
+
+  @property
+  def commanded(self) -> np.ndarray:
+    """The last command (9,): joint velocities, base (v, ω), after the velocity limits."""
+    return self._target.copy()
 
   def gripper(self, opening: float):
     """Finger opening (m, 0 closed .. the stroke)."""
@@ -198,13 +205,15 @@ class SimRobot:
   def step(self):
     """One control period; records any contact of the listed pairs as a collision."""
     m, d = self.m, self.d
-    max_step = np.array([rs.BASE_MAX_ACC, rs.BASE_MAX_ALPHA]) * m.opt.timestep
+    door = self.cfg.door
     for _ in range(self.substeps):
-      self._base_cmd += np.clip(self._base_target - self._base_cmd, -max_step, max_step)
+      self._sent = drive_limits.ramp(self._sent, self._target, m.opt.timestep)
+      v, omega = self._sent[rs.ARM_DOF:]
       yaw = d.qpos[self.base_q[2]]
-      d.ctrl[self.arm_act] = self._cmd
-      d.ctrl[self.base_act] = [self._base_cmd[0] * np.cos(yaw), self._base_cmd[0] * np.sin(yaw),
-                               self._base_cmd[1]]
+      d.ctrl[self.arm_act] = self._sent[:rs.ARM_DOF]
+      d.ctrl[self.base_act] = [v * np.cos(yaw), v * np.sin(yaw), omega]
+      d.qfrc_applied[self._hinge_dof] = door_model.hinge_torque(
+          d.qpos[self.hinge_q], d.qvel[self._hinge_dof], door.closer_moment, door.closer_damping)
       mujoco.mj_step(m, d)
       if d.ncon and np.any(d.contact.dist[:d.ncon] < 0):
         self.collided |= self._is_collision()

@@ -10,11 +10,12 @@ import dataclasses
 
 import numpy as np
 
+from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard import Policy, build_observation
 from mjxdoor.onboard.apf.config import APFConfig
-from mjxdoor.onboard.apf.readings import Readings, hand_state
+from mjxdoor.onboard.apf.readings import Readings, fault, hand_state
 from mjxdoor.onboard.apf.rl_guard import PolicyGuard
 from mjxdoor.onboard.hand_action import policy_arm, sent_unguarded
 from mjxdoor.onboard.apf.task import limit_acceleration
@@ -35,6 +36,8 @@ class EpisodeResult:
   mean_joint_acc: float
   mean_joint7_acc: float
   steps: int
+  stopped: str = ""
+  """Why the safety monitor stopped the robot (its hard force or torque limit), or ""."""
 
   def summary(self) -> str:
     t = f"{self.time_to_open_s:.1f} s" if self.time_to_open_s is not None else "–"
@@ -59,11 +62,15 @@ def observe(robot: SimRobot) -> np.ndarray:
 def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_ccw",
                 steps: int = 100, success_width: float = rs.ROBOT_WIDTH, seed: int = 0,
                 open_angle: float = np.pi / 2, video=None, handle: str = "lever",
-                collision_revokes_success: bool = False) -> EpisodeResult:
-  """One ST4 episode; with ``video`` (a .gif or .mp4 path) also writes what it looked like.
-  ``collision_revokes_success``: a collision after the door counts open fails the episode,
-  as the pipeline judges a run (the environment's setting of that name)."""
-  robot = SimRobot.st4(width, yaw, opening, handle, seed=seed)
+                collision_revokes_success: bool = True,
+                door: door_model.DoorDynamics = door_model.FIXED,
+                monitor: APFConfig | None = APFConfig()) -> EpisodeResult:
+  """One ST4 episode on ``door``; with ``video`` (a .gif or .mp4 path) also writes what it
+  looked like. As in training: a collision fails the episode (``collision_revokes_success``
+  False: only one before the door counts open), and so does the safety ``monitor`` stopping
+  the robot at its hard wrist force or torque limit (None: no monitor, to study a policy
+  trained before it). ``steps`` of the result: the periods the robot ran."""
+  robot = SimRobot.st4(width, yaw, opening, handle, seed=seed, door=door)
   recorder = None
   if video:
     from mjxdoor.sim.video import Recorder
@@ -80,7 +87,13 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   # A policy trained behind the wrist guard runs behind it here too, as in the task.
   guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
   sent = np.zeros(7)
+  stopped = ""
   for n in range(1, steps + 1):
+    stopped = (monitor is not None and fault(Readings.from_robot(robot), monitor)) or ""
+    if stopped:  # the monitor stops the robot: the episode ends, a failure
+      robot.command(np.zeros(7), 0.0, 0.0)
+      n -= 1
+      break
     told = {"wrench": hand_state(Readings.from_robot(robot)).wrench} if policy.observes_wrench else {}
     action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
     r = Readings.from_robot(robot)
@@ -108,15 +121,19 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
       opened_at = n * robot.control_dt
     if robot.collided or angle >= open_angle or handed_over:
       break
+  if monitor is not None:
+    stopped = stopped or fault(Readings.from_robot(robot), monitor) or ""
   if recorder:
     from mjxdoor.sim.video import write_video
     write_video(recorder.frames, video, fps=1.0 / robot.control_dt)
     recorder.close()
-  accs = np.array(accs)
+  accs = np.array(accs) if accs else np.zeros((1, 7))
+  forces, torques, efforts = forces or [0.0], torques or [0.0], efforts or [0.0]
   return EpisodeResult(
-      success=opened_at is not None and not (collision_revokes_success and robot.collided),
+      success=(opened_at is not None and not stopped
+               and not (collision_revokes_success and robot.collided)),
       time_to_open_s=opened_at, collided=robot.collided,
       final_angle=robot.door_angle(), peak_force=float(max(forces)), mean_force=float(np.mean(forces)),
       peak_torque=float(max(torques)), mean_torque=float(np.mean(torques)),
       mean_joint_effort=float(np.mean(efforts)), mean_joint_acc=float(accs.mean()),
-      mean_joint7_acc=float(accs[:, 6].mean()), steps=n)
+      mean_joint7_acc=float(accs[:, 6].mean()), steps=n, stopped=stopped)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.evaluate import PAPER_WIDTHS, PAPER_YAWS
+from mjxdoor import door_model
 from mjxdoor.onboard import Policy
 from mjxdoor.sim import run_policy
 
@@ -37,15 +38,17 @@ def policy_env_settings(policy: Policy) -> dict:
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,
             opening: str = "push_ccw", episode_steps: int = 100, seed: int = 0,
             lidar_rays_per_sector: int | None = None,
-            collision_revokes_success: bool = False) -> dict:
-  """``collision_revokes_success``: judge both by the pipeline's criterion (a collision after
-  the door counts open fails the episode) instead of the paper's."""
+            collision_revokes_success: bool = True, door_dynamics: str = "real") -> dict:
+  """``collision_revokes_success`` False: a door opened before any collision counts, whatever
+  happens after. Real doors are drawn per episode on both sides, from each one's generator:
+  the two compare over the same distribution of doors, not the same doors."""
   import jax
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
   overrides = {"episode_steps": episode_steps, **policy_env_settings(policy),
-               "collision_revokes_success": collision_revokes_success}
+               "collision_revokes_success": collision_revokes_success,
+               "door_dynamics": door_dynamics}
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)
@@ -55,7 +58,8 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   for w in widths:
     for y in yaws:
       runs = [run_policy.run_episode(policy, w, y, opening, steps=episode_steps, seed=seed + e,
-                                     collision_revokes_success=collision_revokes_success)
+                                     collision_revokes_success=collision_revokes_success,
+                                     door=door_model.of(door_dynamics, w, seed + e))
               for e in range(episodes)]
       c_success.append(np.mean([r.success for r in runs]))
   c_success = np.asarray(c_success)
@@ -63,7 +67,8 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
           "mjx_success": mjx["success_rate"].tolist(), "c_success": c_success.tolist(),
           "mjx_mean": float(mjx["success_rate"].mean()), "c_mean": float(c_success.mean()),
           "max_cell_gap": float(np.max(np.abs(mjx["success_rate"] - c_success))),
-          "episodes": episodes, "collision_revokes_success": collision_revokes_success}
+          "episodes": episodes, "collision_revokes_success": collision_revokes_success,
+          "door_dynamics": door_dynamics}
 
 
 def report(r: dict) -> str:

@@ -68,8 +68,10 @@ class APFConfig:
   # ------------------------------------------------------------------ ST3 door kinematics
   explore_speed: float = 0.04
   """Exploratory push / pull speed along x (m/s)."""
-  explore_force_threshold: float = 12.0
-  """Ω_x: a force along x above this means the door does not move that way (N)."""
+  explore_force_threshold: float = 35.0
+  """Ω_x: a force along x above this means the door does not move that way (N). Above the
+  30 N that an accessible door with a closer may take at the handle (``door_model``): at the
+  paper's 12 N, ST3 read a closer door (18.6 N to open) as still latched."""
   explore_free_distance: float = 0.02
   """Motion along x without reaching Ω_x that confirms the direction (m)."""
   explore_timeout: float = 4.0

@@ -49,6 +49,8 @@ class PolicyGuard:
     self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
     f, t = cfg.rl_guard_force, cfg.rl_guard_torque
     self.limits = np.array([f, f, f, t, t, t])
+    self.interventions = 0
+    """Periods in which the guard slowed the policy or moved the hand with the wrench."""
 
   @property
   def enabled(self) -> bool:
@@ -64,6 +66,7 @@ class PolicyGuard:
       return sent_unguarded(qd, v, omega), float(v), float(omega)
     share = slow_down(float(np.linalg.norm(r.force)), float(np.linalg.norm(r.torque)), cfg)
     h = hand_state(r)
+    self.interventions += int(share < 1.0 or bool(np.any(np.abs(h.wrench) > self.limits)))
     twist = self.pi(h.wrench, self.limits, cfg.control_dt)
     comply = ik.solve(h.frames.jacobian, twist, r.q, cfg.control_dt, damping=cfg.ik_damping,
                       limit_margin=cfg.joint_limit_margin,

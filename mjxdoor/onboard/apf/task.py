@@ -58,6 +58,8 @@ class TaskResult:
   psi_y: int = 0
   opening: str = ""
   reason: str = ""
+  guard_interventions: int = 0
+  """ST4 periods in which the wrist guard slowed an RL policy or complied for it."""
 
   @property
   def passed(self) -> bool:
@@ -174,6 +176,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       step = current(r, view)
     elif rl_now:
       qd, v, w = guard(r, *_rl_st4(policy, robot, r, (result.psi_x, result.psi_y), cfg))
+      result.guard_interventions = guard.interventions
       h = rd.hand_state(r)
       if isinstance(opener, PullThenPush):  # the policy is the pull phase; APF goes on
         opener.pull.observe(h)
