@@ -528,10 +528,10 @@ def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_as
         s = env.step(s, act)
         return s, jnp.stack([s.metrics["success"], s.metrics["collision"], s.metrics["opened"]])
       s0 = env.reset_to(key, 0.9, 0.0, jnp.asarray([1.0, 1.0]), angle=0.2)
-      return jax.lax.scan(body, s0, None, length=4)[1]
+      return jax.lax.scan(body, s0, None, length=6)[1]  # (the base ramps up at 2.5 m/s²)
     success, collision, opened = np.asarray(jax.jit(roll)(jax.random.PRNGKey(0))).T
     first_hit = int(np.argmax(collision))
-    assert collision[first_hit] == 1 and success[first_hit - 1] == 1  # opened, then struck
+    assert first_hit > 0 and collision[first_hit] == 1 and success[first_hit - 1] == 1  # opened, then struck
     assert success[first_hit] == (0.0 if revokes else 1.0)
     assert opened[:first_hit + 1].sum() == success[first_hit]
   with pytest.raises(ValueError, match="collision_revokes_success"):
