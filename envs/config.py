@@ -120,7 +120,13 @@ class DoorEnvConfig:
   success_width: float = rs.ROBOT_WIDTH
   """Clear width (m) that counts as open: the robot's width."""
   open_angle: float = math.pi / 2
-  """Door angle (rad) that ends the episode."""
+  """Door angle (rad) at which the policy's commands end (``hold_time``)."""
+  hold_time: float = rs.HOLD_TIME
+  """After ``open_angle`` (or a pull's hand-over) the robot stops commanding, the drivers
+  ramping the joints to rest, and the episode runs this long more (s, whole control
+  periods): a stop by the safety monitor or a collision then still fails it, as on the
+  robot, where the held door goes to the pass. 0: the episode ends at ``open_angle``.
+  Within ``episode_steps``: a door opened in the last periods is judged on what they show."""
   pull_handover_angle: float = 0.0
   """On a pull door, the door angle (rad) at which the episode ends as a success, the door
   handed over: in the onboard pipeline APF takes a pull door from the policy there
@@ -242,6 +248,10 @@ class DoorEnvConfig:
                        f"<= {MAX_INITIAL_ANGLE} rad (a door ajar, not yet open)")
     if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
       raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
+    held = self.hold_time / self.control_dt
+    if not (self.hold_time >= 0 and abs(held - round(held)) < 1e-6):
+      raise ValueError(f"hold_time {self.hold_time} s must be >= 0 and a whole number of "
+                       f"control periods ({self.control_dt} s)")
     if not 0.0 <= self.pull_handover_angle < self.open_angle:
       raise ValueError(f"pull_handover_angle {self.pull_handover_angle} outside [0, open_angle "
                        f"{self.open_angle}) (0: no hand-over)")
@@ -252,6 +262,11 @@ class DoorEnvConfig:
   @property
   def substeps(self) -> int:
     return int(round(self.control_dt / self.physics.timestep))
+
+  @property
+  def hold_steps(self) -> int:
+    """Control periods of ``hold_time``."""
+    return int(round(self.hold_time / self.control_dt))
 
   @property
   def handles(self) -> tuple[HandleType, ...]:

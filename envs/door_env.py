@@ -226,6 +226,7 @@ class DoorEnv(Env):
         "prev_angle": angle,
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
         "success": jnp.zeros((), bool),
+        "hold": jnp.zeros((), jnp.int32),
         "time_to_open": jnp.zeros(()),
         "truncation": jnp.zeros(()),
         "nonfinite": jnp.zeros(()),
@@ -262,6 +263,9 @@ class DoorEnv(Env):
         arm = self._hand_to_joints(d0, self._arm_jacobian(m, d0), cmd[:rs.ARM_DOF],
                                    cmd[rs.ARM_DOF:])
         cmd = jnp.concatenate([arm, cmd[rs.ARM_DOF:]])
+    # Holding the opened door: the policy's commands have ended; the drivers ramp to rest.
+    holding = info["hold"] > 0
+    cmd = jnp.where(holding, 0.0, cmd)
     with jax.named_scope("physics"):
       d, sent, collided, grasp_force, wrist_torque = self._simulate(
           m, state.pipeline_state, cmd, info["sent"], info["door"])
@@ -294,14 +298,17 @@ class DoorEnv(Env):
       handed_over = jnp.zeros((), bool)
       if cfg.pull_handover_angle > 0:
         handed_over = ((info["psi"][0] < 0) & (angle >= cfg.pull_handover_angle)
-                       & ~collided & ~stopped & finite)
+                       & ~collided & ~stopped & finite & ~holding)
         terms["opening"] = terms["opening"] + jnp.where(handed_over, cfg.open_angle - angle, 0.0)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1
     clear = rs.clear_width(info["width"], angle, xp=jnp)
     opened_now = (((clear >= cfg.success_width) | handed_over) & ~collided & ~stopped
                   & ~info["success"])
-    terminated = (angle >= cfg.open_angle) | handed_over | collided | stopped | ~finite
+    # Reaching the open angle starts the hold; it ends the episode ``hold_steps`` later.
+    reached = ~holding & ((angle >= cfg.open_angle) | handed_over)
+    hold = jnp.where(holding, info["hold"] + 1, reached.astype(jnp.int32))
+    terminated = (hold > cfg.hold_steps) | collided | stopped | ~finite
     truncated = (step >= cfg.episode_steps) & ~terminated
     reward = jnp.where(finite, reward, 0.0)
     obs = jnp.where(finite, obs, 0.0)
@@ -313,7 +320,8 @@ class DoorEnv(Env):
         "prev_action": action,
         "prev_angle": angle,
         "prev_potential": potential,
-        "success": info["success"] | opened_now,
+        "success": (info["success"] | opened_now) & ~stopped,  # a stop is a fault: failed
+        "hold": hold,
         "time_to_open": jnp.where(opened_now, step * cfg.control_dt, info["time_to_open"]),
         "truncation": truncated.astype(jnp.float32),
         "nonfinite": (~finite).astype(jnp.float32),
@@ -328,11 +336,10 @@ class DoorEnv(Env):
     metrics["grasp_force"] = jnp.where(finite, grasp_force, 0.0)
     metrics["wrist_torque"] = jnp.where(finite, wrist_torque, 0.0)
     metrics["force_stop"] = stopped.astype(jnp.float32)
-    # 1 on the step the door first counts as open, −1 on the step a collision takes that back:
-    # summed over an episode, its success.
-    metrics["opened"] = opened_now.astype(jnp.float32)
-    if cfg.collision_revokes_success:
-      metrics["opened"] = metrics["opened"] - revoked.astype(jnp.float32)
+    # 1 on the step the door first counts as open, −1 on the step a collision or a stop takes
+    # that back: summed over an episode, its success.
+    metrics["opened"] = (opened_now.astype(jnp.float32)
+                         - (info["success"] & ~new_info["success"]).astype(jnp.float32))
     metrics["handed_over"] = handed_over.astype(jnp.float32)
     done = (terminated | truncated).astype(jnp.float32)
     return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics,

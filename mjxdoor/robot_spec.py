@@ -77,6 +77,11 @@ BASE_YAW_INERTIA = 2.5
 BASE_LENGTH_FRONT = 0.20  # axle to front edge
 BASE_LENGTH_REAR = 0.475  # axle to rear edge
 ROBOT_WIDTH = 0.66  # the paper's success threshold is the robot's width
+HOLD_TIME = 0.6
+"""After the door reaches its open angle the robot stops commanding and must keep hold of
+the door this long (s), the safety monitor on, for the opening to count: on the robot, ST4
+hands the held door to the pass there. A door thrown open yanks the stopped hand (a policy
+that opened in 1 s: 109–121 N within one period, the monitor's 90 N stop)."""
 BASE_BOTTOM = 0.05
 BASE_TOP = 0.30
 WHEEL_RADIUS = 0.107

@@ -98,7 +98,9 @@ def test_the_full_sequence_runs_on_the_shipped_segmentation_by_default():
 
 
 def test_hard_force_limit_stops_the_robot():
-  cfg = APFConfig(hard_force_limit=2.0)  # the palm touching the handle already exceeds it
+  # The palm pressing the handle exceeds it (26 N); the approach's free motion does not:
+  # its largest jolt between readings is 4.8 N, what the monitor now watches too.
+  cfg = APFConfig(hard_force_limit=6.0)
   robot = full_scene.make_robot("push_ccw", "lever", 0.9, seed=0, control_dt=cfg.control_dt)
   res = run_task(robot, cfg, max_time=40.0)
   assert res.state == "STOPPED" and "hard force limit" in res.reason

@@ -203,6 +203,10 @@ def test_faults_name_the_reason():
   assert "non-finite q" in fault(_readings(q=np.full(7, np.inf)), cfg)
   assert "hard force limit" in fault(_readings(force=np.array([0.0, 0.0, 95.0])), cfg)
   assert "hard torque limit" in fault(_readings(torque=np.array([16.0, 0, 0])), cfg)
+  # The monitor watches the sensor's stream: a jolt between two readings stops it too.
+  assert "hard force limit: 120.0 N" in fault(_readings(peak_force=120.0), cfg)
+  assert "hard torque limit" in fault(_readings(peak_torque=20.0), cfg)
+  assert fault(_readings(peak_force=cfg.hard_force_limit - 1.0), cfg) is None
 
 
 def test_backprojection_inverts_projection():

@@ -103,10 +103,12 @@ def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not(
   assert (pull & past).any() and (pull & ~past).any() and (~pull & past).any()
   handed = pull & past
   np.testing.assert_array_equal(np.asarray(s.metrics["handed_over"]) > 0, handed)
-  np.testing.assert_array_equal(np.asarray(s.done) > 0, handed)
   np.testing.assert_array_equal(np.asarray(s.info["success"]), handed)
   credit = np.where(handed, 1.75 - angle, 0.0)
   np.testing.assert_allclose(np.asarray(s.metrics["reward/opening"]), credit, atol=3e-3)
+  # Handed over, the robot holds the door ``hold_time`` more before the episode ends.
+  np.testing.assert_array_equal(np.asarray(s.info["hold"]), handed.astype(int))
+  assert not np.asarray(s.done).any()
 
 
 @pytest.mark.parametrize("name", [n for n in envs.names() if n not in ("door_push_ccw", "door_any")])
@@ -616,6 +618,34 @@ def test_force_stop_ends_the_episode_unopened(pushed):
   np.testing.assert_array_equal(np.asarray(x.metrics["reward/safety_stop"]), -1.0)
   # The paper's setup never stops: the same pushes in the default environment did not end.
   assert not s.metrics["force_stop"].any() and not s.done.any()
+  # The stop is a fault whenever it comes: a door already counted open (past the success
+  # width, short of the open angle) fails, and the ``opened`` metric sums to that.
+  x = s0.replace(info={**s0.info, "success": jnp.ones(N, bool)})
+  for _ in range(3):
+    x = step(x, drive)
+    if x.done.all():
+      break
+  assert x.done.all() and x.metrics["force_stop"].all() and not x.info["success"].any()
+  np.testing.assert_array_equal(np.asarray(x.metrics["opened"]), -1.0)
+
+
+def test_the_opened_door_is_held_still_before_the_episode_ends(fns, env):
+  """Past the open angle the policy's commands end: whatever it asks, the drivers ramp the
+  joints and the base to rest, and the episode ends ``hold_steps`` periods later."""
+  reset, step = fns
+  s = step(reset(jax.random.split(jax.random.PRNGKey(2), N)), jnp.zeros((N, 9)).at[:, 7].set(0.8))
+  assert float(np.abs(np.asarray(s.info["sent"][:, 7])).min()) > 0.1  # the base under way
+  s = s.replace(info={**s.info, "hold": jnp.ones(N, jnp.int32)})  # as if it reached the angle
+  assert env.config.hold_steps == 3
+  for periods in range(2, 5):
+    before = np.abs(np.asarray(s.info["sent"]))
+    s = step(s, jnp.ones((N, 9)))
+    np.testing.assert_array_equal(np.asarray(s.info["hold"]), periods)
+    assert bool((s.done > 0).all()) == (periods > env.config.hold_steps)
+    assert (np.abs(np.asarray(s.info["sent"])) <= before + 1e-6).all()  # never towards the ask
+  np.testing.assert_allclose(np.asarray(s.info["sent"]), 0.0, atol=1e-6)
+  with pytest.raises(ValueError, match="hold_time"):
+    envs.make("door_push_ccw", hold_time=0.3)
 
 
 def test_force_stop_must_not_be_negative():

@@ -362,8 +362,11 @@ def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_
   handing = Policy.load(_rewrite(shipped, tmp_path / "handover.npz", handover_at))
   # (A policy trained before the safety monitor: it pulls with over 90 N, so the monitor is
   # left out here; this is about where its episode ends.)
-  alone = run_policy.run_episode(Policy.load(shipped), 1.0, 0.0, "pull_ccw", steps=40, monitor=None)
-  handed = run_policy.run_episode(handing, 1.0, 0.0, "pull_ccw", steps=40, monitor=None)
+  # (Judged where the commands end, without the hold after it: the door swings on then.)
+  alone = run_policy.run_episode(Policy.load(shipped), 1.0, 0.0, "pull_ccw", steps=40, monitor=None,
+                                 hold_time=0.0)
+  handed = run_policy.run_episode(handing, 1.0, 0.0, "pull_ccw", steps=40, monitor=None,
+                                  hold_time=0.0)
   assert alone.success and alone.final_angle > 1.2
   assert handed.success and 0.5 <= handed.final_angle < 0.9 and handed.steps < alone.steps
   assert sim2sim.policy_env_settings(handing)["pull_handover_angle"] == 0.5

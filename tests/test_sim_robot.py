@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 import envs
+from mjxdoor import door_model
 from mjxdoor.onboard import Policy, bench, layout
+from mjxdoor.onboard.apf.readings import Readings
 from mjxdoor.sim import run_policy
 from mjxdoor.sim.robot import SimRobot
 
@@ -39,9 +41,15 @@ def test_pushing_the_handle_is_felt_by_the_wrist_sensor():
   robot = SimRobot.st4(1.0, 0.0)
   robot.command(np.zeros(7), 0.3, 0.0)  # drive into the door with the hand welded to it
   robot.step()
-  force, _ = robot.wrist_wrench()
+  force, torque = robot.wrist_wrench()
   assert np.linalg.norm(force) > 5.0
   assert robot.door_angle() > 0.01
+  # The sensor's stream within the period peaks at least as high as its last sample, and
+  # the readings carry those peaks to the safety monitor.
+  peak_force, peak_torque = robot.wrist_peaks()
+  assert peak_force >= np.linalg.norm(force) and peak_torque >= np.linalg.norm(torque)
+  r = Readings.from_robot(robot)
+  assert (r.peak_force, r.peak_torque) == (peak_force, peak_torque)
 
 
 def test_run_policy_reports_the_interaction_metrics():
@@ -60,10 +68,35 @@ def test_on_the_c_robot_a_collision_after_opening_fails_the_episode_only_when_as
   bias[7] = 3.0  # tanh(3) ≈ 1: the base drives on at full speed, the arm holds still
   barging = Policy([], (np.zeros((layout.OBS_SIZE, layout.ACTION_SIZE)), bias),
                    np.zeros(layout.OBS_SIZE), np.ones(layout.OBS_SIZE), {})
+  # (No monitor: at full speed the base's push passes its 90 N, as in the MJX twin.)
   kept, revoked = (run_policy.run_episode(barging, 0.9, 0.0, steps=10, success_width=0.05,
-                                          collision_revokes_success=flag) for flag in (False, True))
+                                          collision_revokes_success=flag, monitor=None)
+                   for flag in (False, True))
   assert kept.collided and revoked.collided and kept.time_to_open_s is not None
   assert kept.success and not revoked.success
+
+
+def test_on_the_c_robot_the_opened_door_is_held_before_the_episode_is_judged():
+  """As in the environment: past the open angle the policy's commands end and the robot
+  holds the door ``hold_time`` more (whole periods), its drivers ramping it to rest; 0
+  judges the episode at the open angle."""
+  bias = np.zeros(layout.ACTION_SIZE)
+  bias[7] = 1.0  # the base drives into the door at tanh(1) of its speed, the arm still
+  pushing = Policy([], (np.zeros((layout.OBS_SIZE, layout.ACTION_SIZE)), bias),
+                   np.zeros(layout.OBS_SIZE), np.ones(layout.OBS_SIZE), {})
+  def run(open_angle, hold_time):
+    return run_policy.run_episode(pushing, 0.9, 0.0, steps=20, success_width=0.05,
+                                  open_angle=open_angle, monitor=None, door=door_model.FIXED,
+                                  hold_time=hold_time)
+  at_once, held = run(0.6, 0.0), run(0.6, 0.6)
+  assert at_once.success and held.success and not held.collided
+  assert held.steps == at_once.steps + 3
+  assert held.final_angle > at_once.final_angle + 0.1  # the leaf swings on as the base stops
+  # Further open, the base coasting to rest strikes the leaf: judged at the open angle that
+  # is a success, held it is not.
+  at_once, held = run(0.8, 0.0), run(0.8, 0.6)
+  assert at_once.success and not at_once.collided
+  assert held.collided and not held.success and held.steps < at_once.steps + 3
 
 
 def test_run_policy_writes_a_video(tmp_path):

@@ -31,7 +31,7 @@ def _flags(args) -> dict:
   names = {"controllers": "controllers", "widths": "widths", "yaws": "yaws",
            "episodes": "episodes", "openings": "opening", "handle": "handle", "steps": "steps",
            "seed": "seed", "policy": "policy", "start_postures": "start_postures",
-           "door_dynamics": "door_dynamics"}
+           "door_dynamics": "door_dynamics", "hold_time": "hold_time"}
   return {k: getattr(args, a, None) for k, a in names.items()}
 
 
@@ -90,6 +90,9 @@ def _grid_args(p, controllers: bool = True) -> None:
                  help="real (default): each episode's door drawn from real hardware's ranges "
                       "(closer, hinge, mass); fixed: every door alike, no closer")
   p.add_argument("--steps", type=int, help="control steps of 0.2 s per episode (default 100)")
+  p.add_argument("--hold-time", type=float, metavar="S",
+                 help="seconds the robot holds the opened door, its commands ended, before "
+                      "the episode is judged (default 0.6; 0: judged at the open angle)")
   p.add_argument("--seed", type=int, help="seed of the first episode (default 0)")
   p.add_argument("--policy", help="exported .npz or run directory (default: "
                                   "artifacts/door_push_ccw.npz)")

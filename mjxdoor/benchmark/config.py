@@ -12,6 +12,7 @@ import tomllib
 from dataclasses import dataclass
 
 from mjxdoor import experiment, paper_results
+from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 
 CONTROLLERS = {
@@ -44,6 +45,10 @@ class BenchmarkConfig:
   door alike, no closer."""
   steps: int = 100
   """Control steps (0.2 s) per episode at most."""
+  hold_time: float = rs.HOLD_TIME
+  """Seconds the robot holds the door, its commands ended, after the open angle; a stop or
+  collision then fails the episode (``DoorEnvConfig.hold_time``). 0: judged at the open
+  angle, as before the hold."""
   seed: int = 0
   policy: str | None = None
   """Exported ``.npz`` or a run directory; None: ``artifacts/door_push_ccw.npz``."""
@@ -100,7 +105,7 @@ def validate(cfg: BenchmarkConfig) -> None:
     envs.registry.config(f"door_{cfg.openings[0]}", handle=cfg.handle,
                          width_range=(min(cfg.widths), max(cfg.widths)),
                          yaw_range=(min(cfg.yaws), max(cfg.yaws)), episode_steps=cfg.steps,
-                         door_dynamics=cfg.door_dynamics)
+                         door_dynamics=cfg.door_dynamics, hold_time=cfg.hold_time)
   except ValueError as e:
     raise ValueError(f"grid widths {list(cfg.widths)} / yaws {list(cfg.yaws)} not supported: "
                      f"{e}") from None
@@ -130,6 +135,7 @@ class _Fields:
   handle: str = ""
   door_dynamics: str = ""
   steps: int = 1
+  hold_time: float = 0.0
   seed: int = 0
   policy: str | None = None
   start_postures: str = ""

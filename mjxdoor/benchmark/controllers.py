@@ -74,10 +74,11 @@ def c_episode(controller: str, cfg: BenchmarkConfig, opening: str, width: float,
   if controller == "rl-c":
     from mjxdoor.sim import run_policy
     r = run_policy.run_episode(policy, width, yaw, opening, steps=cfg.steps, seed=seed,
-                               handle=cfg.handle, video=video, door=door)
+                               handle=cfg.handle, video=video, door=door,
+                               hold_time=cfg.hold_time)
   elif controller == "apf":
     r = apf_function()(width, yaw, opening=opening, handle=cfg.handle, seed=seed,
-                       steps=cfg.steps, video=video, door=door)
+                       steps=cfg.steps, video=video, door=door, hold_time=cfg.hold_time)
   else:
     raise ValueError(f"{controller!r} does not run on the MuJoCo C robot")
   return episode_record(r, seed, seed - cfg.seed)
@@ -92,7 +93,7 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   from mjxdoor.sim.sim2sim import jax_act, policy_env_settings
   env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
                   start_postures=cfg.start_postures, door_dynamics=cfg.door_dynamics,
-                  **policy_env_settings(policy))
+                  hold_time=cfg.hold_time, **policy_env_settings(policy))
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))

@@ -1,9 +1,10 @@
 """APF ST4 on the simulated robot, from the RL environment's start (grasped, unlatched).
 
 ``run_st4_apf`` is the APF twin of ``run_policy.run_episode``: the same start
-(``SimRobot.st4``), the same 0.2 s period, the same success rule (clear width ≥ the robot's
-width before a collision; the episode ends at a collision or a door angle of π/2) and the same
-interaction metrics, so grid benchmarks can put the two controllers side by side.
+(``SimRobot.st4``), the same 0.2 s period, the same judgement (clear width ≥ the robot's
+width, no collision and no stop by the safety monitor; at a door angle of π/2 the commands
+end and the robot holds the door ``hold_time`` more) and the same interaction metrics, so grid
+benchmarks can put the two controllers side by side.
 """
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ from mjxdoor.sim.run_policy import EpisodeResult
 def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str = "lever",
                 seed: int = 0, steps: int = 100, video=None,
                 cfg: APFConfig = APFConfig(),
-                door: door_model.DoorDynamics = door_model.FIXED) -> EpisodeResult:
+                door: door_model.DoorDynamics = door_model.FIXED,
+                hold_time: float = rs.HOLD_TIME) -> EpisodeResult:
   """One APF ST4 episode on ``door``; ψx, ψy are the opening type's (ST3's job is done at
   this start). A collision anywhere, or the safety monitor's stop, fails it."""
   kind = OpeningType.parse(opening)
@@ -34,22 +36,30 @@ def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str
   log = InteractionLog(robot, video)
   opened_at = None
   stopped = ""
-  n = 0
+  n = hold = 0
+  hold_steps = int(round(hold_time / robot.control_dt))
   for n in range(1, steps + 1):
     r = rd.Readings.from_robot(robot)
     stopped = rd.fault(r, cfg) or ""
     if stopped:
       robot.command(np.zeros(rs.ARM_DOF), 0.0, 0.0)
       break
-    cmd = opener(r)
-    robot.command(cmd.joint_velocity, cmd.v, cmd.omega)
+    if hold:  # the open door held: the drivers ramp the robot to rest
+      robot.command(np.zeros(rs.ARM_DOF), 0.0, 0.0)
+    else:
+      cmd = opener(r)
+      robot.command(cmd.joint_velocity, cmd.v, cmd.omega)
     robot.step()
     log.record()
     angle = robot.door_angle()
     if opened_at is None and not robot.collided and rs.clear_width(width, angle) >= rs.ROBOT_WIDTH:
       opened_at = n * robot.control_dt
-    if robot.collided or angle >= np.pi / 2:
+    if robot.collided:
       break
+    if hold or angle >= np.pi / 2:
+      hold += 1
+      if hold > hold_steps:
+        break
   stopped = stopped or rd.fault(rd.Readings.from_robot(robot), cfg) or ""
   return log.result(success=opened_at is not None and not stopped and not robot.collided,
                     time_to_open_s=opened_at, steps=n, stopped=stopped)

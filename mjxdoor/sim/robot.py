@@ -52,7 +52,9 @@ class SimRobot:
     self._sent = np.zeros(rs.ARM_DOF + 2)  # what the drivers hold, ramped towards it
     self._hinge_dof = int(m.jnt_dofadr[idx.hinge_joint])
     self._gripper_mass = self._subtree_mass("gripper")
+    self._gripper_body = m.body("gripper").id
     self.collided = False
+    self._peaks = (0.0, 0.0)  # the wrist's largest |force|, |torque| in the last period
     self.mechanisms = mechanisms
     self._latch_eq, self._grasp_eq = m.eq("latch").id, m.eq("grasp").id
     self._handle_q = (m.jnt_qposadr[jid("handle_joint")] if cfg.handle is not HandleType.BAR
@@ -99,8 +101,7 @@ class SimRobot:
     torque = d.sensordata[a:a + n].copy()
     rot = d.site_xmat[self._ft_site].reshape(3, 3)
     g = rot.T @ (m.opt.gravity * self._gripper_mass)
-    gripper = m.body("gripper").id
-    com = rot.T @ (d.subtree_com[gripper] - d.site_xpos[self._ft_site])
+    com = rot.T @ (d.subtree_com[self._gripper_body] - d.site_xpos[self._ft_site])
     # The sensor reads the weight hanging below it as an interaction force: remove it.
     return force + g, torque + np.cross(com, g)
 
@@ -206,6 +207,7 @@ class SimRobot:
     """One control period; records any contact of the listed pairs as a collision."""
     m, d = self.m, self.d
     door = self.cfg.door
+    peak_force = peak_torque = 0.0
     for _ in range(self.substeps):
       self._sent = drive_limits.ramp(self._sent, self._target, m.opt.timestep)
       v, omega = self._sent[rs.ARM_DOF:]
@@ -215,12 +217,22 @@ class SimRobot:
       d.qfrc_applied[self._hinge_dof] = door_model.hinge_torque(
           d.qpos[self.hinge_q], d.qvel[self._hinge_dof], door.closer_moment, door.closer_damping)
       mujoco.mj_step(m, d)
+      force, torque = self.wrist_wrench()
+      peak_force = max(peak_force, float(np.linalg.norm(force)))
+      peak_torque = max(peak_torque, float(np.linalg.norm(torque)))
       if d.ncon and np.any(d.contact.dist[:d.ncon] < 0):
         self.collided |= self._is_collision()
       if self.mechanisms:
         self._latch()
     if self.mechanisms:
       self._grasp()
+    self._peaks = (peak_force, peak_torque)
+
+  def wrist_peaks(self) -> tuple[float, float]:
+    """The largest wrist force (N) and torque (N·m) norms of the last period's physics steps:
+    what the F/T sensor's 1 kHz stream showed between two readings, which the safety monitor
+    watches (a thrown door's jolt at its stop lasts a few milliseconds)."""
+    return self._peaks
 
   def _is_collision(self) -> bool:
     """A penetrating contact that is not one of the hand's intended touches."""

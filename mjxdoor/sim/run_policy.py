@@ -64,12 +64,15 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
                 open_angle: float = np.pi / 2, video=None, handle: str = "lever",
                 collision_revokes_success: bool = True,
                 door: door_model.DoorDynamics = door_model.FIXED,
-                monitor: APFConfig | None = APFConfig()) -> EpisodeResult:
+                monitor: APFConfig | None = APFConfig(),
+                hold_time: float = rs.HOLD_TIME) -> EpisodeResult:
   """One ST4 episode on ``door``; with ``video`` (a .gif or .mp4 path) also writes what it
   looked like. As in training: a collision fails the episode (``collision_revokes_success``
   False: only one before the door counts open), and so does the safety ``monitor`` stopping
   the robot at its hard wrist force or torque limit (None: no monitor, to study a policy
-  trained before it). ``steps`` of the result: the periods the robot ran."""
+  trained before it); at ``open_angle`` the policy's commands end and the robot holds the
+  door ``hold_time`` more, within ``steps`` (``DoorEnvConfig.hold_time``). ``steps`` of the
+  result: the periods the robot ran."""
   robot = SimRobot.st4(width, yaw, opening, handle, seed=seed, door=door)
   recorder = None
   if video:
@@ -82,28 +85,34 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   n = 0
   door = OpeningType.parse(opening)
   # A policy trained to hand pull doors over to APF was never asked to pull further: its
-  # episode ends there, a success, as its training episodes did.
+  # commands end there, as its training episodes' did.
   handover = policy.trained_pull_handover_angle if door.psi_x < 0 else 0.0
   # A policy trained behind the wrist guard runs behind it here too, as in the task.
   guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
   sent = np.zeros(7)
   stopped = ""
+  hold = 0  # periods since the open angle; the policy commands nothing then
+  hold_steps = int(round(hold_time / robot.control_dt))
   for n in range(1, steps + 1):
     stopped = (monitor is not None and fault(Readings.from_robot(robot), monitor)) or ""
     if stopped:  # the monitor stops the robot: the episode ends, a failure
       robot.command(np.zeros(7), 0.0, 0.0)
       n -= 1
       break
-    told = {"wrench": hand_state(Readings.from_robot(robot)).wrench} if policy.observes_wrench else {}
-    action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
-    r = Readings.from_robot(robot)
-    arm, v, omega = policy_arm(policy.action_space, action, r.q, r.base_pose[2]), action[7], action[8]
-    if guard is not None:
-      qd, v, omega = guard(r, arm, v, omega)
-      qd = sent = limit_acceleration(sent, qd, guard.cfg.rl_guard_acceleration * robot.control_dt)
+    if hold:  # the open door held: the drivers ramp the joints and the base to rest
+      robot.command(np.zeros(7), 0.0, 0.0)
     else:
-      qd = sent_unguarded(arm, v, omega)
-    robot.command(qd, v, omega)
+      told = ({"wrench": hand_state(Readings.from_robot(robot)).wrench}
+              if policy.observes_wrench else {})
+      action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
+      r = Readings.from_robot(robot)
+      arm, v, omega = policy_arm(policy.action_space, action, r.q, r.base_pose[2]), action[7], action[8]
+      if guard is not None:
+        qd, v, omega = guard(r, arm, v, omega)
+        qd = sent = limit_acceleration(sent, qd, guard.cfg.rl_guard_acceleration * robot.control_dt)
+      else:
+        qd = sent_unguarded(arm, v, omega)
+      robot.command(qd, v, omega)
     robot.step()
     f, tau = robot.wrist_wrench()
     _, qd, effort = robot.joint_states()
@@ -119,8 +128,12 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
     if (opened_at is None and not robot.collided
         and (rs.clear_width(width, angle) >= success_width or handed_over)):
       opened_at = n * robot.control_dt
-    if robot.collided or angle >= open_angle or handed_over:
+    if robot.collided:
       break
+    if hold or angle >= open_angle or handed_over:
+      hold += 1
+      if hold > hold_steps:
+        break
   if monitor is not None:
     stopped = stopped or fault(Readings.from_robot(robot), monitor) or ""
   if recorder:

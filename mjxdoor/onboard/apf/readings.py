@@ -24,14 +24,19 @@ class Readings:
   torque: np.ndarray     # (3,) wrist torque, sensor frame (N·m)
   base_pose: np.ndarray  # (3,) x, y (m), yaw (rad) in the door frame
   base_vel: np.ndarray   # (3,) vx, vy (m/s), ω (rad/s) in the door frame
+  peak_force: float = 0.0   # largest |force| (N) of the sensor's stream since the last period
+  peak_torque: float = 0.0  # largest |torque| (N·m) of it; 0 where the interface gives none
 
   @classmethod
   def from_robot(cls, robot) -> "Readings":
-    """From any robot interface with ``joint_states``, ``wrist_wrench`` and ``odometry``."""
+    """From any robot interface with ``joint_states``, ``wrist_wrench`` and ``odometry``
+    (and ``wrist_peaks``, the sensor stream's peaks between readings, where it has one)."""
     q, qd, effort = robot.joint_states()
     force, torque = robot.wrist_wrench()
     pose, vel = robot.odometry()
-    return cls(*(np.asarray(a, float) for a in (q, qd, effort, force, torque, pose, vel)))
+    peaks = robot.wrist_peaks() if hasattr(robot, "wrist_peaks") else (0.0, 0.0)
+    return cls(*(np.asarray(a, float) for a in (q, qd, effort, force, torque, pose, vel)),
+               *(float(p) for p in peaks))
 
 
 def fault(r: Readings, cfg: APFConfig) -> str | None:
@@ -42,10 +47,13 @@ def fault(r: Readings, cfg: APFConfig) -> str | None:
   if np.any(np.abs(r.force) >= cfg.sensor_force_range) or np.any(
       np.abs(r.torque) >= cfg.sensor_torque_range):
     return "sensor fault: wrist force/torque reading saturated"
-  if np.linalg.norm(r.force) > cfg.hard_force_limit:
-    return f"hard force limit: {np.linalg.norm(r.force):.1f} N > {cfg.hard_force_limit} N"
-  if np.linalg.norm(r.torque) > cfg.hard_torque_limit:
-    return f"hard torque limit: {np.linalg.norm(r.torque):.1f} N·m > {cfg.hard_torque_limit} N·m"
+  # The monitor watches the sensor's stream, not only this period's reading.
+  force = max(float(np.linalg.norm(r.force)), r.peak_force)
+  torque = max(float(np.linalg.norm(r.torque)), r.peak_torque)
+  if force > cfg.hard_force_limit:
+    return f"hard force limit: {force:.1f} N > {cfg.hard_force_limit} N"
+  if torque > cfg.hard_torque_limit:
+    return f"hard torque limit: {torque:.1f} N·m > {cfg.hard_torque_limit} N·m"
   return None
 
 
