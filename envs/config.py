@@ -30,7 +30,8 @@ class RewardConfig:
   """Weights of the named reward terms (SPEC §4); each raw term is logged under its name."""
 
   opening: float = 10.0
-  """w_opn, per radian of door opening this step."""
+  """w_opn, per radian of door opening this step, up to the environment's ``open_angle`` (a
+  door thrown on past it, during the hold, earns nothing more)."""
   passing: float = 5.0
   """w_pss, per unit of progress of the base's passing potential (m, and rad of heading)."""
   obstacle: float = 0.5

@@ -294,7 +294,7 @@ class DoorEnv(Env):
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
           joint_limit=self._limits, action=action, grasp_force=grasp_force,
           wrist_torque=wrist_torque, stopped=stopped, prev_action=info["prev_action"],
-          cfg=cfg.reward)
+          open_angle=cfg.open_angle, cfg=cfg.reward)
       handed_over = jnp.zeros((), bool)
       if cfg.pull_handover_angle > 0:
         handed_over = ((info["psi"][0] < 0) & (angle >= cfg.pull_handover_angle)

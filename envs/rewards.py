@@ -31,8 +31,9 @@ def pass_potential(base_pose, cfg: RewardConfig):
 
 def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
           effort_limit, joint_pos, joint_limit, action, grasp_force, wrist_torque=0.0,
-          stopped=False, prev_action=None, cfg: RewardConfig):
-  """Raw reward terms (unweighted), each named as in ``TERMS``."""
+          stopped=False, prev_action=None, open_angle=jnp.inf, cfg: RewardConfig):
+  """Raw reward terms (unweighted), each named as in ``TERMS``. The door's opening counts up
+  to ``open_angle`` only: a door thrown on past it, into its stop, is not more open."""
   # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
   # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
   # between the base footprint and each sector's return, zero beyond a safe distance.
@@ -45,7 +46,7 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
   if cfg.interaction_torque > 0:
     load = jnp.maximum(load, wrist_torque / cfg.interaction_torque)
   return {
-      "opening": angle - prev_angle,
+      "opening": jnp.minimum(angle, open_angle) - jnp.minimum(prev_angle, open_angle),
       "passing": potential - prev_potential,
       "obstacle": -(proximity ** 2),
       "collision": -jnp.asarray(collided, jnp.float32),

@@ -293,6 +293,10 @@ def test_reward_terms_have_the_right_sign():
   with pytest.raises(ValueError, match="interaction_torque"):
     RewardConfig(interaction_torque=-1.0)
   # Penalties rise steeply near the limit: half-way costs far less than the last tenth.
+  # The opening counts up to the open angle: a door thrown on past it earns nothing more.
+  assert rewards.terms(**{**kw, "angle": 1.7, "prev_angle": 1.4, "open_angle": 1.5})[
+      "opening"] == pytest.approx(0.1)
+  assert rewards.terms(**{**kw, "angle": 1.7, "prev_angle": 1.6, "open_angle": 1.5})["opening"] == 0
   half = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.0)})["joint_limit"]
   near = rewards.terms(**{**kw, "joint_pos": jnp.full(3, 1.8)})["joint_limit"]
   assert abs(half) < 0.01 < abs(near)
