@@ -16,7 +16,7 @@ PAPER_YAWS = (-0.3, 0.0, 0.3)
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,
                         yaws: Sequence[float] = PAPER_YAWS, episodes: int = 2, psi=None,
                         per_episode: bool = False, psis=None, start_postures: bool = False,
-                        initial_angle: float = 0.0):
+                        initial_angle: float = 0.0, doors=None):
   """Returns jitted ``evaluate(params, key) -> dict`` of per-cell arrays (len(widths)·len(yaws)).
 
   ``act(params, obs) -> action`` is the deterministic policy; every cell runs ``episodes``
@@ -39,7 +39,10 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   ``i`` of its opening and handle type (cycling), as an RL ST4 takes over from APF's ST3;
   otherwise every world starts in the grasp posture (the paper's start). ``initial_angle``
   (rad, a ``DoorEnv`` only): every door starts that far open, the hand on the handle of the
-  turned leaf, as ST3 hands it over on the robot; 0: closed (the paper's start).
+  turned leaf, as ST3 hands it over on the robot; 0: closed (the paper's start). ``doors``
+  (a ``DoorEnv`` only): each episode's door dynamics, (cells·episodes, ``door_model.FIELDS``)
+  in the order cell-major, episode-minor (``sim2sim`` gives MJX the C robot's doors); None:
+  each reset draws its own.
   """
   if psis is None:
     if psi is None:
@@ -61,6 +64,11 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   if start_postures and not getattr(env.config, "start_postures", ""):
     raise ValueError("start_postures: the environment has no start_postures file")
   posture = jnp.arange(w.shape[0]) if start_postures else jnp.full(w.shape[0], -1)
+  if doors is not None:
+    doors = jnp.asarray(doors, jnp.float32)
+    if doors.ndim != 2 or doors.shape[0] != w.shape[0]:
+      raise ValueError(f"doors: need one row per episode ({w.shape[0]} = cells × episodes), "
+                       f"got shape {tuple(doors.shape)}")
   steps = env.config.episode_steps
   if initial_angle and not 0.0 < initial_angle < getattr(env.config, "open_angle", 0.0):
     raise ValueError(f"initial_angle {initial_angle} rad must lie in [0, the environment's "
@@ -71,7 +79,11 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
 
   def evaluate(params, key):
     keys = jax.random.split(key, w.shape[0])
-    if n_handles > 1 or start_postures or initial_angle:
+    if doors is not None:
+      state = jax.vmap(lambda k, w_, y_, p, h, q, dr: env.reset_to(
+          k, w_, y_, p, angle=initial_angle, handle=h, posture=q, door=dr))(
+              keys, w, y, psi_all, handle, posture, doors)
+    elif n_handles > 1 or start_postures or initial_angle:
       state = jax.vmap(lambda k, w_, y_, p, h, q: env.reset_to(
           k, w_, y_, p, angle=initial_angle, handle=h, posture=q))(
               keys, w, y, psi_all, handle, posture)

@@ -26,6 +26,24 @@ def test_grid_evaluator_runs_every_cell_deterministically():
   assert len(table.splitlines()) == 2 + len(yaws) + 1 and "0.8 m" in table and "+0.25" in table
 
 
+def test_grid_evaluator_opens_the_doors_it_is_given():
+  """``doors``: each episode's door dynamics, as ``sim2sim`` hands MJX the C robot's doors.
+  Driving into two doors of a cell alike but for a strong closer, the closer's opens less;
+  a wrong number of rows is refused by name."""
+  from mjxdoor import door_model
+  env = envs.make("door_push_ccw", episode_steps=3, force_stop=0.0, torque_stop=0.0)
+  drive = lambda params, obs: jnp.zeros(obs.shape[:-1] + (9,)).at[..., 7].set(0.8)
+  closer = door_model.DoorDynamics(closer_moment=30.0, closer_damping=20.0)
+  doors = [door_model.FIXED.as_tuple(), closer.as_tuple()]
+  r = jax.tree.map(np.asarray, make_grid_evaluator(
+      env, drive, (0.9,), (0.0,), episodes=2, per_episode=True, doors=doors)(
+          None, jax.random.PRNGKey(0)))
+  free, held = r["episode_door_angle"][0]
+  assert free > 0.05 and held < free - 0.02
+  with pytest.raises(ValueError, match="one row per episode"):
+    make_grid_evaluator(env, drive, (0.9,), (0.0,), episodes=3, doors=doors)
+
+
 def test_grid_evaluator_can_start_every_door_ajar():
   """``initial_angle``: every door starts that far open, the hand on the turned leaf's
   handle. A pull door of 1.25 m at 1.2 rad is already wide enough for the robot, so a policy

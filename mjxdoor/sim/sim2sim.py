@@ -40,8 +40,9 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
             lidar_rays_per_sector: int | None = None,
             collision_revokes_success: bool = True, door_dynamics: str = "real") -> dict:
   """``collision_revokes_success`` False: a door opened before any collision counts, whatever
-  happens after. Real doors are drawn per episode on both sides, from each one's generator:
-  the two compare over the same distribution of doors, not the same doors."""
+  happens after. Both simulators meet the same doors: episode ``e`` of a cell is
+  ``door_model.of(door_dynamics, width, seed + e)`` in MJX as on the C robot (drawn apart,
+  whether a door has a closer decided more of the gap than the simulators did)."""
   import jax
   import envs
   from agents.evaluate import make_grid_evaluator
@@ -52,7 +53,9 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   if lidar_rays_per_sector:
     overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)
-  evaluate = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes)
+  doors = [door_model.of(door_dynamics, w, seed + e).as_tuple()
+           for w in widths for _ in yaws for e in range(episodes)]
+  evaluate = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes, doors=doors)
   mjx = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(seed)))
   c_success = []
   for w in widths:
