@@ -249,10 +249,7 @@ class DoorEnvConfig:
                        f"<= {MAX_INITIAL_ANGLE} rad (a door ajar, not yet open)")
     if not 0 < self.open_angle <= rs.HINGE_RANGE[1]:
       raise ValueError(f"open_angle {self.open_angle} outside (0, {rs.HINGE_RANGE[1]}]")
-    held = self.hold_time / self.control_dt
-    if not (self.hold_time >= 0 and abs(held - round(held)) < 1e-6):
-      raise ValueError(f"hold_time {self.hold_time} s must be >= 0 and a whole number of "
-                       f"control periods ({self.control_dt} s)")
+    rs.hold_periods(self.hold_time, self.control_dt)
     if not 0.0 <= self.pull_handover_angle < self.open_angle:
       raise ValueError(f"pull_handover_angle {self.pull_handover_angle} outside [0, open_angle "
                        f"{self.open_angle}) (0: no hand-over)")
@@ -267,7 +264,7 @@ class DoorEnvConfig:
   @property
   def hold_steps(self) -> int:
     """Control periods of ``hold_time``."""
-    return int(round(self.hold_time / self.control_dt))
+    return rs.hold_periods(self.hold_time, self.control_dt)
 
   @property
   def handles(self) -> tuple[HandleType, ...]:

@@ -82,6 +82,16 @@ HOLD_TIME = 0.6
 the door this long (s), the safety monitor on, for the opening to count: on the robot, ST4
 hands the held door to the pass there. A door thrown open yanks the stopped hand (a policy
 that opened in 1 s: 109–121 N within one period, the monitor's 90 N stop)."""
+
+
+def hold_periods(hold_time: float, control_dt: float) -> int:
+  """Control periods of a hold of ``hold_time`` (s); ``ValueError`` unless it is ≥ 0 and a
+  whole number of periods."""
+  periods = hold_time / control_dt
+  if not (math.isfinite(periods) and hold_time >= 0 and abs(periods - round(periods)) < 1e-6):
+    raise ValueError(f"hold_time {hold_time} s must be >= 0 and a whole number of control "
+                     f"periods ({control_dt} s)")
+  return int(round(periods))
 BASE_BOTTOM = 0.05
 BASE_TOP = 0.30
 WHEEL_RADIUS = 0.107

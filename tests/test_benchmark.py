@@ -78,6 +78,8 @@ def test_defaults_are_the_papers_grid():
     ({"widths": [1.0, 1.0]}, "repeat"),
     ({"episodes": "many"}, "benchmark.episodes must be an integer"),
     ({"colour": "red"}, r"unknown key\(s\) \['colour'\]"),
+    ({"hold_time": -0.2}, r"^hold_time -0.2 s must be >= 0"),
+    ({"hold_time": 0.3}, "whole number of control periods"),
 ])
 def test_bad_inputs_are_rejected_naming_the_problem(flags, match):
   with pytest.raises(ValueError, match=match):

@@ -97,6 +97,8 @@ def test_on_the_c_robot_the_opened_door_is_held_before_the_episode_is_judged():
   at_once, held = run(0.8, 0.0), run(0.8, 0.6)
   assert at_once.success and not at_once.collided
   assert held.collided and not held.success and held.steps < at_once.steps + 3
+  with pytest.raises(ValueError, match="hold_time -0.2 s must be >= 0"):
+    run(0.6, -0.2)
 
 
 def test_run_policy_writes_a_video(tmp_path):

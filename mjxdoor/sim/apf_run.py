@@ -16,9 +16,8 @@ from mjxdoor.door_types import OpeningType
 from mjxdoor.onboard.apf import readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
-from mjxdoor.sim.metrics import InteractionLog
+from mjxdoor.sim.metrics import EpisodeResult, InteractionLog
 from mjxdoor.sim.robot import SimRobot
-from mjxdoor.sim.run_policy import EpisodeResult
 
 
 def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str = "lever",
@@ -37,7 +36,7 @@ def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str
   opened_at = None
   stopped = ""
   n = hold = 0
-  hold_steps = int(round(hold_time / robot.control_dt))
+  hold_steps = rs.hold_periods(hold_time, robot.control_dt)
   for n in range(1, steps + 1):
     r = rd.Readings.from_robot(robot)
     stopped = rd.fault(r, cfg) or ""

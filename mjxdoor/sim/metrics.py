@@ -1,12 +1,40 @@
 """The interaction metrics of the paper's real-world comparison, logged per control period,
-in the same definitions as ``run_policy.run_episode`` (wrist force and torque magnitudes,
+for ``run_policy.run_episode`` and ``apf_run.run_st4_apf`` alike (wrist force and torque magnitudes,
 mean |joint effort|, mean |Δq̇|/Δt), with an optional video."""
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from mjxdoor.sim.robot import SimRobot
-from mjxdoor.sim.run_policy import EpisodeResult
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeResult:
+  success: bool
+  time_to_open_s: float | None
+  collided: bool
+  final_angle: float
+  peak_force: float
+  mean_force: float
+  peak_torque: float
+  mean_torque: float
+  mean_joint_effort: float
+  mean_joint_acc: float
+  mean_joint7_acc: float
+  steps: int
+  stopped: str = ""
+  """Why the safety monitor stopped the robot (its hard force or torque limit), or ""."""
+
+  def summary(self) -> str:
+    t = f"{self.time_to_open_s:.1f} s" if self.time_to_open_s is not None else "–"
+    return (f"success {self.success}, time to open {t}, collision {self.collided}, final door "
+            f"angle {np.degrees(self.final_angle):.0f}°\n"
+            f"wrist force  peak {self.peak_force:.2f} N, mean {self.mean_force:.2f} N\n"
+            f"wrist torque peak {self.peak_torque:.2f} N·m, mean {self.mean_torque:.2f} N·m\n"
+            f"mean joint effort {self.mean_joint_effort:.2f} N·m, mean joint acceleration "
+            f"{self.mean_joint_acc:.3f} rad/s² (joint 7: {self.mean_joint7_acc:.3f})")
 
 
 class InteractionLog:

@@ -6,8 +6,6 @@ interaction metrics of the paper's real-world comparison.
 """
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from mjxdoor import door_model
@@ -19,34 +17,10 @@ from mjxdoor.onboard.apf.readings import Readings, fault, hand_state
 from mjxdoor.onboard.apf.rl_guard import PolicyGuard
 from mjxdoor.onboard.hand_action import policy_arm, sent_unguarded
 from mjxdoor.onboard.apf.task import limit_acceleration
+from mjxdoor.sim.metrics import EpisodeResult, InteractionLog
 from mjxdoor.sim.robot import SimRobot
 
-
-@dataclasses.dataclass(frozen=True)
-class EpisodeResult:
-  success: bool
-  time_to_open_s: float | None
-  collided: bool
-  final_angle: float
-  peak_force: float
-  mean_force: float
-  peak_torque: float
-  mean_torque: float
-  mean_joint_effort: float
-  mean_joint_acc: float
-  mean_joint7_acc: float
-  steps: int
-  stopped: str = ""
-  """Why the safety monitor stopped the robot (its hard force or torque limit), or ""."""
-
-  def summary(self) -> str:
-    t = f"{self.time_to_open_s:.1f} s" if self.time_to_open_s is not None else "–"
-    return (f"success {self.success}, time to open {t}, collision {self.collided}, final door "
-            f"angle {np.degrees(self.final_angle):.0f}°\n"
-            f"wrist force  peak {self.peak_force:.2f} N, mean {self.mean_force:.2f} N\n"
-            f"wrist torque peak {self.peak_torque:.2f} N·m, mean {self.mean_torque:.2f} N·m\n"
-            f"mean joint effort {self.mean_joint_effort:.2f} N·m, mean joint acceleration "
-            f"{self.mean_joint_acc:.3f} rad/s² (joint 7: {self.mean_joint7_acc:.3f})")
+__all__ = ["EpisodeResult", "observe", "run_episode"]
 
 
 def observe(robot: SimRobot) -> np.ndarray:
@@ -74,14 +48,8 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   door ``hold_time`` more, within ``steps`` (``DoorEnvConfig.hold_time``). ``steps`` of the
   result: the periods the robot ran."""
   robot = SimRobot.st4(width, yaw, opening, handle, seed=seed, door=door)
-  recorder = None
-  if video:
-    from mjxdoor.sim.video import Recorder
-    recorder = Recorder(robot.m)
-    recorder.capture(robot.d)
-  forces, torques, efforts, accs = [], [], [], []
+  log = InteractionLog(robot, video)
   opened_at = None
-  qd_prev = robot.joint_states()[1]
   n = 0
   door = OpeningType.parse(opening)
   # A policy trained to hand pull doors over to APF was never asked to pull further: its
@@ -92,7 +60,7 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   sent = np.zeros(7)
   stopped = ""
   hold = 0  # periods since the open angle; the policy commands nothing then
-  hold_steps = int(round(hold_time / robot.control_dt))
+  hold_steps = rs.hold_periods(hold_time, robot.control_dt)
   for n in range(1, steps + 1):
     stopped = (monitor is not None and fault(Readings.from_robot(robot), monitor)) or ""
     if stopped:  # the monitor stops the robot: the episode ends, a failure
@@ -114,15 +82,7 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
         qd = sent_unguarded(arm, v, omega)
       robot.command(qd, v, omega)
     robot.step()
-    f, tau = robot.wrist_wrench()
-    _, qd, effort = robot.joint_states()
-    forces.append(np.linalg.norm(f))
-    torques.append(np.linalg.norm(tau))
-    efforts.append(np.abs(effort).mean())
-    accs.append(np.abs(qd - qd_prev) / robot.control_dt)
-    qd_prev = qd
-    if recorder:
-      recorder.capture(robot.d)
+    log.record()
     angle = robot.door_angle()
     handed_over = 0 < handover <= angle
     if (opened_at is None and not robot.collided
@@ -136,17 +96,6 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
         break
   if monitor is not None:
     stopped = stopped or fault(Readings.from_robot(robot), monitor) or ""
-  if recorder:
-    from mjxdoor.sim.video import write_video
-    write_video(recorder.frames, video, fps=1.0 / robot.control_dt)
-    recorder.close()
-  accs = np.array(accs) if accs else np.zeros((1, 7))
-  forces, torques, efforts = forces or [0.0], torques or [0.0], efforts or [0.0]
-  return EpisodeResult(
-      success=(opened_at is not None and not stopped
-               and not (collision_revokes_success and robot.collided)),
-      time_to_open_s=opened_at, collided=robot.collided,
-      final_angle=robot.door_angle(), peak_force=float(max(forces)), mean_force=float(np.mean(forces)),
-      peak_torque=float(max(torques)), mean_torque=float(np.mean(torques)),
-      mean_joint_effort=float(np.mean(efforts)), mean_joint_acc=float(accs.mean()),
-      mean_joint7_acc=float(accs[:, 6].mean()), steps=n, stopped=stopped)
+  return log.result(success=(opened_at is not None and not stopped
+                             and not (collision_revokes_success and robot.collided)),
+                    time_to_open_s=opened_at, steps=n, stopped=stopped)
