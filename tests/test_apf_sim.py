@@ -271,7 +271,7 @@ def test_from_a_turned_rl_end_pose_the_base_backs_out_lines_up_and_passes():
   at (−0.21, 0.14) m, turned 0.66 rad. Moving in holding the door from there slid the base
   into the jamb and left it stuck at the wall; now the hand lets go where it is, the base
   backs out, lines up with the doorway and drives through without touching anything."""
-  policy = Policy.load("docs/runs/cpu_door_any_handover_guard/policy.npz")
+  policy = Policy.load("artifacts/door_any_handover_guard.npz")
   staged = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
   assert staged.success and not staged.collided, staged.task.reason
   assert [r.name for r in staged.task.records][-2:] == ["PASS", "DRIVE"]
@@ -287,7 +287,7 @@ def test_trace_pipeline_draws_the_run_from_above(tmp_path, capsys):
   trace = importlib.util.module_from_spec(spec)
   spec.loader.exec_module(trace)
   png = tmp_path / "top.png"
-  trace.main("push_ccw", "lever", 0.75, "docs/runs/cpu_door_any_handover_guard/policy.npz",
+  trace.main("push_ccw", "lever", 0.75, "artifacts/door_any_handover_guard.npz",
              plot=str(png))
   out = capsys.readouterr().out
   assert out.startswith("DONE") and "no collision" in out
