@@ -366,3 +366,20 @@ def test_a_grip_that_slid_along_a_lever_still_finds_the_leafs_edge(monkeypatch):
   monkeypatch.setattr(door_arc, "fit_circle", lambda points, centre_x=None: free(points))
   missed = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
   assert "the push never met the leaf" in missed.task.reason
+
+
+def test_through_a_closer_door_the_base_drives_past_the_leaf_before_it_swings_back():
+  """A 0.9 m Push-CCW door with a 12 N·m closer (real doors, seed 0). Once let go, the leaf
+  swings back; waiting while the arm folded (6 s), then stopping 0.9 m in, left the base in
+  its sweep and the leaf met the base's side. Now the base drives on while the arm folds, at
+  DRIVE_SPEED, until its rear is past the leaf's free edge."""
+  from mjxdoor import door_model
+  from mjxdoor import robot_spec as rs
+  door = door_model.of("real", 0.9, 0)
+  assert door.closer_moment > 10.0
+  angles = []
+  r = run_full("push_ccw", "lever", 0.9, seed=0, masks="renderer", door=door,
+               on_step=lambda robot, t: angles.append(robot.door_angle()))
+  assert r.success and not r.collided, r.task.reason
+  assert angles[-1] < max(angles) - 0.1  # the closer was swinging it back as the base left
+  assert r.final_base_x - rs.BASE_LENGTH_REAR > 0.9  # the rear past the 0.9 m leaf's edge

@@ -7,6 +7,7 @@ from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.pass_through import Drive, PassThrough, segment_distance
 from mjxdoor.onboard.apf.readings import Readings
+from mjxdoor.onboard.apf.subtask import DONE
 from mjxdoor.onboard.apf.staging import (LINEAR_ACCELERATION, STAGING_TIME, TURN_ACCELERATION,
                                          Staging, lined_up, needs_squaring, needs_staging,
                                          short_of_doorway)
@@ -131,3 +132,67 @@ def test_a_pull_doors_pass_backs_away_from_the_open_leaf_before_the_arm_folds():
   far = _readings((-1.9, -0.2, 0.7))  # the axle 1.35 m from the leaf's edge: clear
   beside(far)
   assert beside.phase == "clear"
+
+
+def test_a_push_doors_pass_drives_until_the_base_is_past_the_leafs_free_edge():
+  from mjxdoor.onboard.apf.pass_through import LEAF_CLEARANCE, clear_of_leaf
+  held = np.array([0.83, 0.39, 1.0])  # the handle of a 0.9 m door held open at 90°
+  edge = held[0] + rs.HANDLE_BACKSET
+  assert clear_of_leaf(CFG, held, +1) == pytest.approx(edge + rs.BASE_LENGTH_REAR
+                                                       + LEAF_CLEARANCE)
+  assert clear_of_leaf(CFG, held, +1) > CFG.pass_distance
+  # A pull door's leaf stands on the robot's side, and a pushed leaf was not held: as before.
+  assert clear_of_leaf(CFG, held, -1) == CFG.pass_distance
+  assert clear_of_leaf(CFG, held, +1, held=False) == CFG.pass_distance
+  assert clear_of_leaf(CFG, np.array([0.1, 0.3, 1.0]), +1) == CFG.pass_distance
+  drive = Drive(CFG, _readings((1.0, LINE, 0.0)), +1, +1, until=1.5)
+  assert drive(_readings((1.0, LINE, 0.0))).status != DONE
+  assert drive(_readings((1.51, LINE, 0.0))).status == DONE
+
+
+def _holding(pose, hand_door=(0.83, 0.39, 1.0)):
+  """A PassThrough whose hand holds a push door's handle at ``hand_door`` (door frame)."""
+  r = _readings(pose)
+  p = PassThrough(CFG, r, psi_x=+1, psi_y=+1)
+  p.hold_pos = np.array(hand_door, float)
+  p.drive_until = 1.4
+  return p, r
+
+
+def test_a_base_left_turned_squares_up_in_place_holding_the_door_before_it_moves_in():
+  p, r = _holding((-0.08, -0.04, 0.25))  # where the shipped policy left a 0.9 m door
+  assert p.phase == "advance"
+  for _ in range(3):
+    step = p(r)
+  assert p.phase == "advance"  # not let go: a closer shuts a door released here
+  assert step.command.v == pytest.approx(0.0, abs=1e-9) and step.command.omega < 0.0
+  # Square, a little off the line but clear of both jambs, it moves in steering onto it.
+  p, r = _holding((-0.08, -0.06, 0.0))
+  step = p(r)
+  assert step.command.v > 0.0 and step.command.omega > 0.0  # toward the line, at +y
+  # On a doorway too narrow for that offset (a 0.75 m door's handle), it does not.
+  p, r = _holding((-0.08, LINE + 0.06, 0.0), hand_door=(0.68, 0.315, 1.0))
+  assert p(r).command.v == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_base_stopped_within_the_planners_deadband_ends_the_advance_at_once():
+  from mjxdoor.onboard.apf.readings import hand_state
+  p, r = _holding((0.0, LINE, 0.0))
+  goal = p.hold_pos[0] - hand_state(r).frames.arm_base[0] - CFG.reach_min
+  p, r = _holding((goal - 0.9 * base_planner.DEADBAND, LINE, 0.0))
+  p(r)
+  assert p.phase == "release"  # it used to wait out ADVANCE_TIME (6 s) there
+
+
+def test_the_base_drives_on_through_while_the_arm_folds_on_a_push_door():
+  p, r = _holding((0.24, LINE, 0.0))
+  p._next("clear")
+  assert p(r).command.v > 0.0
+  p._next("home")
+  assert p(r).command.v > 0.0
+  past = _readings((1.41, LINE, 0.0))
+  assert p(past).command.v == pytest.approx(0.0, abs=1e-9)
+  # Short of the doorway and off its line, it waits for ``Drive`` to line it up.
+  p, _ = _holding((-0.2, LINE + 0.1, 0.0))
+  p._next("home")
+  assert p(_readings((-0.2, LINE + 0.1, 0.0))).command.v == 0.0

@@ -449,3 +449,14 @@ def test_a_policys_push_reads_the_door_angle_from_the_path_where_the_hands_turn_
     bumpy.observe_policy(SimpleNamespace(pos_door=off_arc, rot_door=rot(0.87 * theta)))
   assert follow.angle == pytest.approx(1.75, abs=0.01) and follow.history[-1] == follow.angle
   assert bumpy.angle == pytest.approx(0.87 * 1.75, abs=1e-6)  # the hand's turn, as before
+
+
+def test_looking_for_a_handle_the_base_sweeps_both_ways_about_its_start():
+  from mjxdoor.onboard.apf.st1_approach import SEARCH_RATE, search_direction
+  cfg = APFConfig()
+  heading = np.cumsum([SEARCH_RATE * search_direction(m) * cfg.control_dt
+                       for m in range(1, cfg.detection_retries + 1)])
+  # Before ST1 gives up it has looked 0.9 rad to the left and to the right of where it began
+  # (it used to turn back only to its start, never looking the other way).
+  assert heading.max() == pytest.approx(0.9) and heading.min() == pytest.approx(-0.9)
+  assert heading[14] == pytest.approx(0.9) and heading[44] == pytest.approx(-0.9)

@@ -37,8 +37,9 @@ class APFConfig:
   """Position error of the approach that counts as arrived (m)."""
   approach_heading_tolerance: float = 0.05
   """Yaw error to the door normal that counts as aligned (rad)."""
-  detection_retries: int = 40
-  """Periods without a handle in view (the base turning to look) before ST1 gives up."""
+  detection_retries: int = 75
+  """Periods without a handle in view (the base turning to look) before ST1 gives up: 15 s,
+  one sweep of ``st1_approach.SEARCH_RATE`` to 0.9 rad either side of the start."""
 
   # ------------------------------------------------------------------ ST2 reach, grasp, unlatch
   grasp_yaw: float = 0.45
@@ -192,11 +193,13 @@ class APFConfig:
   """After release the base drives on until it is this far past the wall plane (m)."""
   home_tolerance: float = 0.05
   """Largest joint error that counts as the arm at q_init (rad)."""
-  pass_ready_yaw: float = 0.3
-  """Largest base heading off the door normal (rad) from which the base moves in while the
-  hand holds the door open; turned further (an RL ST4 left it 0.6–1.1 rad on some push
-  doors), turning onto the centre line while holding swept the base into the jamb, so the
-  hand lets go where the base stands."""
+  pass_ready_yaw: float = 0.45
+  """Largest base heading off the door normal (rad) from which the pass turns the base square
+  in place and moves in while the hand holds the door open. An RL ST4 leaves it 0.2–0.3 rad
+  off on most push doors, and a closer shuts a door let go of there before the base has
+  backed out and lined up (0.3: 0.75 m Push-CCW door, 0.31 rad). Turned further (an older
+  policy left it 0.6–1.1 rad), turning in place swept the base into the jamb (0.7: 0.75–1.0 m
+  Push-CW doors, 230 N), so the hand lets go where the base stands."""
   drive_align_offset: float = 0.015
   """On a push door, a base still behind the doorway (axle short of the wall's far face)
   further than this off the doorway's line (m), or turned more than ``drive_align_yaw``,

@@ -47,10 +47,31 @@ q_init), and the straight joint-space move then swept the wrist into the open le
 the guard-trained policy's 0.9 m Pull-CW lever door, the base backed off to HOME_REACH +
 LEAF_MARGIN); the base then keeps ``FAR_SWEEP_MARGIN`` more off the leaf."""
 FAR_SWEEP_MARGIN = 0.3
+DRIVE_SPEED = 0.5
+"""Base speed (m/s) through a push door's doorway once lined up, the hand off the door: at
+``base_max_v`` (0.25 m/s) a 0.9 m door's 12 N·m closer brought the released leaf back onto
+the base's side before its rear was past the leaf. (Past a pull door's leaf, on the robot's
+side, the base keeps ``base_max_v``: at 0.5 m/s the folded wrist met a 0.9 m leaf, 114 N.)"""
 BACK_AWAY_SPEED = 0.1
 """Base speed (m/s) backing away from the open leaf."""
 BACK_AWAY_MAX = 0.6
 """Longest back-away (m): turned side-on to the leaf, backing gains little distance."""
+
+
+LEAF_CLEARANCE = 0.1
+"""How far (m) the base's rear edge drives past the free edge of a push door's open leaf."""
+
+
+def clear_of_leaf(cfg: APFConfig, hold_pos_door, psi_x: int, held: bool = True) -> float:
+  """How far past the wall plane (m) the base drives through a door: ``pass_distance``, and on
+  a push door whose handle the hand held open (at ``hold_pos_door``, door frame), until its
+  rear edge is ``LEAF_CLEARANCE`` past the leaf's free edge. A closer swings the released
+  leaf back; a base standing in the leaf's sweep is hit from the side (0.9 m door, 12 N·m
+  closer: the base stopped at 0.94 m, the leaf met it 4 s after release)."""
+  if psi_x <= 0 or not held:
+    return cfg.pass_distance
+  leaf_end = float(hold_pos_door[0]) + rs.HANDLE_BACKSET
+  return max(cfg.pass_distance, leaf_end + rs.BASE_LENGTH_REAR + LEAF_CLEARANCE)
 
 
 def segment_distance(point, segment) -> float:
@@ -83,11 +104,42 @@ class PassThrough:
     if self.retreat_door is not None:
       self.phase = "retreat"
     self.withdraw = None
+    self.push = psi_x > 0
+    self.drive_until = clear_of_leaf(cfg, self.hold_pos, psi_x, held=self.retreat_door is None)
     if (self.retreat_door is None and psi_x > 0
         and abs(float(wrap_angle(r.base_pose[2]))) > cfg.pass_ready_yaw):
       self.phase = "release"  # too turned to move in holding the door: let go here
       if short_of_doorway(r.base_pose):  # and back out first
         self.withdraw = Staging(cfg, r.base_pose, self.line_y)
+
+  def _in_lane(self, pose) -> bool:
+    """Whether a square base, off the doorway's line, still clears both jambs (a push door's
+    leaf held open at about 90°: the handle then stands ``HANDLE_STANDOFF`` off the hinge
+    jamb's line, which gives the doorway's width); it moves in steering onto the line."""
+    if not (self.push and self.retreat_door is None):
+      return False
+    width = 2 * (abs(float(self.hold_pos[1])) + rs.HANDLE_STANDOFF)
+    gap = width / 2 - base_planner.HALF_WIDTH - self.cfg.side_margin - rs.DOOR_THICKNESS
+    return abs(float(pose[1]) - self.line_y) < gap
+
+  def _drive_on(self, pose) -> tuple[float, float]:
+    """The base command while the arm folds back: on a push door, lined up on the doorway's
+    line, the base drives on through while the arm folds. A closer swings the released leaf
+    back (0.2 rad in the 6 s the arm took to fold, 0.9 m door, 12 N·m closer) and, had the
+    base waited, its side met the leaf in the doorway."""
+    if not (self.push and self.withdraw is None and self.retreat_door is None
+            and pose[0] < self.drive_until):
+      return (0.0, 0.0)
+    if short_of_doorway(pose):
+      if not lined_up(pose, self.line_y, self.cfg):
+        return (0.0, 0.0)  # ``Drive`` lines it up first
+      line = self.line_y
+    elif needs_squaring(pose, 1, self.cfg):
+      return (0.0, 0.0)  # ``Drive`` squares it first
+    else:
+      line = float(pose[1])  # between the jambs: on along its lane, as ``Drive`` goes
+    return base_planner.drive_to(pose, (self.drive_until + 0.2, line), self.cfg,
+                                 max_v=DRIVE_SPEED)
 
   def _next(self, phase: str):
     self.phase, self.t = phase, 0.0
@@ -105,12 +157,20 @@ class PassThrough:
       if self.phase == "advance":
         # As far in as the arm's reach band allows, on the doorway's line.
         goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.reach_min
-        if not lined_up(pose, self.line_y, cfg):  # no nearer the doorway than the wall's face
+        squared = abs(float(wrap_angle(pose[2]))) <= cfg.drive_align_yaw
+        if not squared:
+          # Turn square in place first, the hand holding the door: an RL ST4 leaves the base
+          # turned 0.2-0.3 rad, and a closer shuts a door let go of there while the base
+          # backs out to line up (a 0.9 m door closed in 8 s; the base then drove into it).
+          goal_x = pose[0]
+        elif not lined_up(pose, self.line_y, cfg) and not self._in_lane(pose):
+          # No nearer the doorway than the wall's face, nor back, pulling the door with it.
           short = -rs.WALL_THICKNESS / 2 - cfg.side_margin - rs.BASE_LENGTH_FRONT
-          goal_x = min(goal_x, max(pose[0], short))  # nor back, pulling the door with it
+          goal_x = min(goal_x, max(pose[0], short))
         base = base_planner.drive_to(pose, (goal_x, self.line_y), cfg, max_v=ADVANCE_SPEED,
                                      max_omega=cfg.hold_max_omega)
-        if abs(goal_x - pose[0]) < 0.03 or self.t > ADVANCE_TIME:
+        # Within the planner's deadband the base has stopped: waiting on gains nothing.
+        if (squared and abs(goal_x - pose[0]) <= base_planner.DEADBAND) or self.t > ADVANCE_TIME:
           self._next("release")
       elif self.phase == "release":
         if self.t > 3 * cfg.control_dt:
@@ -161,12 +221,12 @@ class PassThrough:
         self._next("clear")
       return Step(cmd)
     if self.phase == "clear":
-      cmd = hand_to(h, r, HOME.ee_pos, HOME.ee_rot, cfg, self.pi)
+      cmd = hand_to(h, r, HOME.ee_pos, HOME.ee_rot, cfg, self.pi, base=self._drive_on(pose))
       if np.linalg.norm(HOME.ee_pos - h.frames.ee_pos) < 0.03 or self.t > CLEAR_TIME:
         self._next("home")
       return Step(cmd)
     if self.phase == "home":
-      cmd, err = joint_move(r, Q_INIT, cfg)
+      cmd, err = joint_move(r, Q_INIT, cfg, base=self._drive_on(pose))
       if err < cfg.home_tolerance:
         return Step(cmd, DONE, "arm at q_init")
       if self.t > HOME_TIME:
@@ -190,8 +250,13 @@ class Drive:
   """Autonomous driving, reduced to what this task needs: on through the doorway, lined up
   with it first (``staging``) where ST4 left the base turned or off its centre line."""
 
-  def __init__(self, cfg: APFConfig, r: Readings, psi_x: int, psi_y: int):
+  def __init__(self, cfg: APFConfig, r: Readings, psi_x: int, psi_y: int,
+               until: float | None = None):
+    """``until``: how far past the wall plane (m) to drive (default ``pass_distance``;
+    ``PassThrough.drive_until`` for the door it let go of)."""
     self.cfg, self.t = cfg, 0.0
+    self.until = cfg.pass_distance if until is None else float(until)
+    self.push = psi_x > 0
     self.line_y = base_planner.pass_line(psi_y)
     self.staging = None
     if needs_staging(r.base_pose, psi_x, self.line_y, cfg):
@@ -212,9 +277,10 @@ class Drive:
         return Step(cmd, FAILED, self.staging.failed)
       return Step(cmd)
     self.t += cfg.control_dt
-    base = base_planner.drive_to(r.base_pose, (cfg.pass_distance + 0.2, self.line_y), cfg)
+    base = base_planner.drive_to(r.base_pose, (self.until + 0.2, self.line_y), cfg,
+                                 max_v=DRIVE_SPEED if self.push else None)
     cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
-    if r.base_pose[0] >= cfg.pass_distance:
+    if r.base_pose[0] >= self.until:
       return Step(cmd, DONE, f"through the doorway: base at x = {r.base_pose[0]:.2f} m")
     if self.t > 30.0:
       return Step(cmd, FAILED, "did not get through the doorway in 30 s")

@@ -53,6 +53,21 @@ LEVER_RADIUS_VIEWS = 7
 """The lever radius is the median over this many of the latest views that agree on its side."""
 
 
+SEARCH_SWEEP = 15
+"""Periods of the first turn while looking for a handle (3 s, 0.9 rad at ``SEARCH_RATE``);
+then the base sweeps twice as long each way, so that it looks to both sides of where it
+started. Turning back only as far as its start, it never looked the other way: a 1.25 m
+door's handle, out of view to the right of a base started turned 0.3 rad to the left."""
+
+
+def search_direction(misses: int) -> float:
+  """+1 (left) or −1 (right): the turn after ``misses`` periods without a handle in view,
+  sweeping ±``SEARCH_SWEEP`` periods' turn about the start."""
+  if misses <= SEARCH_SWEEP:
+    return 1.0
+  return -1.0 if ((misses - SEARCH_SWEEP - 1) // (2 * SEARCH_SWEEP)) % 2 == 0 else 1.0
+
+
 def touches_border(mask) -> bool:
   """Whether a handle mask reaches the image's edge (the handle may go on beyond it)."""
   m = np.asarray(mask, bool)
@@ -174,7 +189,7 @@ class Approach:
       self.misses += 1
       if self.misses > cfg.detection_retries:
         return Step(_still(r, cfg, self.pi, self.home_pos), FAILED, f"no handle found: {reason}")
-      turn = SEARCH_RATE if (self.misses // 15) % 2 == 0 else -SEARCH_RATE
+      turn = SEARCH_RATE * search_direction(self.misses)
       return Step(_still(r, cfg, self.pi, self.home_pos, base=(0.0, turn)))
     goal, yaw = self.goal(), self.door_yaw()
     pose = r.base_pose

@@ -253,7 +253,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       current = PassThrough(cfg, r, getattr(opener, "retreat", None), result.psi_x,
                             result.psi_y, leaf=getattr(opener, "leaf", None))
     elif name == "PASS":
-      current = Drive(cfg, r, result.psi_x, result.psi_y)
+      current = Drive(cfg, r, result.psi_x, result.psi_y, until=current.drive_until)
     elif name == "DRIVE":
       m.finish("DONE")
       result.state = "DONE"
