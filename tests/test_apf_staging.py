@@ -166,12 +166,13 @@ def test_a_base_left_turned_squares_up_in_place_holding_the_door_before_it_moves
     step = p(r)
   assert p.phase == "advance"  # not let go: a closer shuts a door released here
   assert step.command.v == pytest.approx(0.0, abs=1e-9) and step.command.omega < 0.0
-  # Square, a little off the line but clear of both jambs, it moves in steering onto it.
-  p, r = _holding((-0.08, -0.06, 0.0))
+  # Square, off the line, its front already between the jambs (the shipped policy left it
+  # 7 cm to the latch side, the front 12 cm in): it moves in, steering onto the line.
+  p, r = _holding((-0.03, LINE - 0.07, 0.04))
   step = p(r)
   assert step.command.v > 0.0 and step.command.omega > 0.0  # toward the line, at +y
-  # On a doorway too narrow for that offset (a 0.75 m door's handle), it does not.
-  p, r = _holding((-0.08, LINE + 0.06, 0.0), hand_door=(0.68, 0.315, 1.0))
+  # Its front short of the wall's face, it stays: a corner could meet the jamb.
+  p, r = _holding((-0.3, LINE - 0.07, 0.0))
   assert p(r).command.v == pytest.approx(0.0, abs=1e-9)
 
 

@@ -113,14 +113,13 @@ class PassThrough:
         self.withdraw = Staging(cfg, r.base_pose, self.line_y)
 
   def _in_lane(self, pose) -> bool:
-    """Whether a square base, off the doorway's line, still clears both jambs (a push door's
-    leaf held open at about 90°: the handle then stands ``HANDLE_STANDOFF`` off the hinge
-    jamb's line, which gives the doorway's width); it moves in steering onto the line."""
-    if not (self.push and self.retreat_door is None):
-      return False
-    width = 2 * (abs(float(self.hold_pos[1])) + rs.HANDLE_STANDOFF)
-    gap = width / 2 - base_planner.HALF_WIDTH - self.cfg.side_margin - rs.DOOR_THICKNESS
-    return abs(float(pose[1]) - self.line_y) < gap
+    """Whether a square base off the doorway's line may still move in, holding a push door
+    open: its front edge already stands between the jambs, so its sides clear them, and it
+    moves in steering onto the line. (The policy left a 0.9 m door's base 7 cm to the latch
+    side, its front 12 cm into the doorway: let go there to line up, the door closed while
+    the base backed out.)"""
+    front = float(pose[0]) + rs.BASE_LENGTH_FRONT * np.cos(float(pose[2]))
+    return self.push and self.retreat_door is None and front > -rs.WALL_THICKNESS / 2
 
   def _drive_on(self, pose) -> tuple[float, float]:
     """The base command while the arm folds back: on a push door, lined up on the doorway's
