@@ -14,10 +14,10 @@ from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import layout
-from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.config import SafetyConfig
 from mjxdoor.scene import PhysicsConfig
 
-_SAFETY = APFConfig()
+_SAFETY = SafetyConfig()
 
 ANY_OPENING = "any"
 ANY_HANDLE = "any"
@@ -131,11 +131,11 @@ class DoorEnvConfig:
   pull_handover_angle: float = 0.0
   """On a pull door, the door angle (rad) at which the episode ends as a success, the door
   handed over: in the onboard pipeline APF takes a pull door from the policy there
-  (``APFConfig.pull_release_angle`` with ``rl_pull_handover``), lets go and pushes the leaf on
-  from its inner face, so the policy is never asked to pull further. The hand-over step's
-  opening term is credited with the rest of the way to ``open_angle``: a pull handed over
-  is worth what a pull opened alone is. 0: the policy opens pull doors alone (the paper's
-  setup); push doors are never handed over."""
+  (``APFConfig.st4.pull_release_angle`` with ``guard.rl_pull_handover``), lets go and pushes
+  the leaf on from its inner face, so the policy is never asked to pull further. The
+  hand-over step's opening term is credited with the rest of the way to ``open_angle``: a
+  pull handed over is worth what a pull opened alone is. 0: the policy opens pull doors
+  alone (the paper's setup); push doors are never handed over."""
   collision_revokes_success: bool = True
   """A collision after the door counts open takes the episode's success back: a success is
   the door opened with nothing touched until the episode ends, as the paper and the onboard
@@ -143,11 +143,11 @@ class DoorEnvConfig:
   opened before any collision, whatever happens after."""
   force_stop: float = _SAFETY.hard_force_limit
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
-  onboard safety monitor stops the robot at its hard force limit (``APFConfig``: 90 N at the
-  wrist); a policy trained with it learns to stay below. 0: never."""
+  onboard safety monitor stops the robot at its hard force limit (``APFConfig.safety``: 90 N
+  at the wrist); a policy trained with it learns to stay below. 0: never."""
   torque_stop: float = _SAFETY.hard_torque_limit
   """Peak wrist torque (N·m) within a control period that ends the episode unopened, as the
-  monitor stops the robot at its hard torque limit (``APFConfig``: 15 N·m): the grasp
+  monitor stops the robot at its hard torque limit (``APFConfig.safety``: 15 N·m): the grasp
   weld's torque plus its force's moment about the wrist sensor. 0: never."""
   action_speed: float = 1.0
   """Fraction of the joint and base velocity limits an action of ±1 commands (the exported
@@ -186,9 +186,9 @@ class DoorEnvConfig:
   meet them more often. Evaluation grids are not affected."""
   wrist_guard: bool = False
   """Pass the policy's commands through the onboard wrist guard (``envs.wrist_guard``, the
-  numbers of ``APFConfig``'s ``rl_guard_*``), as the robot does in ST4: slowed above the soft
-  force/torque limits, the hand complying with the wrench beyond them, the base at APF's
-  hold speeds, the joint commands ramped. Off: the policy's commands go straight to the
+  numbers of ``APFConfig.guard``'s ``rl_guard_*``), as the robot does in ST4: slowed above
+  the soft force/torque limits, the hand complying with the wrench beyond them, the base at
+  APF's hold speeds, the joint commands ramped. Off: the policy's commands go straight to the
   actuators (the paper's setup)."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)

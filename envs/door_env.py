@@ -119,7 +119,7 @@ class DoorEnv(Env):
     self._data0 = mjx.make_data(self._mjx_model)
     # The guard acts once per control period, as on the robot: its integral, IK horizon and
     # command ramp run on this environment's period. Hand-space actions use its IK numbers.
-    ik_params = wrist_guard.GuardParams.of(APFConfig().replace(control_dt=config.control_dt))
+    ik_params = wrist_guard.GuardParams.of(APFConfig(control_dt=config.control_dt))
     self._guard = ik_params if config.wrist_guard else None
     self._ik = ik_params
 

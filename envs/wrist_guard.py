@@ -46,20 +46,20 @@ class GuardParams(NamedTuple):
 
   @classmethod
   def of(cls, cfg: APFConfig = APFConfig()) -> "GuardParams":
-    f, t = cfg.rl_guard_force, cfg.rl_guard_torque
-    kp, ki = cfg.feedback_gains
+    f, t = cfg.guard.rl_guard_force, cfg.guard.rl_guard_torque
+    kp, ki = cfg.feedback.gains
     return cls(
         soft_force=f, soft_torque=t,
-        stop_force=max(cfg.rl_guard_stop * cfg.hard_force_limit, f + 1e-9),
-        stop_torque=max(cfg.rl_guard_stop * cfg.hard_torque_limit, t + 1e-9),
+        stop_force=max(cfg.guard.rl_guard_stop * cfg.safety.hard_force_limit, f + 1e-9),
+        stop_torque=max(cfg.guard.rl_guard_stop * cfg.safety.hard_torque_limit, t + 1e-9),
         limits=np.array([f, f, f, t, t, t], np.float32),
         kp=np.asarray(kp, np.float32), ki=np.asarray(ki, np.float32),
-        integral_limit=cfg.integral_limit, ik_damping=cfg.ik_damping,
-        lower=(arm_model.LOWER + cfg.joint_limit_margin).astype(np.float32),
-        upper=(arm_model.UPPER - cfg.joint_limit_margin).astype(np.float32),
-        max_velocity=(arm_model.MAX_VELOCITY * cfg.joint_velocity_scale).astype(np.float32),
-        base_max_v=cfg.base_max_v, hold_max_omega=cfg.hold_max_omega,
-        max_change=cfg.rl_guard_acceleration * cfg.control_dt, dt=cfg.control_dt)
+        integral_limit=cfg.feedback.integral_limit, ik_damping=cfg.arm.ik_damping,
+        lower=(arm_model.LOWER + cfg.arm.joint_limit_margin).astype(np.float32),
+        upper=(arm_model.UPPER - cfg.arm.joint_limit_margin).astype(np.float32),
+        max_velocity=(arm_model.MAX_VELOCITY * cfg.arm.joint_velocity_scale).astype(np.float32),
+        base_max_v=cfg.base.base_max_v, hold_max_omega=cfg.base.hold_max_omega,
+        max_change=cfg.guard.rl_guard_acceleration * cfg.control_dt, dt=cfg.control_dt)
 
 
 def slow_down(force, torque, p: GuardParams):

@@ -1,7 +1,7 @@
 """One full-pipeline run with an RL ST4, traced period by period from the hand-over on.
 
 ``python experiments/trace_pipeline.py OPENING HANDLE WIDTH POLICY.npz [SEED] [--apf-set
-FIELD=VALUE ...]`` runs ``run_task`` on the full-scene robot (renderer masks, the shipped APF
+GROUP.KNOB=VALUE ...]`` runs ``run_task`` on the full-scene robot (renderer masks, the shipped APF
 config with its wrist guard, changed as ``--apf-set`` says, as in ``apf_benchmark``) and
 prints, for every control period from just before ST4: the door angle, the wrist force and
 torque (norms, and the torque in the sensor frame), the base pose, the joint velocities, and
@@ -65,7 +65,7 @@ def plot_top_view(path, robot, rows, records, title):
 
 
 def main(opening, handle, width, policy, seed=0, changes=None, plot=None):
-  cfg = APFConfig(**(changes or {}))
+  cfg = APFConfig().with_changes(changes or {})
   robot = seg.with_masks(full_scene.make_robot(opening, handle, float(width), int(seed),
                                                control_dt=cfg.control_dt), "renderer", None)
   rows, t = [], [0.0]
@@ -140,8 +140,8 @@ if __name__ == "__main__":
   p.add_argument("width", type=float, help="door width (m)")
   p.add_argument("policy", help="an exported policy (.npz)")
   p.add_argument("seed", type=int, nargs="?", default=0, help="start pose")
-  p.add_argument("--apf-set", action="append", default=[], metavar="FIELD=VALUE",
-                 help="change an APFConfig field (repeatable)")
+  p.add_argument("--apf-set", action="append", default=[], metavar="GROUP.KNOB=VALUE",
+                 help="change an APFConfig knob, e.g. guard.rl_guard_force=0 (repeatable)")
   p.add_argument("--plot", metavar="FILE.png", help="draw the run from above")
   a = p.parse_args()
   main(a.opening, a.handle, a.width, a.policy, a.seed, apf_changes(a.apf_set), a.plot)

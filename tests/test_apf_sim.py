@@ -76,7 +76,7 @@ def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
   assert r.metrics["peak_force"] < 45.0
   step = np.abs(np.diff(np.array(sent), axis=0)).max(1)
   moving = np.abs(np.array(sent[1:])).max(1) > 0  # the final stops are not ramped
-  assert step[moving].max() <= cfg.joint_acceleration_limit * cfg.control_dt + 1e-9
+  assert step[moving].max() <= cfg.arm.joint_acceleration_limit * cfg.control_dt + 1e-9
 
 
 def test_a_pulled_leaf_that_swings_ahead_of_the_pushing_hand_is_caught_up_with():
@@ -100,7 +100,7 @@ def test_the_full_sequence_runs_on_the_shipped_segmentation_by_default():
 def test_hard_force_limit_stops_the_robot():
   # The palm pressing the handle exceeds it (26 N); the approach's free motion does not:
   # its largest jolt between readings is 4.8 N, what the monitor now watches too.
-  cfg = APFConfig(hard_force_limit=6.0)
+  cfg = APFConfig().with_changes({"safety.hard_force_limit": 6.0})
   robot = full_scene.make_robot("push_ccw", "lever", 0.9, seed=0, control_dt=cfg.control_dt)
   res = run_task(robot, cfg, max_time=40.0)
   assert res.state == "STOPPED" and "hard force limit" in res.reason
@@ -141,7 +141,7 @@ def test_blind_camera_gives_no_handle_never_a_pose(broken):
       rgb, depth, np.zeros_like(mask), k, pose)
   st1 = Approach(APFConfig(), HandleType.KNOB)
   r = rd.Readings.from_robot(robot)
-  for _ in range(APFConfig().detection_retries + 1):
+  for _ in range(APFConfig().st1.detection_retries + 1):
     step = st1(r, view)
   assert step.status == FAILED and "no handle" in step.note
   assert st1.grasp_door is None  # nothing was guessed
@@ -164,8 +164,8 @@ class _StillPolicy:
 
 def test_st4_can_be_run_by_an_exported_policy():
   policy = _StillPolicy()
-  r = run_full("push_ccw", "lever", 0.9, seed=0, cfg=APFConfig(st4_timeout=2.0), policy=policy,
-               masks="renderer")
+  cfg = APFConfig().with_changes({"st4.st4_timeout": 2.0})
+  r = run_full("push_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=policy, masks="renderer")
   names = [rec.name for rec in r.task.records]
   assert names == ["ST1", "ST2", "ST3", "ST4"] and r.task.opening == "push_ccw"
   # ST1–ST3 by APF, then one 53-number observation per 0.2 s period for the policy.
@@ -189,13 +189,13 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
 
   monkeypatch.setattr(apf_full, "run_full", fake_run_full)
   row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz",  # pylint: disable=protected-access
-                            {"rl_guard_force": 30.0}))
+                            {"guard.rl_guard_force": 30.0}))
   assert isinstance(seen[-1], Policy) and seen[-1].door_signs
   # One door's error is recorded as that door's failure, named; the grid goes on.
   assert row["success"] is False and row["state"] == "ERROR"
   assert row["reason"] == "error: RuntimeError: the simulator broke" and row["width"] == 0.9
   assert "error: RuntimeError: the simulator broke" in apf_benchmark.summary([row])
-  assert seen_cfg[-1].rl_guard_force == 30.0  # --apf-set reaches every run's config
+  assert seen_cfg[-1].guard.rl_guard_force == 30.0  # --apf-set reaches every run's config
   apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", None, {}))  # pylint: disable=protected-access
   assert seen[-1] is None and seen_cfg[-1] == APFConfig()  # no policy: APF's own ST4
   bad = tmp_path / "bad.npz"
@@ -203,49 +203,55 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
   with pytest.raises(PolicyFileError):
     apf_benchmark.main(["--policy", str(bad), "--timing-only"])
   # APFConfig changes are checked, by name, before any run starts.
-  assert apf_benchmark.apf_changes(["rl_guard_force=0", "detection_retries=5"]) == {
-      "rl_guard_force": 0.0, "detection_retries": 5}
-  for bad_change, message in (("rl_gaurd_force=0", "FIELD one of"), ("open_speed=fast", "not a number"),
-                              ("rl_guard_stop=2", "rl_guard_stop")):
+  assert apf_benchmark.apf_changes(["guard.rl_guard_force=0", "st1.detection_retries=5",
+                                    "guard.rl_pull_handover=false"]) == {
+      "guard.rl_guard_force": 0.0, "st1.detection_retries": 5, "guard.rl_pull_handover": False}
+  for bad_change, message in (("guard.rl_gaurd_force=0", "guard has rl_guard_force"),
+                              ("rl_guard_force=0", "GROUP.KNOB"),
+                              ("st4.open_speed=fast", "not a number"),
+                              ("guard.rl_pull_handover=0.5", "not true or false"),
+                              ("guard.rl_guard_stop=2", "rl_guard_stop")):
     with pytest.raises(SystemExit, match=message):
       apf_benchmark.main(["--apf-set", bad_change, "--timing-only"])
 
 
 def test_on_a_pull_door_the_policy_pulls_and_apf_lets_go_and_pushes():
-  """``rl_pull_handover``: an RL ST4 on a pull door is APF's pull phase (``PullThenPush``);
-  at ``pull_release_angle`` APF takes over to let go and push the leaf from its inner face.
+  """``guard.rl_pull_handover``: an RL ST4 on a pull door is APF's pull phase (``PullThenPush``);
+  at ``st4.pull_release_angle`` APF takes over to let go and push the leaf from its inner face.
   ST3 hands over a door already ajar (about 0.1 rad), so with the release angle below that
   the policy commands one period and APF takes the door from there (under the drivers'
   acceleration limits its push then runs past the 2 s timeout). With the handover off the
   policy commands until ST4 times out."""
-  cfg = APFConfig(pull_release_angle=0.02, st4_timeout=2.0)
+  cfg = APFConfig().with_changes({"st4.pull_release_angle": 0.02, "st4.st4_timeout": 2.0})
   handed = _StillPolicy()
   r = run_full("pull_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=handed, masks="renderer")
   assert r.task.opening == "pull_ccw"
   assert len(handed.observations) == 1
   assert r.task.reason.startswith("ST4: ") and r.task.records[-1].name == "ST4"
   alone = _StillPolicy()
-  r = run_full("pull_ccw", "lever", 0.9, seed=0, cfg=cfg.replace(rl_pull_handover=0.0),
-               policy=alone, masks="renderer")
+  r = run_full("pull_ccw", "lever", 0.9, seed=0,
+               cfg=cfg.with_changes({"guard.rl_pull_handover": False}), policy=alone,
+               masks="renderer")
   assert 10 <= len(alone.observations) <= 11 and "not open" in r.task.reason
-  with pytest.raises(ValueError, match="rl_pull_handover must be 0 \\(off\\) or 1"):
-    APFConfig(rl_pull_handover=0.5)
+  with pytest.raises(ValueError, match="rl_pull_handover must be True or False"):
+    APFConfig().with_changes({"guard.rl_pull_handover": 0.5})
 
 
 def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angle():
-  """``rl_push_handover_angle``: past it (estimated), APF's opener opens the push door on from
+  """``guard.rl_push_handover_angle``: past it (estimated), APF's opener opens the push door on from
   where the policy left it. ST3 hands over a door already ajar, so with the angle below that
   the policy commands one period and APF the rest: the door opens, where a still policy left
   alone keeps it as ST3 left it."""
-  cfg = APFConfig(st4_timeout=4.0)
+  cfg = APFConfig().with_changes({"st4.st4_timeout": 4.0})
   handed, alone = _StillPolicy(), _StillPolicy()
-  taken = run_full("push_ccw", "lever", 0.9, seed=0, cfg=cfg.replace(rl_push_handover_angle=0.02),
-                   policy=handed, masks="renderer")
+  taken = run_full("push_ccw", "lever", 0.9, seed=0,
+                   cfg=cfg.with_changes({"guard.rl_push_handover_angle": 0.02}), policy=handed,
+                   masks="renderer")
   kept = run_full("push_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=alone, masks="renderer")
   assert len(handed.observations) == 1 and len(alone.observations) >= 19
   assert taken.max_clear_width > kept.max_clear_width + 0.1
   with pytest.raises(ValueError, match="rl_push_handover_angle"):
-    APFConfig(rl_push_handover_angle=-0.1)
+    APFConfig().with_changes({"guard.rl_push_handover_angle": -0.1})
 
 
 # After an RL pull, APF pushes the leaf on from its inner face, the fingertips toed in.
@@ -262,7 +268,7 @@ def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it(policy_file,
   shipped = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer")
   assert shipped.success and not shipped.collided, shipped.task.reason
   grazing = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer",
-                     cfg=APFConfig(pull_push_toe_in=too_little))
+                     cfg=APFConfig().with_changes({"st4.pull_push_toe_in": too_little}))
   assert grazing.collided and not grazing.success
 
 
@@ -275,7 +281,9 @@ def test_from_a_turned_rl_end_pose_the_base_backs_out_lines_up_and_passes():
   staged = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
   assert staged.success and not staged.collided, staged.task.reason
   assert [r.name for r in staged.task.records][-2:] == ["PASS", "DRIVE"]
-  as_before = APFConfig(pass_ready_yaw=4.0, drive_align_offset=1.0, drive_align_yaw=4.0)
+  as_before = APFConfig().with_changes({"passing.pass_ready_yaw": 4.0,
+                                       "passing.drive_align_offset": 1.0,
+                                       "passing.drive_align_yaw": 4.0})
   jammed = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer",
                     cfg=as_before)
   assert jammed.collided and not jammed.success
@@ -330,7 +338,7 @@ def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(mo
 def test_going_round_the_leaf_the_base_keeps_each_waypoint_well_within_reach():
   """On the 1.25 m Pull-CW lever door the same policy's pull left the first waypoint round
   the edge 0.40 m from joint 1, inside the usual reach band but too near for a hand pointing
-  along the leaf: the base keeps each waypoint at ``around_reach`` (0.6 m). (Under the
+  along the leaf: the base keeps each waypoint at ``st4.around_reach`` (0.6 m). (Under the
   drivers' acceleration limits the pull ends elsewhere and 0.4 m gets round too.)"""
   policy = Policy.load("artifacts/door_any_handover_guard.npz")
   kept = run_full("pull_cw", "lever", 1.25, seed=0, policy=policy, masks="renderer")
@@ -344,7 +352,7 @@ def test_a_policy_pushing_a_knob_door_to_its_stop_is_seen_to_have_opened_it(monk
   out. Read from the grasp point's path (``DoorOpener.observe_policy``), the door is open."""
   from mjxdoor.onboard.apf.opener import DoorOpener
   policy = Policy.load("artifacts/door_any_handover_guard.npz")
-  cfg = APFConfig(st4_timeout=12.0)
+  cfg = APFConfig().with_changes({"st4.st4_timeout": 12.0})
   opened = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
   assert opened.success and not opened.collided, opened.task.reason
   monkeypatch.setattr(DoorOpener, "observe_policy", DoorOpener.observe)

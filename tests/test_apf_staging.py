@@ -40,7 +40,7 @@ def test_staging_ends_on_the_line_square_to_the_doorway_turning_only_clear_of_th
   poses, commands = _drive(staging, start)
   assert staging.done, staging.failed
   x, y, yaw = poses[-1]
-  assert abs(y - LINE) < 0.015 and abs(yaw) < 0.03 and x <= -CFG.staging_depth + 0.01
+  assert abs(y - LINE) < 0.015 and abs(yaw) < 0.03 and x <= -CFG.passing.staging_depth + 0.01
   # It never moves toward the wall, and it turns only where the folded arm clears the wall.
   assert poses[:, 0].max() <= start[0] + 1e-9
   turning = np.abs(commands[:, 1]) > 1e-3
@@ -74,9 +74,9 @@ def test_short_of_the_doorway_means_the_axle_short_of_the_walls_far_face():
   assert short_of_doorway((far_face - 1e-3, 0.0, 0.0))
   assert not short_of_doorway((far_face, 0.0, 0.0))
   # Past the far face, a lined-up base never stages; a turned one squares up in place instead.
-  turned_in = (far_face + 0.05, 0.1, CFG.max_heading + 0.2)
+  turned_in = (far_face + 0.05, 0.1, CFG.base.max_heading + 0.2)
   assert not needs_staging(turned_in, +1, LINE, CFG) and needs_squaring(turned_in, +1, CFG)
-  assert not needs_squaring((far_face - 0.05, 0.1, CFG.max_heading + 0.2), +1, CFG)
+  assert not needs_squaring((far_face - 0.05, 0.1, CFG.base.max_heading + 0.2), +1, CFG)
 
 
 def test_the_doorway_line_keeps_off_the_hinge_jamb_by_half_the_leaf():
@@ -105,7 +105,7 @@ def test_a_turned_base_lets_go_where_it_stands_and_backs_out_before_it_drives():
 
 def test_config_refuses_a_staging_depth_where_the_folded_arm_would_sweep_the_wall():
   with pytest.raises(ValueError, match="staging_depth"):
-    APFConfig(staging_depth=0.6)
+    APFConfig().with_changes({"passing.staging_depth": 0.6})
 
 
 def test_distance_to_an_open_leaf_is_to_its_nearest_point():
@@ -140,11 +140,11 @@ def test_a_push_doors_pass_drives_until_the_base_is_past_the_leafs_free_edge():
   edge = held[0] + rs.HANDLE_BACKSET
   assert clear_of_leaf(CFG, held, +1) == pytest.approx(edge + rs.BASE_LENGTH_REAR
                                                        + LEAF_CLEARANCE)
-  assert clear_of_leaf(CFG, held, +1) > CFG.pass_distance
+  assert clear_of_leaf(CFG, held, +1) > CFG.passing.pass_distance
   # A pull door's leaf stands on the robot's side, and a pushed leaf was not held: as before.
-  assert clear_of_leaf(CFG, held, -1) == CFG.pass_distance
-  assert clear_of_leaf(CFG, held, +1, held=False) == CFG.pass_distance
-  assert clear_of_leaf(CFG, np.array([0.1, 0.3, 1.0]), +1) == CFG.pass_distance
+  assert clear_of_leaf(CFG, held, -1) == CFG.passing.pass_distance
+  assert clear_of_leaf(CFG, held, +1, held=False) == CFG.passing.pass_distance
+  assert clear_of_leaf(CFG, np.array([0.1, 0.3, 1.0]), +1) == CFG.passing.pass_distance
   drive = Drive(CFG, _readings((1.0, LINE, 0.0)), +1, +1, until=1.5)
   assert drive(_readings((1.0, LINE, 0.0))).status != DONE
   assert drive(_readings((1.51, LINE, 0.0))).status == DONE
@@ -178,7 +178,7 @@ def test_a_base_left_turned_squares_up_in_place_holding_the_door_before_it_moves
 def test_the_base_stopped_within_the_planners_deadband_ends_the_advance_at_once():
   from mjxdoor.onboard.apf.readings import hand_state
   p, r = _holding((0.0, LINE, 0.0))
-  goal = p.hold_pos[0] - hand_state(r).frames.arm_base[0] - CFG.reach_min
+  goal = p.hold_pos[0] - hand_state(r).frames.arm_base[0] - CFG.base.reach_min
   p, r = _holding((goal - 0.9 * base_planner.DEADBAND, LINE, 0.0))
   p(r)
   assert p.phase == "release"  # it used to wait out ADVANCE_TIME (6 s) there

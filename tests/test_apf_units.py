@@ -8,7 +8,7 @@ import pytest
 
 from mjxdoor.onboard import handle_detection as hd
 from mjxdoor.onboard.apf import arm_model, ik, workspace
-from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.config import APFConfig, UnlatchConfig
 from mjxdoor.onboard.apf.door_arc import DoorArc, fit_circle
 from mjxdoor.onboard.apf.force_feedback import ForcePI, excess
 from mjxdoor.onboard.apf.pull_then_push import PullThenPush
@@ -19,14 +19,33 @@ READY = np.array([0.3, 0.6, 3.0, -1.6, 0.2, 1.0, 1.5])  # a posture away from si
 
 
 @pytest.mark.parametrize("change, match", [
-    (dict(kp_force=-0.1), "kp_force"), (dict(control_dt=float("nan")), "control_dt"),
-    (dict(reach_min=0.9), "reach_min"), (dict(hard_force_limit=500.0), "sensor"),
-    (dict(detection_retries=True), "number"), (dict(joint_velocity_scale=1.5), "fraction"),
-    (dict(force_limit_passive=50.0), "passive"), (dict(hold_max_omega=0.8), "hold_max_omega"),
-    (dict(around_reach=0.85), "around_reach")])
+    ({"feedback.kp_force": -0.1}, "kp_force"), ({"control_dt": float("nan")}, "control_dt"),
+    ({"base.reach_min": 0.9}, "reach_min"), ({"safety.hard_force_limit": 500.0}, "sensor"),
+    ({"st1.detection_retries": True}, "number"), ({"st1.detection_retries": 7.5}, "integer"),
+    ({"arm.joint_velocity_scale": 1.5}, "fraction"),
+    ({"feedback.force_limit_passive": 50.0}, "passive"),
+    ({"base.hold_max_omega": 0.8}, "hold_max_omega"), ({"st4.around_reach": 0.85}, "around_reach"),
+    ({"guard.rl_pull_handover": 1}, "rl_pull_handover must be True or False"),
+    ({"st1.detection_retry": 5}, "st1 has approach_speed, .*detection_retries"),
+    ({"stage1.detection_retries": 5}, "group 'stage1'.*one of st1, st2"),
+    ({"detection_retries": 5}, "GROUP.KNOB"),
+    ({"st1": {"detection_retries": 5}}, "st1 is a group.*ApproachConfig")])
 def test_config_rejects_bad_values(change, match):
   with pytest.raises(ValueError, match=match):
-    APFConfig(**change)
+    APFConfig().with_changes(change)
+
+
+def test_config_changes_by_dotted_name_leave_the_rest_as_it_was():
+  cfg = APFConfig().with_changes({"st1.detection_retries": 5, "guard.rl_pull_handover": False,
+                                  "st1.approach_speed": 0.2, "control_dt": 0.1})
+  assert (cfg.st1.detection_retries, cfg.st1.approach_speed) == (5, 0.2)
+  assert cfg.guard.rl_pull_handover is False and cfg.control_dt == 0.1
+  assert cfg.st2 == APFConfig().st2 and cfg.guard.rl_guard_force == APFConfig().guard.rl_guard_force
+  assert APFConfig().with_changes({}) == APFConfig()
+  assert APFConfig.knob_types()["guard.rl_pull_handover"] == "bool"
+  # A group validates itself when built alone too.
+  with pytest.raises(ValueError, match="UnlatchConfig.contact_force"):
+    UnlatchConfig(contact_force=0.0)
 
 
 def test_a_hand_target_out_of_reach_at_the_bases_side_turns_the_base_toward_it():
@@ -43,7 +62,7 @@ def test_a_hand_target_out_of_reach_at_the_bases_side_turns_the_base_toward_it()
 
 
 def test_config_limits_are_high_on_manipulation_axes():
-  lim = APFConfig().wrench_limits
+  lim = APFConfig().feedback.wrench_limits
   assert lim[0] == lim[1] > lim[2] and lim[5] > lim[3] == lim[4]
 
 
@@ -81,9 +100,9 @@ def test_ik_never_drives_a_joint_past_its_limit():
 
 
 def test_force_feedback_acts_only_beyond_the_limit_and_yields_to_the_push():
-  lim = APFConfig().wrench_limits
+  lim = APFConfig().feedback.wrench_limits
   np.testing.assert_array_equal(excess(0.9 * lim, lim), 0.0)
-  pi = ForcePI(*APFConfig().feedback_gains, 30.0)
+  pi = ForcePI(*APFConfig().feedback.gains, 30.0)
   assert np.all(pi(0.5 * lim, lim, DT) == 0.0)
   push = np.array([-40.0, 0, 0, 0, 0, 0])  # the world pushes the hand back along −x
   v1, v2 = pi(push, lim, DT), pi(push, lim, DT)
@@ -174,7 +193,7 @@ def _pushing(cfg, felt):
   opener.begin(_readings())
   opener.phase, opener.release_angle, opener.hinge = "push", 0.9, np.array([-0.02, 0.45])
   opener.width, opener.edge, opener.along, opener.push_angle = 0.9, 0.89, 0.77, 0.9
-  opener.angle, opener.felt = cfg.open_target_angle, felt
+  opener.angle, opener.felt = cfg.st4.open_target_angle, felt
   return opener
 
 
@@ -184,7 +203,7 @@ def test_a_pull_doors_push_that_never_met_the_leaf_fails_rather_than_passing():
   assert blind.status == "failed" and "never met the leaf" in blind.note
   assert _pushing(cfg, felt=True).step(_readings()).status == "done"
   touched = _pushing(cfg, felt=False)
-  touched.step(_readings(force=np.array([cfg.contact_force + 5.0, 0.0, 0.0])))
+  touched.step(_readings(force=np.array([cfg.st2.contact_force + 5.0, 0.0, 0.0])))
   assert touched.felt
 
 
@@ -198,7 +217,8 @@ def _readings(**change):
 def test_faults_name_the_reason():
   cfg = APFConfig()
   assert fault(_readings(), cfg) is None
-  assert "saturated" in fault(_readings(force=np.array([0.0, cfg.sensor_force_range, 0.0])), cfg)
+  saturated = np.array([0.0, cfg.safety.sensor_force_range, 0.0])
+  assert "saturated" in fault(_readings(force=saturated), cfg)
   assert "non-finite" in fault(_readings(torque=np.array([np.nan, 0, 0])), cfg)
   assert "non-finite q" in fault(_readings(q=np.full(7, np.inf)), cfg)
   assert "hard force limit" in fault(_readings(force=np.array([0.0, 0.0, 95.0])), cfg)
@@ -206,7 +226,7 @@ def test_faults_name_the_reason():
   # The monitor watches the sensor's stream: a jolt between two readings stops it too.
   assert "hard force limit: 120.0 N" in fault(_readings(peak_force=120.0), cfg)
   assert "hard torque limit" in fault(_readings(peak_torque=20.0), cfg)
-  assert fault(_readings(peak_force=cfg.hard_force_limit - 1.0), cfg) is None
+  assert fault(_readings(peak_force=cfg.safety.hard_force_limit - 1.0), cfg) is None
 
 
 def test_backprojection_inverts_projection():
@@ -382,7 +402,7 @@ def test_st2_feels_a_door_that_yields_as_contact(force, periods, contact):
 def test_the_base_moves_in_slowly_while_the_hand_holds_the_door():
   from mjxdoor.onboard.apf.pass_through import ADVANCE_SPEED, PassThrough
   cfg = APFConfig()
-  assert ADVANCE_SPEED < cfg.base_max_v
+  assert ADVANCE_SPEED < cfg.base.base_max_v
   from mjxdoor.onboard.apf.base_planner import pass_line
   line = pass_line(+1)
 
@@ -397,7 +417,7 @@ def test_the_base_moves_in_slowly_while_the_hand_holds_the_door():
   # base: base_max_omega).
   step = first_step(-0.6, 0.01, 0.08)
   assert 0.0 < step.command.v <= ADVANCE_SPEED + 1e-9
-  assert 0.0 < abs(step.command.omega) <= cfg.hold_max_omega + 1e-9
+  assert 0.0 < abs(step.command.omega) <= cfg.base.hold_max_omega + 1e-9
   # Further off the line than a 0.75 m doorway leaves room for, it stops short of the wall.
   assert first_step(-0.6, 0.03, 0.0).command.v > 0.0
   assert first_step(-0.275, 0.03, 0.0).command.v == pytest.approx(0.0, abs=1e-9)
@@ -407,7 +427,7 @@ def test_drive_to_caps_the_turn_rate_it_is_given():
   from mjxdoor.onboard.apf import base_planner
   cfg = APFConfig()
   far_aside = (np.array([-1.0, 0.4, 0.0]), (0.5, 0.0))
-  assert base_planner.drive_to(*far_aside, cfg)[1] == pytest.approx(-cfg.base_max_omega)
+  assert base_planner.drive_to(*far_aside, cfg)[1] == pytest.approx(-cfg.base.base_max_omega)
   assert base_planner.drive_to(*far_aside, cfg, max_omega=0.1)[1] == pytest.approx(-0.1)
 
 
@@ -422,7 +442,7 @@ def test_the_command_ramp_yields_to_the_joint_position_limits():
   # Joint 2 two hundredths of a radian inside its margin, still moving toward the limit at
   # 0.5 rad/s after the ramp: it is stopped at what one period leaves it.
   q = np.zeros(7)
-  q[1] = arm_model.UPPER[1] - cfg.joint_limit_margin - 0.02
+  q[1] = arm_model.UPPER[1] - cfg.arm.joint_limit_margin - 0.02
   out = limit_acceleration(prev, wanted, 0.3, *_limit_velocities(q, cfg))
   assert out[1] == pytest.approx(0.02 / cfg.control_dt) and out[1] < free[1]
   np.testing.assert_allclose(np.delete(out, 1), np.delete(free, 1))  # continuous joints: no bound
@@ -455,7 +475,7 @@ def test_looking_for_a_handle_the_base_sweeps_both_ways_about_its_start():
   from mjxdoor.onboard.apf.st1_approach import SEARCH_RATE, search_direction
   cfg = APFConfig()
   heading = np.cumsum([SEARCH_RATE * search_direction(m) * cfg.control_dt
-                       for m in range(1, cfg.detection_retries + 1)])
+                       for m in range(1, cfg.st1.detection_retries + 1)])
   # Before ST1 gives up it has looked 0.9 rad to the left and to the right of where it began
   # (it used to turn back only to its start, never looking the other way).
   assert heading.max() == pytest.approx(0.9) and heading.min() == pytest.approx(-0.9)

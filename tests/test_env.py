@@ -445,7 +445,7 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   from mjxdoor.onboard.apf.readings import Readings
   from mjxdoor.onboard.apf.rl_guard import PolicyGuard
   from mjxdoor.onboard.apf.task import limit_acceleration
-  cfg = APFConfig(rl_guard_force=2.0, rl_guard_torque=0.3)
+  cfg = APFConfig().with_changes({"guard.rl_guard_force": 2.0, "guard.rl_guard_torque": 0.3})
   guarded = envs.make("door_push_ccw", wrist_guard=True)
   guarded._guard = wrist_guard.GuardParams.of(cfg)  # pylint: disable=protected-access
   one, world, m = _first_world_in_c(env, pushed[1])
@@ -458,7 +458,8 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
                base_vel=d.qvel[ids.base_dof])
   cmd = np.array([0.3, -0.2, 0.1, 0.25, -0.1, 0.2, 0.05, 0.8, 0.6])
   want_qd, want_v, want_w = PolicyGuard(cfg)(r, cmd[:7], cmd[7], cmd[8])
-  want_qd = limit_acceleration(np.zeros(7), want_qd, cfg.rl_guard_acceleration * cfg.control_dt)
+  ramp = cfg.guard.rl_guard_acceleration * cfg.control_dt
+  want_qd = limit_acceleration(np.zeros(7), want_qd, ramp)
   info = {"guard_integral": jnp.zeros(6), "arm_sent": jnp.zeros(7)}
   got, memory = jax.jit(lambda ps, c: guarded._guarded(world, ps, c, info))(  # pylint: disable=protected-access
       ps, jnp.asarray(cmd, jnp.float32))

@@ -73,7 +73,7 @@ def test_a_fast_command_is_scaled_into_the_velocity_limits_not_clipped():
   q = _postures(1, 3)[0]
   slow = hand_action.joint_command(np.array([0.02, 0.01, 0, 0, 0, 0.02, 0]), q, 0.0, 0.0, 0.0)
   fast = hand_action.joint_command(np.array([2.0, 1.0, 0, 0, 0, 2.0, 0]), q, 0.0, 0.0, 0.0)
-  limit = arm_model.MAX_VELOCITY * CFG.joint_velocity_scale
+  limit = arm_model.MAX_VELOCITY * CFG.arm.joint_velocity_scale
   assert np.max(np.abs(fast) / limit) == pytest.approx(1.0)
   cos = fast @ slow / np.linalg.norm(fast) / np.linalg.norm(slow)
   assert cos > 0.99  # the same direction of motion, only slower
@@ -119,7 +119,7 @@ def test_the_guard_around_a_hand_space_policy_matches_the_robots():
         lambda share, base: _jax_joint_command(jac, f32(q), f32(h.frames.ee_pos), f32(yaw),
                                                share * f32(action[:7]), base),
         f32(action[7:]), integral, f32(sent), P)
-    want_qd = limit_acceleration(sent, want_qd, CFG.rl_guard_acceleration * CFG.control_dt)
+    want_qd = limit_acceleration(sent, want_qd, CFG.guard.rl_guard_acceleration * CFG.control_dt)
     np.testing.assert_allclose(np.asarray(got_base), [want_v, want_w], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(np.asarray(got_qd), want_qd, rtol=2e-3, atol=3e-4)
     sent = want_qd

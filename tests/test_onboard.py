@@ -318,7 +318,8 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
   from mjxdoor.onboard.apf.config import APFConfig
   path, _, _ = exported
   assert Policy.load(path).trained_pull_handover_angle == 0.0
-  task.check_policy_fits(Policy.load(path), APFConfig(rl_pull_handover=0.0))  # opens alone
+  alone = APFConfig().with_changes({"guard.rl_pull_handover": False})
+  task.check_policy_fits(Policy.load(path), alone)  # opens alone
 
   def handover_at(angle):
     def change(arrays):
@@ -329,10 +330,10 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
   handing = Policy.load(_rewrite(path, tmp_path / "handover.npz", handover_at(1.0)))
   assert handing.trained_pull_handover_angle == pytest.approx(1.0)
   task.check_policy_fits(handing, APFConfig())  # APF lets go at 0.9 rad, within its 1.0
-  with pytest.raises(ValueError, match="rl_pull_handover = 1"):
-    task.check_policy_fits(handing, APFConfig(rl_pull_handover=0.0))
+  with pytest.raises(ValueError, match="rl_pull_handover = True"):
+    task.check_policy_fits(handing, APFConfig().with_changes({"guard.rl_pull_handover": False}))
   with pytest.raises(ValueError, match="pull_release_angle 1.20"):
-    task.check_policy_fits(handing, APFConfig(pull_release_angle=1.2))
+    task.check_policy_fits(handing, APFConfig().with_changes({"st4.pull_release_angle": 1.2}))
   # A hand-over angle the file garbles is refused by name, not read as "no hand-over".
   for bad in ("1.0", None, float("nan"), -0.5):
     with pytest.raises(PolicyFileError, match="pull_handover_angle"):
@@ -444,9 +445,9 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
   raw_v = np.array([v for _, v, _ in runs[False]])
   assert np.all(raw_v > 0.9 * layout.ACTION_SCALE[7])
   for qd, v, w in runs[True]:
-    assert abs(v) <= cfg.base_max_v + 1e-9 and abs(w) <= cfg.hold_max_omega + 1e-9
+    assert abs(v) <= cfg.base.base_max_v + 1e-9 and abs(w) <= cfg.base.hold_max_omega + 1e-9
   # ...and the joint commands ramped from rest: at most one period's change each period.
-  step = cfg.rl_guard_acceleration * cfg.control_dt
+  step = cfg.guard.rl_guard_acceleration * cfg.control_dt
   assert np.abs(runs[True][0][0]).max() <= step + 1e-9
 
 

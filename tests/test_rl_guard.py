@@ -18,14 +18,15 @@ def _readings(force_sensor=np.zeros(3), torque_sensor=np.zeros(3)) -> Readings:
 
 def test_slow_down_passes_everything_below_the_soft_limits_and_nothing_at_the_stop():
   cfg = APFConfig()
-  stop_f, stop_t = cfg.rl_guard_stop * cfg.hard_force_limit, cfg.rl_guard_stop * cfg.hard_torque_limit
-  assert slow_down(cfg.rl_guard_force - 1, 0.0, cfg) == 1.0
+  stop = cfg.guard.rl_guard_stop
+  stop_f, stop_t = stop * cfg.safety.hard_force_limit, stop * cfg.safety.hard_torque_limit
+  assert slow_down(cfg.guard.rl_guard_force - 1, 0.0, cfg) == 1.0
   assert slow_down(stop_f, 0.0, cfg) == 0.0 and slow_down(200.0, 0.0, cfg) == 0.0
-  half_f = 0.5 * (cfg.rl_guard_force + stop_f)
+  half_f = 0.5 * (cfg.guard.rl_guard_force + stop_f)
   assert slow_down(half_f, 0.0, cfg) == pytest.approx(0.5)
   # The tighter of force and torque decides.
   assert slow_down(0.0, stop_t, cfg) == 0.0
-  assert slow_down(half_f, 0.5 * (cfg.rl_guard_torque + stop_t) + 1.0, cfg) < 0.5
+  assert slow_down(half_f, 0.5 * (cfg.guard.rl_guard_torque + stop_t) + 1.0, cfg) < 0.5
 
 
 def test_the_guard_passes_a_gentle_policy_unchanged_and_off_passes_anything():
@@ -36,8 +37,8 @@ def test_the_guard_passes_a_gentle_policy_unchanged_and_off_passes_anything():
   # The base holds the door no faster than APF's own hold caps, however gentle the wrist.
   cfg = APFConfig()
   _, v, w = guard(_readings(), QD, 1.0, -1.5)
-  assert (v, w) == (cfg.base_max_v, -cfg.hold_max_omega)
-  off = PolicyGuard(APFConfig(rl_guard_force=0.0))
+  assert (v, w) == (cfg.base.base_max_v, -cfg.base.hold_max_omega)
+  off = PolicyGuard(APFConfig().with_changes({"guard.rl_guard_force": 0.0}))
   assert not off.enabled
   qd, v, w = off(_readings(force_sensor=[150.0, 0, 0]), QD, 1.0, -1.5)
   np.testing.assert_allclose(qd, QD)
@@ -65,7 +66,8 @@ def test_the_guard_slows_the_policy_and_moves_the_hand_with_the_force_beyond_its
 
 
 def test_a_soft_limit_beyond_the_stop_is_a_plain_cut_off_and_the_stop_a_fraction():
-  cfg = APFConfig(rl_guard_force=80.0)  # above 0.85 × 90 N, where the ramp would end
+  # Above 0.85 × 90 N, where the ramp would end.
+  cfg = APFConfig().with_changes({"guard.rl_guard_force": 80.0})
   assert slow_down(79.9, 0.0, cfg) == 1.0 and slow_down(80.1, 0.0, cfg) == 0.0
   with pytest.raises(ValueError, match="rl_guard_stop"):
-    APFConfig(rl_guard_stop=1.5)
+    APFConfig().with_changes({"guard.rl_guard_stop": 1.5})

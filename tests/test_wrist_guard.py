@@ -26,7 +26,7 @@ def test_slow_down_matches_the_robots():
 
 def test_pi_twist_matches_force_pi_over_a_sequence():
   rng = np.random.default_rng(1)
-  pi = ForcePI(*CFG.feedback_gains, CFG.integral_limit)
+  pi = ForcePI(*CFG.feedback.gains, CFG.feedback.integral_limit)
   limits = np.asarray(P.limits, float)
   integral = jnp.zeros(6)
   step = jax.jit(lambda w, i: wg.pi_twist(w, i, P))
@@ -44,7 +44,7 @@ def _postures(n, seed):
   lo, hi = np.nan_to_num(arm_model.LOWER, neginf=-np.pi), np.nan_to_num(arm_model.UPPER, posinf=np.pi)
   q = rng.uniform(0.9 * lo, 0.9 * hi, (n, 7))
   # Half of them with a limited joint right at its margin, so the pinning is exercised.
-  edge = arm_model.UPPER[1] - CFG.joint_limit_margin - 1e-3
+  edge = arm_model.UPPER[1] - CFG.arm.joint_limit_margin - 1e-3
   q[: n // 2, 1] = edge
   return q
 
@@ -56,16 +56,16 @@ def test_ik_solve_matches_the_robots_including_pinned_joints():
   for q in _postures(16, 3):
     jac = arm_model.forward(q).jacobian
     twist = rng.normal(0, 0.3, 6)
-    want = ik.solve(jac, twist, q, CFG.control_dt, damping=CFG.ik_damping,
-                    limit_margin=CFG.joint_limit_margin,
-                    velocity_scale=CFG.joint_velocity_scale)
+    want = ik.solve(jac, twist, q, CFG.control_dt, damping=CFG.arm.ik_damping,
+                    limit_margin=CFG.arm.joint_limit_margin,
+                    velocity_scale=CFG.arm.joint_velocity_scale)
     got = np.asarray(solve(jnp.asarray(jac, jnp.float32), jnp.asarray(twist, jnp.float32),
                            jnp.asarray(q, jnp.float32)))
     np.testing.assert_allclose(got, want, rtol=2e-3, atol=2e-4)
     # Would the plain damped least squares have run a joint past its limit within the period?
-    plain = ik._dls(jac, twist, CFG.ik_damping)  # pylint: disable=protected-access
-    vmax = (arm_model.UPPER - CFG.joint_limit_margin - q) / CFG.control_dt
-    vmin = (arm_model.LOWER + CFG.joint_limit_margin - q) / CFG.control_dt
+    plain = ik._dls(jac, twist, CFG.arm.ik_damping)  # pylint: disable=protected-access
+    vmax = (arm_model.UPPER - CFG.arm.joint_limit_margin - q) / CFG.control_dt
+    vmin = (arm_model.LOWER + CFG.arm.joint_limit_margin - q) / CFG.control_dt
     pinned += int(np.any((plain > vmax) | (plain < vmin)))
   assert pinned >= 2  # the pinning was exercised, not only the plain solve
 
@@ -82,7 +82,7 @@ def test_guard_matches_policy_guard_and_the_tasks_ramp():
                  base_pose=np.array([-0.8, 0.1, 0.2]), base_vel=np.zeros(3))
     qd_cmd, v, omega = rng.uniform(-0.6, 0.6, 7), rng.uniform(-1, 1), rng.uniform(-1.5, 1.5)
     want_qd, want_v, want_w = robot_guard(r, qd_cmd, v, omega)
-    want_qd = limit_acceleration(sent, want_qd, CFG.rl_guard_acceleration * CFG.control_dt)
+    want_qd = limit_acceleration(sent, want_qd, CFG.guard.rl_guard_acceleration * CFG.control_dt)
     h = hand_state(r)
     f32 = lambda x: jnp.asarray(x, jnp.float32)
     got_qd, got_base, integral = guard(
@@ -92,7 +92,7 @@ def test_guard_matches_policy_guard_and_the_tasks_ramp():
     np.testing.assert_allclose(np.asarray(got_base), [want_v, want_w], rtol=1e-5, atol=1e-6)
     sent = want_qd
   # Base caps held: a full-speed base command never passes APF's hold speeds.
-  assert abs(want_v) <= CFG.base_max_v and abs(want_w) <= CFG.hold_max_omega
+  assert abs(want_v) <= CFG.base.base_max_v and abs(want_w) <= CFG.base.hold_max_omega
 
 
 def test_external_wrench_is_the_robots_for_the_same_reading():

@@ -68,10 +68,10 @@ def joint_command(hand_command, q, base_yaw, v, omega, cfg: APFConfig = APFConfi
   frames = arm_model.forward(q) if frames is None else frames
   twist = arm_twist(hand_command[:6], float(base_yaw), float(v), float(omega), frames.ee_pos)
   qd = ik.solve(frames.jacobian, twist, np.asarray(q, float), cfg.control_dt,
-                damping=cfg.ik_damping, limit_margin=cfg.joint_limit_margin,
-                velocity_scale=cfg.joint_velocity_scale)
-  qd = qd + elbow_motion(frames.jacobian, hand_command[6], cfg.ik_damping)
-  return within_velocity_limits(qd, arm_model.MAX_VELOCITY * cfg.joint_velocity_scale)
+                damping=cfg.arm.ik_damping, limit_margin=cfg.arm.joint_limit_margin,
+                velocity_scale=cfg.arm.joint_velocity_scale)
+  qd = qd + elbow_motion(frames.jacobian, hand_command[6], cfg.arm.ik_damping)
+  return within_velocity_limits(qd, arm_model.MAX_VELOCITY * cfg.arm.joint_velocity_scale)
 
 
 def policy_arm(action_space: str, physical_action, q, base_yaw, cfg: APFConfig = APFConfig()):

@@ -35,7 +35,7 @@ def _one(cell) -> dict:
   from mjxdoor.onboard.apf.config import APFConfig
   opening, handle, width, seed, masks, policy, changes = cell
   try:
-    r = run_full(opening, handle, width, seed, masks=masks, cfg=APFConfig(**changes),
+    r = run_full(opening, handle, width, seed, masks=masks, cfg=APFConfig().with_changes(changes),
                  policy=Policy.load(policy) if policy else None)
   except Exception as e:  # one door's error is that door's failure, not the grid's end
     return dict(opening=opening, handle=handle, width=width, seed=seed, masks=masks,
@@ -58,7 +58,8 @@ def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers
              apf_changes: dict | None = None) -> list[dict]:
   """Every door of the grid; ST1's masks from ``masks`` (``run_full``; default the shipped
   segmentation network); ST4 by the exported policy file ``policy`` if given, else APF;
-  ``apf_changes``: ``APFConfig`` fields to change from their defaults."""
+  ``apf_changes``: ``APFConfig`` knobs to change from their defaults, by dotted name
+  (``{"guard.rl_guard_force": 0.0}``)."""
   policy = str(policy) if policy else None
   changes = dict(apf_changes or {})
   cells = [(o, h, w, s, masks, policy, changes) for o in openings for h in handles
@@ -76,23 +77,38 @@ def run_grid(openings=OPENINGS, handles=HANDLES, widths=WIDTHS, seeds=3, workers
   return sorted(rows, key=lambda r: order[(r["opening"], r["handle"], r["width"], r["seed"])])
 
 
+_BOOLS = {"true": True, "1": True, "on": True, "false": False, "0": False, "off": False}
+"""The spellings an ``--apf-set`` switch may take."""
+
+
 def apf_changes(items) -> dict:
-  """``["FIELD=VALUE", ...]`` as APFConfig changes, checked by building the config."""
-  import dataclasses
+  """``["GROUP.KNOB=VALUE", ...]`` (``"st1.detection_retries=5"``) as APFConfig changes by
+  dotted name, each value parsed as its knob's type, checked by building the config."""
   from mjxdoor.onboard.apf.config import APFConfig
-  fields = {f.name: f.type for f in dataclasses.fields(APFConfig)}
+  types = APFConfig.knob_types()
   changes = {}
   for item in items:
     name, sep, value = item.partition("=")
-    if not sep or name not in fields:
-      raise SystemExit(f"--apf-set {item!r}: expected FIELD=VALUE with FIELD one of APFConfig's "
-                       f"fields (e.g. rl_guard_force=0)")
+    if not sep:
+      raise SystemExit(f"--apf-set {item!r}: expected GROUP.KNOB=VALUE "
+                       f"(e.g. guard.rl_guard_force=0)")
+    if name not in types:  # the config's error names what there is
+      try:
+        APFConfig().with_changes({name: None})
+      except ValueError as e:
+        raise SystemExit(f"--apf-set {item!r}: {e}") from None
+      raise SystemExit(f"--apf-set {item!r}: not a knob")
+    kind = types[name]
     try:
-      changes[name] = int(value) if fields[name] in ("int", int) else float(value)
-    except ValueError:
-      raise SystemExit(f"--apf-set {item!r}: {value!r} is not a number") from None
+      if kind == "bool":
+        changes[name] = _BOOLS[value.strip().lower()]
+      else:
+        changes[name] = int(value) if kind == "int" else float(value)
+    except (KeyError, ValueError):
+      what = {"bool": "true or false", "int": "an integer"}.get(kind, "a number")
+      raise SystemExit(f"--apf-set {item!r}: {value!r} is not {what}") from None
   try:
-    APFConfig(**changes)
+    APFConfig().with_changes(changes)
   except ValueError as e:
     raise SystemExit(f"--apf-set: {e}") from None
   return changes
@@ -198,8 +214,8 @@ def main(argv=None) -> int:
   p.add_argument("--masks", choices=["learned", "renderer", "bbox"],
                  help="ST1's handle mask (default: the shipped segmentation network)")
   p.add_argument("--policy", help="an exported policy (.npz) that runs ST4 instead of APF")
-  p.add_argument("--apf-set", action="append", default=[], metavar="FIELD=VALUE",
-                 help="change an APFConfig number, e.g. rl_guard_force=0 (repeatable)")
+  p.add_argument("--apf-set", action="append", default=[], metavar="GROUP.KNOB=VALUE",
+                 help="change an APFConfig knob, e.g. guard.rl_guard_force=0 (repeatable)")
   a = p.parse_args(argv)
   changes = apf_changes(a.apf_set)  # a bad name or value is refused before any run starts
   if a.policy:

@@ -77,7 +77,8 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
       arm, v, omega = policy_arm(policy.action_space, action, r.q, r.base_pose[2]), action[7], action[8]
       if guard is not None:
         qd, v, omega = guard(r, arm, v, omega)
-        qd = sent = limit_acceleration(sent, qd, guard.cfg.rl_guard_acceleration * robot.control_dt)
+        ramp = guard.cfg.guard.rl_guard_acceleration * robot.control_dt
+        qd = sent = limit_acceleration(sent, qd, ramp)
       else:
         qd = sent_unguarded(arm, v, omega)
       robot.command(qd, v, omega)

@@ -59,29 +59,32 @@ def drive_to(base_pose, goal_xy, cfg: APFConfig, final_yaw: float = 0.0,
              max_omega: float | None = None) -> tuple[float, float]:
   """(v, ω) toward ``goal_xy`` in the door frame by pure pursuit along x: the base drives
   (ahead or back) to the goal's depth and steers toward its line on the way, its heading
-  kept within ``max_heading`` of ``final_yaw`` so the arm, holding the door, is never swung
+  kept within ``base.max_heading`` of ``final_yaw`` so the arm, holding the door, is never swung
   into a jamb. A differential drive corrects sideways only while it moves."""
+  b = cfg.base
   x, y, yaw = base_pose
   dx, dy = goal_xy[0] - x, goal_xy[1] - y
   moving = abs(dx) > deadband
-  steer = np.arctan2(dy, cfg.lookahead) if moving else 0.0
-  heading = final_yaw + np.clip(steer if dx >= 0 else -steer, -cfg.max_heading, cfg.max_heading)
+  steer = np.arctan2(dy, b.lookahead) if moving else 0.0
+  heading = final_yaw + np.clip(steer if dx >= 0 else -steer, -b.max_heading, b.max_heading)
   err = float(spatial.wrap_angle(heading - yaw))
-  turn_cap = cfg.base_max_omega if max_omega is None else max_omega
-  omega = float(np.clip(cfg.heading_gain * err, -turn_cap, turn_cap))
+  turn_cap = b.base_max_omega if max_omega is None else max_omega
+  omega = float(np.clip(b.heading_gain * err, -turn_cap, turn_cap))
   along = np.cos(yaw - final_yaw)
-  v = cfg.base_gain * dx / max(along, 0.3) if moving else 0.0
-  cap = cfg.base_max_v if max_v is None else max_v
+  v = b.base_gain * dx / max(along, 0.3) if moving else 0.0
+  cap = b.base_max_v if max_v is None else max_v
   return float(np.clip(v, -cap, cap)), omega
 
 
 def hold_door_goal(base_pose, hand_xy, arm_base_ahead: float, width: float, angle: float,
                    psi_x: int, cfg: APFConfig) -> np.ndarray:
   """The base goal (x, y) while opening: on the centre line, the hand mid-band ahead."""
-  reach_mid = 0.5 * (cfg.reach_min + cfg.reach_max)
+  b = cfg.base
+  reach_mid = 0.5 * (b.reach_min + b.reach_max)
   x_reach = hand_xy[0] - arm_base_ahead - reach_mid
-  x_front = front_limit(width, angle, psi_x, cfg.side_margin) - rs.BASE_LENGTH_FRONT
-  centred = abs(base_pose[1]) < max(width / 2 - HALF_WIDTH - cfg.side_margin - rs.DOOR_THICKNESS, 0) + 0.02
+  x_front = front_limit(width, angle, psi_x, b.side_margin) - rs.BASE_LENGTH_FRONT
+  gap = width / 2 - HALF_WIDTH - b.side_margin - rs.DOOR_THICKNESS
+  centred = abs(base_pose[1]) < max(gap, 0) + 0.02
   # Turning sweeps the front corners ahead of the front edge: keep clear until centred.
   if not (centred and abs(base_pose[2]) < 0.1):
     x_front -= 0.12

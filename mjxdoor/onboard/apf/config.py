@@ -1,5 +1,22 @@
 """Every gain, limit and threshold of the APF pipeline, in one typed, validated place.
 
+``APFConfig`` holds the control period and one small frozen group per stage or concern:
+
+* ``st1`` (``ApproachConfig``): ST1, the base's approach to the handle;
+* ``st2`` (``UnlatchConfig``): ST2, reach, grasp and unlatch;
+* ``st3`` (``ExploreConfig``): ST3, the exploratory push or pull that finds the door's type;
+* ``st4`` (``OpenConfig``): ST4's position controller, and when a door counts as open;
+* ``arm`` (``ArmConfig``): the hand's pose control and the IK under it, every stage;
+* ``base`` (``BaseConfig``): the workspace checker and the base's steering;
+* ``feedback`` (``FeedbackConfig``): the wrench limits and the force/torque PI;
+* ``passing`` (``PassConfig``): the pass through the doorway and the arm's fold back;
+* ``guard`` (``GuardConfig``): the guard on an RL ST4 and its hand-overs to APF;
+* ``safety`` (``SafetyConfig``): the hard stops and the sensor's range.
+
+Each group checks its own knobs; ``APFConfig`` checks the rules across groups. Change knobs
+by dotted name, ``APFConfig().with_changes({"st1.detection_retries": 5})`` (the benchmark's
+``--apf-set st1.detection_retries=5``): an unknown name is refused with the names there are.
+
 Axes: twists and wrenches are ordered (x, y, z, roll, pitch, yaw) in the base frame — x
 ahead, y left, z up. The manipulation axes of the door (x, y, yaw) get high force/torque
 limits so the hand may push; the passive axes (z, roll, pitch) get low ones so it yields
@@ -8,27 +25,44 @@ limits so the hand may push; the passive axes (z, roll, pitch) get low ones so i
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import arm_model
 
+KNOB_TYPES = ("float", "int", "bool")
+"""The types a knob may have (as annotated); any other field of ``APFConfig`` is a group."""
 
-MAY_BE_ZERO = ("ki_force", "ki_torque", "rl_guard_force", "rl_pull_handover",
-               "rl_push_handover_angle")
-"""Fields that may be 0 (a P-only feedback, a switch turned off); every other number must be
-positive."""
+
+def _check_knobs(group, may_be_zero: tuple[str, ...] = ()) -> None:
+  """Each knob of ``group`` of its declared type, and each number finite and > 0 (or 0 where
+  named in ``may_be_zero``: a P-only feedback, a switch turned off). Raises ValueError naming
+  the knob as ``Class.knob``."""
+  cls = type(group).__name__
+  for f in dataclasses.fields(group):
+    if f.type not in KNOB_TYPES:
+      continue  # a group: it checked itself
+    value = getattr(group, f.name)
+    if f.type == "bool":
+      if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{cls}.{f.name} must be True or False, got {value!r}")
+      continue
+    # A bool is an int to Python; as a number it is a mistake (a switch given to a count).
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+      raise ValueError(f"{cls}.{f.name} must be a number, got {value!r}")
+    if f.type == "int" and not float(value).is_integer():
+      raise ValueError(f"{cls}.{f.name} must be an integer, got {value!r}")
+    if not np.isfinite(value) or value < 0 or (value == 0 and f.name not in may_be_zero):
+      raise ValueError(f"{cls}.{f.name} must be finite and > 0, got {value!r}")
 
 
 @dataclass(frozen=True)
-class APFConfig:
-  # ------------------------------------------------------------------ timing
-  control_dt: float = 0.2
-  """Control period (s): one reading → one command, as the RL policy's."""
+class ApproachConfig:
+  """ST1 (``st1_approach``): the base drives to stand in front of the handle, facing the door."""
 
-  # ------------------------------------------------------------------ ST1 approach
   approach_speed: float = 0.3
   """Base speed while approaching the handle (m/s)."""
   approach_reach: float = 0.75
@@ -41,7 +75,14 @@ class APFConfig:
   """Periods without a handle in view (the base turning to look) before ST1 gives up: 15 s,
   one sweep of ``st1_approach.SEARCH_RATE`` to 0.9 rad either side of the start."""
 
-  # ------------------------------------------------------------------ ST2 reach, grasp, unlatch
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+
+
+@dataclass(frozen=True)
+class UnlatchConfig:
+  """ST2 (``st2_unlatch``): reach the handle, grasp it, and turn it until the latch is free."""
+
   grasp_yaw: float = 0.45
   """The hand grasps turned this far toward the latch side (rad), so that its wrist, which
   swings toward the latch jamb as the leaf turns, starts well clear of it."""
@@ -66,7 +107,14 @@ class APFConfig:
   unlatch_timeout: float = 6.0
   """Give up unlatching after this long (s)."""
 
-  # ------------------------------------------------------------------ ST3 door kinematics
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+  """ST3 (``st3_explore``): the door's kinematics, found by a small push, then a pull."""
+
   explore_speed: float = 0.04
   """Exploratory push / pull speed along x (m/s)."""
   explore_force_threshold: float = 35.0
@@ -80,7 +128,15 @@ class APFConfig:
   delta_x: float = 0.10
   """δ_x: compliant opening until the hand has moved this far along x, then read ψy (m)."""
 
-  # ------------------------------------------------------------------ ST4 position controller
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+
+
+@dataclass(frozen=True)
+class OpenConfig:
+  """ST4's position controller (``opener``, ``pull_then_push``): the hand along the door's
+  arc, and when a door counts as open."""
+
   open_speed: float = 0.15
   """Speed of the hand along the door's arc (m/s)."""
   st4_timeout: float = 40.0
@@ -110,16 +166,57 @@ class APFConfig:
   """A door stalled beyond this estimated angle counts as open (rad) if its clear width lets
   the robot through (``pass_clearance``): a 1.5 m leaf stalls near 75°, when the base may
   follow no deeper, with 1.1 m clear; a narrow door still has to go to its target."""
+  pass_clearance: float = 0.04
+  """A stalled door counts as open once its estimated clear width exceeds the robot's
+  width by this (m)."""
   radius_prior: float = 0.8
   """Hinge-to-handle radius assumed until the arc measures it (m)."""
+
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+  """The arm in every stage (``subtask``, ``controller``, ``ik``): the hand's pose error → a
+  twist → joint velocities by damped least squares, kept inside the joints' limits."""
+
   pose_gain: float = 1.5
-  """Position-controller gain on the hand's pose error (1/s)."""
+  """Position-controller gain on the hand's pose error (1/s); joint-space moves use it too."""
   max_linear_speed: float = 0.25
   """Cap of the hand's commanded speed (m/s)."""
   max_angular_speed: float = 0.8
   """Cap of the hand's commanded turn rate (rad/s)."""
+  ik_damping: float = 0.05
+  """λ of the damped least squares (m or rad)."""
+  joint_limit_margin: float = 0.05
+  """Joints stay this far inside their position limits (rad)."""
+  joint_velocity_scale: float = 0.7
+  """Fraction of each joint's velocity limit the IK may use."""
+  joint_acceleration_limit: float = 1.5
+  """Largest change of a joint's commanded velocity per second (rad/s²), period to period.
+  Without it, the velocity step the IK asked for where ST4 took over from ST3 on push-CCW
+  knob doors (joints 1 and 3 from rest to ±0.8 rad/s, the wrist nearly straight) saturated
+  both joints' torques and set them fighting each other through the grasp: 63–74 N on the
+  wrist for two seconds, on every such door (26 N with it). Half as much (0.75) made the arm
+  too slow to get round a 1.5 m pull door's leaf in time."""
+  joint_move_scale: float = 0.3
+  """Fraction of the velocity limits for joint-space moves (the arm back to q_init)."""
+  posture_gain: float = 0.3
+  """Null-space pull toward the reference posture (1/s)."""
 
-  # ------------------------------------------------------------------ workspace checker / base
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+    if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:
+      raise ValueError("ArmConfig.joint_velocity_scale and joint_move_scale are fractions of "
+                       "the limits: (0, 1]")
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+  """The workspace checker and the base (``workspace``, ``base_planner``, ``staging``): the
+  base keeps the hand within reach and steers clear of the jambs and the leaf."""
+
   reach_min: float = 0.40
   """μ_min: hand closer than this to joint 1 (horizontally) — the base backs off (m)."""
   reach_max: float = 0.80
@@ -143,7 +240,20 @@ class APFConfig:
   side_margin: float = 0.025
   """Clearance kept between the base and a jamb or the leaf (m)."""
 
-  # ------------------------------------------------------------------ force / torque feedback
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+    if self.reach_min >= self.reach_max:
+      raise ValueError(f"BaseConfig.reach_min {self.reach_min} must be < reach_max "
+                       f"{self.reach_max}")
+    if self.hold_max_omega > self.base_max_omega:
+      raise ValueError("BaseConfig.hold_max_omega must not exceed base_max_omega")
+
+
+@dataclass(frozen=True)
+class FeedbackConfig:
+  """The wrench limits Ω_ee, Λ_ee and the PI on their excess (``force_feedback``) that makes
+  the hand comply."""
+
   force_limit_manipulation: float = 15.0
   """Ω_ee on x and y (N)."""
   force_limit_passive: float = 4.0
@@ -155,40 +265,45 @@ class APFConfig:
   kp_force: float = 0.002
   """K_p on force excess ((m/s)/N)."""
   ki_force: float = 0.001
-  """K_i on integrated force excess ((m/s)/(N·s))."""
+  """K_i on integrated force excess ((m/s)/(N·s)); 0: P only."""
   kp_torque: float = 0.01
   """K_p on torque excess ((rad/s)/(N·m))."""
   kp_yaw: float = 0.025
   """K_p on yaw-torque excess ((rad/s)/(N·m)): higher than roll/pitch, since the leaf turns
   the hand about z and the hand must follow it there fastest."""
   ki_torque: float = 0.005
-  """K_i on integrated torque excess ((rad/s)/(N·m·s))."""
+  """K_i on integrated torque excess ((rad/s)/(N·m·s)); 0: P only."""
   integral_limit: float = 30.0
   """Anti-windup bound of each integrated excess (N·s or N·m·s)."""
 
-  # ------------------------------------------------------------------ IK
-  ik_damping: float = 0.05
-  """λ of the damped least squares (m or rad)."""
-  joint_limit_margin: float = 0.05
-  """Joints stay this far inside their position limits (rad)."""
-  joint_velocity_scale: float = 0.7
-  """Fraction of each joint's velocity limit the IK may use."""
-  joint_acceleration_limit: float = 1.5
-  """Largest change of a joint's commanded velocity per second (rad/s²), period to period.
-  Without it, the velocity step the IK asked for where ST4 took over from ST3 on push-CCW
-  knob doors (joints 1 and 3 from rest to ±0.8 rad/s, the wrist nearly straight) saturated
-  both joints' torques and set them fighting each other through the grasp: 63–74 N on the
-  wrist for two seconds, on every such door (26 N with it). Half as much (0.75) made the arm
-  too slow to get round a 1.5 m pull door's leaf in time."""
-  joint_move_scale: float = 0.3
-  """Fraction of the velocity limits for joint-space moves (the arm back to q_init)."""
-  posture_gain: float = 0.3
-  """Null-space pull toward the reference posture (1/s)."""
+  def __post_init__(self) -> None:
+    _check_knobs(self, may_be_zero=("ki_force", "ki_torque"))
+    for manip, passive in ((self.force_limit_manipulation, self.force_limit_passive),
+                           (self.torque_limit_manipulation, self.torque_limit_passive)):
+      if passive > manip:
+        raise ValueError("FeedbackConfig: passive-axis limits must not exceed the "
+                         "manipulation-axis limits")
 
-  # ------------------------------------------------------------------ ST4 pass and hand-back
-  pass_clearance: float = 0.04
-  """A stalled door counts as open once its estimated clear width exceeds the robot's
-  width by this (m)."""
+  @property
+  def wrench_limits(self) -> np.ndarray:
+    """(Ω_x, Ω_y, Ω_z, Λ_roll, Λ_pitch, Λ_yaw)."""
+    f, fp = self.force_limit_manipulation, self.force_limit_passive
+    t, tp = self.torque_limit_manipulation, self.torque_limit_passive
+    return np.array([f, f, fp, tp, tp, t])
+
+  @property
+  def gains(self) -> tuple[np.ndarray, np.ndarray]:
+    """(K_p, K_i), each (6,), per axis."""
+    kp = np.array([self.kp_force] * 3 + [self.kp_torque] * 2 + [self.kp_yaw])
+    ki = np.array([self.ki_force] * 3 + [self.ki_torque] * 3)
+    return kp, ki
+
+
+@dataclass(frozen=True)
+class PassConfig:
+  """ST4's pass (``pass_through``, ``staging``): the hand holds the door or lets it go, the
+  base drives through the doorway, and the arm folds back to q_init."""
+
   pass_distance: float = 0.9
   """After release the base drives on until it is this far past the wall plane (m)."""
   home_tolerance: float = 0.05
@@ -212,7 +327,14 @@ class APFConfig:
   it can turn in place, the arm folded at q_init (its fingertips 0.72 m ahead of the axle),
   without touching the wall."""
 
-  # ------------------------------------------------------------------ RL ST4 guard (rl_guard)
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+  """The guard on an RL policy's ST4 (``rl_guard``) and where APF takes the door from it."""
+
   rl_guard_force: float = 25.0
   """Wrist force above which an RL ST4's command is slowed and the hand complies (N);
   0 turns the guard off. On the 24 doors of the pipeline check (4 types × 3 handles ×
@@ -224,18 +346,27 @@ class APFConfig:
   """Fraction of the hard limits at which the guard lets none of the policy's command through."""
   rl_guard_acceleration: float = 1.5
   """Largest change of an RL ST4's joint velocity command per second (rad/s²), as APF's own
-  ``joint_acceleration_limit``."""
-  rl_pull_handover: float = 1.0
-  """1: on a pull door an RL ST4 does what APF's own pull phase does (``PullThenPush``): it
-  pulls the door to ``pull_release_angle`` (or until it stalls past 0.6 rad), then APF lets
-  go and pushes the leaf open from its inner face. 0: the policy opens the door alone, to
-  its trained open angle, holding the handle as the handle swings round the leaf."""
+  ``arm.joint_acceleration_limit``."""
+  rl_pull_handover: bool = True
+  """True: on a pull door an RL ST4 does what APF's own pull phase does (``PullThenPush``):
+  it pulls the door to ``st4.pull_release_angle`` (or until it stalls past 0.6 rad), then APF
+  lets go and pushes the leaf open from its inner face. False: the policy opens the door
+  alone, to its trained open angle, holding the handle as the handle swings round the leaf."""
   rl_push_handover_angle: float = 0.0
   """On a push door, the estimated door angle (rad) at which APF's opener takes the door
   from an RL ST4 and opens it on, the base kept on its own path into the doorway (APF's
   ``PassThrough`` then starts from a pose it knows). 0: the policy opens push doors alone."""
 
-  # ------------------------------------------------------------------ safety
+  def __post_init__(self) -> None:
+    _check_knobs(self, may_be_zero=("rl_guard_force", "rl_push_handover_angle"))
+    if self.rl_guard_stop > 1:
+      raise ValueError("GuardConfig.rl_guard_stop is a fraction of the hard limits: (0, 1]")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+  """The safety monitor (``readings.fault``): limits that stop the robot at once."""
+
   hard_force_limit: float = 90.0
   """Wrist force that stops the robot at once (N)."""
   hard_torque_limit: float = 15.0
@@ -245,58 +376,92 @@ class APFConfig:
   sensor_torque_range: float = 20.0
   """Torque the F/T sensor saturates at (N·m)."""
 
-  def __post_init__(self):
+  def __post_init__(self) -> None:
+    _check_knobs(self)
+    if self.hard_force_limit >= self.sensor_force_range:
+      raise ValueError("SafetyConfig.hard_force_limit must lie inside the sensor's range")
+    if self.hard_torque_limit >= self.sensor_torque_range:
+      raise ValueError("SafetyConfig.hard_torque_limit must lie inside the sensor's range")
+
+
+@dataclass(frozen=True)
+class APFConfig:
+  """The whole pipeline's numbers: the control period and one group per stage or concern."""
+
+  control_dt: float = 0.2
+  """Control period (s): one reading → one command, as the RL policy's."""
+  st1: ApproachConfig = field(default_factory=ApproachConfig)
+  st2: UnlatchConfig = field(default_factory=UnlatchConfig)
+  st3: ExploreConfig = field(default_factory=ExploreConfig)
+  st4: OpenConfig = field(default_factory=OpenConfig)
+  arm: ArmConfig = field(default_factory=ArmConfig)
+  base: BaseConfig = field(default_factory=BaseConfig)
+  feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
+  passing: PassConfig = field(default_factory=PassConfig)
+  guard: GuardConfig = field(default_factory=GuardConfig)
+  safety: SafetyConfig = field(default_factory=SafetyConfig)
+
+  def __post_init__(self) -> None:
+    _check_knobs(self)
     for f in dataclasses.fields(self):
       value = getattr(self, f.name)
-      kind = int if f.type in ("int", int) else float
-      if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"APFConfig.{f.name} must be a number, got {value!r}")
-      if kind is int and not float(value).is_integer():
-        raise ValueError(f"APFConfig.{f.name} must be an integer, got {value!r}")
-      if not np.isfinite(value) or value < 0 or (value == 0 and f.name not in MAY_BE_ZERO):
-        raise ValueError(f"APFConfig.{f.name} must be finite and > 0, got {value!r}")
-    if self.rl_pull_handover not in (0, 1):
-      raise ValueError(f"APFConfig.rl_pull_handover must be 0 (off) or 1 (on), got "
-                       f"{self.rl_pull_handover!r}")
-    if self.reach_min >= self.reach_max:
-      raise ValueError(f"reach_min {self.reach_min} must be < reach_max {self.reach_max}")
-    if not self.reach_min <= self.around_reach <= self.reach_max:
-      raise ValueError(f"around_reach {self.around_reach} must lie in the reach band "
-                       f"[{self.reach_min}, {self.reach_max}]")
-    if self.joint_velocity_scale > 1 or self.joint_move_scale > 1:
-      raise ValueError("joint_velocity_scale and joint_move_scale are fractions of the limits: (0, 1]")
-    if self.hold_max_omega > self.base_max_omega:
-      raise ValueError("hold_max_omega must not exceed base_max_omega")
-    turn_clear = rs.WALL_THICKNESS / 2 + self.side_margin + max(
+      if f.type not in KNOB_TYPES and type(value).__name__ != f.type:
+        raise ValueError(f"APFConfig.{f.name} must be a {f.type}, got {value!r}")
+    # Rules between groups; each group checked its own.
+    base = self.base
+    if not base.reach_min <= self.st4.around_reach <= base.reach_max:
+      raise ValueError(f"st4.around_reach {self.st4.around_reach} must lie in the reach band "
+                       f"[base.reach_min, base.reach_max] = [{base.reach_min}, {base.reach_max}]")
+    turn_clear = rs.WALL_THICKNESS / 2 + base.side_margin + max(
         np.hypot(rs.BASE_LENGTH_FRONT, rs.ROBOT_WIDTH / 2), arm_model.HOME_REACH)
-    if self.staging_depth < turn_clear:
-      raise ValueError(f"staging_depth {self.staging_depth} m is too shallow: a base turning "
-                       f"in place there sweeps the folded arm into the wall (at least "
-                       f"{turn_clear:.2f} m)")
-    if self.rl_guard_stop > 1:
-      raise ValueError("rl_guard_stop is a fraction of the hard limits: (0, 1]")
-    if self.hard_force_limit >= self.sensor_force_range:
-      raise ValueError("hard_force_limit must lie inside the sensor's range")
-    if self.hard_torque_limit >= self.sensor_torque_range:
-      raise ValueError("hard_torque_limit must lie inside the sensor's range")
-    for manip, passive in ((self.force_limit_manipulation, self.force_limit_passive),
-                           (self.torque_limit_manipulation, self.torque_limit_passive)):
-      if passive > manip:
-        raise ValueError("passive-axis limits must not exceed the manipulation-axis limits")
+    if self.passing.staging_depth < turn_clear:
+      raise ValueError(f"passing.staging_depth {self.passing.staging_depth} m is too shallow: "
+                       f"a base turning in place there sweeps the folded arm into the wall (at "
+                       f"least {turn_clear:.2f} m with base.side_margin {base.side_margin})")
 
-  def replace(self, **changes) -> "APFConfig":
-    return dataclasses.replace(self, **changes)
+  @classmethod
+  def knob_types(cls) -> dict[str, str]:
+    """Every knob's dotted name (``"st1.detection_retries"``, ``"control_dt"``) → its type."""
+    types = {}
+    for f in dataclasses.fields(cls):
+      if f.type in KNOB_TYPES:
+        types[f.name] = f.type
+      else:
+        group = f.default_factory
+        types.update({f"{f.name}.{k.name}": k.type for k in dataclasses.fields(group)})
+    return types
 
-  @property
-  def wrench_limits(self) -> np.ndarray:
-    """(Ω_x, Ω_y, Ω_z, Λ_roll, Λ_pitch, Λ_yaw)."""
-    f, fp = self.force_limit_manipulation, self.force_limit_passive
-    t, tp = self.torque_limit_manipulation, self.torque_limit_passive
-    return np.array([f, f, fp, tp, tp, t])
+  def with_changes(self, changes: Mapping[str, object]) -> APFConfig:
+    """This config with ``changes`` made, each by dotted name: ``{"st1.detection_retries": 5,
+    "guard.rl_pull_handover": False, "control_dt": 0.1}``; a group's name alone replaces the
+    whole group. An unknown name raises ValueError listing the names there are; a bad value,
+    the group's own ValueError."""
+    top = {f.name: f for f in dataclasses.fields(self)}
+    groups = [name for name, f in top.items() if f.type not in KNOB_TYPES]
+    direct, nested = {}, {}
+    for name, value in changes.items():
+      group, dot, knob = name.partition(".")
+      if not dot:
+        if name not in top:
+          plain = ", ".join(n for n in top if n not in groups)
+          raise ValueError(f"unknown APF knob {name!r}: a knob is GROUP.KNOB with GROUP one of "
+                           f"{', '.join(groups)}, or {plain}")
+        if name in groups and type(value).__name__ != top[name].type:
+          raise ValueError(f"{name} is a group: give it a whole {top[name].type}, or change "
+                           f"its knobs as {name}.KNOB ({', '.join(self._knobs(name))})")
+        direct[name] = value
+        continue
+      if group not in groups:
+        raise ValueError(f"unknown APF knob group {group!r} in {name!r}: one of "
+                         f"{', '.join(groups)}")
+      if knob not in self._knobs(group):
+        raise ValueError(f"unknown APF knob {name!r}: {group} has "
+                         f"{', '.join(self._knobs(group))}")
+      nested.setdefault(group, {})[knob] = value
+    for group, knobs in nested.items():
+      direct[group] = dataclasses.replace(direct.get(group, getattr(self, group)), **knobs)
+    return dataclasses.replace(self, **direct)
 
-  @property
-  def feedback_gains(self):
-    """(K_p, K_i), each (6,), per axis."""
-    kp = np.array([self.kp_force] * 3 + [self.kp_torque] * 2 + [self.kp_yaw])
-    ki = np.array([self.ki_force] * 3 + [self.ki_torque] * 3)
-    return kp, ki
+  def _knobs(self, group: str) -> list[str]:
+    """The knob names of ``group``, in their order."""
+    return [k.name for k in dataclasses.fields(getattr(self, group))]

@@ -50,18 +50,19 @@ def step(frames: arm_model.ArmFrames, q: np.ndarray, wrench_ext: np.ndarray,
   """Joint velocities and base command for one period.
 
   ``wrench_ext`` (6,): what the world applies to the hand (base frame, about the grasp
-  point); ``limits`` (6,): Ω_ee, Λ_ee for this subtask (default ``cfg.wrench_limits``);
+  point); ``limits`` (6,): Ω_ee, Λ_ee for this subtask (default ``cfg.feedback.wrench_limits``);
   ``posture`` (7,) rad: the null-space reference (none: no pull).
   """
   v, omega = base_cmd
-  limits = cfg.wrench_limits if limits is None else limits
+  limits = cfg.feedback.wrench_limits if limits is None else limits
   ws = workspace.arm_share(hand_twist, frames.ee_pos, v, omega)
   ff = pi(wrench_ext, limits, cfg.control_dt)
   twist = ws + ff
   pull = None
   if posture is not None:
-    pull = cfg.posture_gain * arm_model.joint_error(posture, q)
-  qd = ik.solve(frames.jacobian, twist, q, cfg.control_dt, damping=cfg.ik_damping,
-                limit_margin=cfg.joint_limit_margin, velocity_scale=cfg.joint_velocity_scale,
+    pull = cfg.arm.posture_gain * arm_model.joint_error(posture, q)
+  arm = cfg.arm
+  qd = ik.solve(frames.jacobian, twist, q, cfg.control_dt, damping=arm.ik_damping,
+                limit_margin=arm.joint_limit_margin, velocity_scale=arm.joint_velocity_scale,
                 posture_velocity=pull)
   return Command(qd, float(v), float(omega), twist, ff)

@@ -1,6 +1,6 @@
 """ST4 by APF: open the door the hand holds, along the arc it discovers (SPEC §6).
 
-Position controller: the hand's twist along the arc's tangent at ``open_speed``, with the
+Position controller: the hand's twist along the arc's tangent at ``st4.open_speed``, with the
 turn that keeps the grip on the leaf, and a pose hold on the passive axes (height, roll,
 pitch) toward where the door would carry the hand. Workspace checker: ``base_planner``.
 Force feedback and IK: ``controller.step``.
@@ -38,13 +38,13 @@ class DoorOpener:
 
   def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int):
     self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.arc: DoorArc | None = None
     self.angle = 0.0
     # Until the arc measures it, assume the narrowest door: the base keeps most clearance.
     self.width = rs.DOOR_WIDTH_RANGE[0]
     self.taken_over = False
-    """Whether this opener took the door from an RL ST4 (``rl_push_handover_angle``)."""
+    """Whether this opener took the door from an RL ST4 (``guard.rl_push_handover_angle``)."""
 
   def begin(self, r: Readings, closed_pos=None, closed_rot=None, normal=(1.0, 0.0, 0.0)):
     """Start opening from the readings ``r``. ``closed_pos`` (3,) and ``closed_rot`` (3, 3):
@@ -54,7 +54,7 @@ class DoorOpener:
     h = hand_state(r)
     pos = h.pos_door if closed_pos is None else np.asarray(closed_pos)
     rot = h.rot_door if closed_rot is None else np.asarray(closed_rot)
-    self.arc = DoorArc.start(self.psi_x, self.psi_y, pos, rot, normal, self.cfg.radius_prior)
+    self.arc = DoorArc.start(self.psi_x, self.psi_y, pos, rot, normal, self.cfg.st4.radius_prior)
     self.start_rot = rot.copy()
     self.start_z = float(pos[2])
     self.posture = r.q.copy()
@@ -87,18 +87,19 @@ class DoorOpener:
     cfg, arc = self.cfg, self.arc
     h = hand_state(r)
     angle = self.observe(h)
-    radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.radius_prior
+    radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.st4.radius_prior
     hinge = arc.hinge(h.pos_door, angle)
     if hinge is not None and angle > WIDTH_FROM_ANGLE:  # long enough an arc; smooth it
       width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
       self.width += WIDTH_SMOOTHING * (width - self.width)
-    speed = cfg.open_speed if angle < cfg.open_target_angle else 0.0
+    speed = cfg.st4.open_speed if angle < cfg.st4.open_target_angle else 0.0
     twist = arc.opening_twist(max(angle, 0.0), radius, speed)
     # Passive axes: hold the height, and the roll/pitch the leaf would give the hand.
     hold = controller.pose_twist(h.pos_door, h.rot_door,
                                  np.r_[h.pos_door[:2], self.start_z],
                                  _rot_z(arc.rotation * angle) @ self.start_rot,
-                                 cfg.pose_gain, cfg.max_linear_speed, cfg.max_angular_speed)
+                                 cfg.arm.pose_gain, cfg.arm.max_linear_speed,
+                                 cfg.arm.max_angular_speed)
     twist[2:5] += hold[2:5]
     yaw = r.base_pose[2]
     goal = base_planner.hold_door_goal(r.base_pose, h.pos_door[:2],
@@ -107,7 +108,7 @@ class DoorOpener:
     self.goal_x = goal[0] if self.goal_x is None else self.goal_x + GOAL_SMOOTHING * (
         goal[0] - self.goal_x)
     base = base_planner.drive_to(r.base_pose, (self.goal_x, goal[1]), cfg,
-                                 max_omega=cfg.hold_max_omega)
+                                 max_omega=cfg.base.hold_max_omega)
     return controller.step(h.frames, r.q, h.wrench, to_base(twist, yaw), base, self.pi, cfg,
                            posture=self.posture)
 
@@ -116,9 +117,9 @@ class DoorOpener:
     """At the target angle, or no longer opening (a stop, a wall) but wide enough to pass."""
     hist = self.history[-STALL_PERIODS:]
     stalled = len(hist) == STALL_PERIODS and max(hist) - min(hist) < STALL_ANGLE
-    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + self.cfg.pass_clearance
-    return self.angle >= self.cfg.open_target_angle or (
-        self.angle >= self.cfg.open_enough_angle and stalled and wide)
+    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + self.cfg.st4.pass_clearance
+    return self.angle >= self.cfg.st4.open_target_angle or (
+        self.angle >= self.cfg.st4.open_enough_angle and stalled and wide)
 
   def step(self, r: Readings):
     """The subtask interface: a ``Step`` that is done once the door is open."""

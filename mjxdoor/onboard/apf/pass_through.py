@@ -1,7 +1,7 @@
 """After the door is open: the base moves in while the hand holds the door, the gripper lets
 go, the hand backs off the handle, the arm returns to q_init; then autonomous driving (here:
-along the doorway's line, ``base_planner.pass_line``, until ``pass_distance`` past the wall),
-lined up first (``staging``) where an RL ST4 left the base turned or off the line."""
+along the doorway's line, ``base_planner.pass_line``, until ``passing.pass_distance`` past the
+wall), lined up first (``staging``) where an RL ST4 left the base turned or off the line."""
 from __future__ import annotations
 
 import numpy as np
@@ -49,9 +49,9 @@ LEAF_MARGIN); the base then keeps ``FAR_SWEEP_MARGIN`` more off the leaf."""
 FAR_SWEEP_MARGIN = 0.3
 DRIVE_SPEED = 0.5
 """Base speed (m/s) through a push door's doorway once lined up, the hand off the door: at
-``base_max_v`` (0.25 m/s) a 0.9 m door's 12 N·m closer brought the released leaf back onto
+``base.base_max_v`` (0.25 m/s) a 0.9 m door's 12 N·m closer brought the released leaf back onto
 the base's side before its rear was past the leaf. (Past a pull door's leaf, on the robot's
-side, the base keeps ``base_max_v``: at 0.5 m/s the folded wrist met a 0.9 m leaf, 114 N.)"""
+side, the base keeps ``base.base_max_v``: at 0.5 m/s the folded wrist met a 0.9 m leaf, 114 N.)"""
 BACK_AWAY_SPEED = 0.1
 """Base speed (m/s) backing away from the open leaf."""
 BACK_AWAY_MAX = 0.6
@@ -63,15 +63,15 @@ LEAF_CLEARANCE = 0.1
 
 
 def clear_of_leaf(cfg: APFConfig, hold_pos_door, psi_x: int, held: bool = True) -> float:
-  """How far past the wall plane (m) the base drives through a door: ``pass_distance``, and on
-  a push door whose handle the hand held open (at ``hold_pos_door``, door frame), until its
-  rear edge is ``LEAF_CLEARANCE`` past the leaf's free edge. A closer swings the released
+  """How far past the wall plane (m) the base drives through a door: ``passing.pass_distance``,
+  and on a push door whose handle the hand held open (at ``hold_pos_door``, door frame), until
+  its rear edge is ``LEAF_CLEARANCE`` past the leaf's free edge. A closer swings the released
   leaf back; a base standing in the leaf's sweep is hit from the side (0.9 m door, 12 N·m
   closer: the base stopped at 0.94 m, the leaf met it 4 s after release)."""
   if psi_x <= 0 or not held:
-    return cfg.pass_distance
+    return cfg.passing.pass_distance
   leaf_end = float(hold_pos_door[0]) + rs.HANDLE_BACKSET
-  return max(cfg.pass_distance, leaf_end + rs.BASE_LENGTH_REAR + LEAF_CLEARANCE)
+  return max(cfg.passing.pass_distance, leaf_end + rs.BASE_LENGTH_REAR + LEAF_CLEARANCE)
 
 
 def segment_distance(point, segment) -> float:
@@ -87,16 +87,16 @@ class PassThrough:
                psi_y: int = 1, leaf=None):
     """``retreat_door``: for a hand that holds nothing (it pushed the leaf), the door-frame
     direction (3,) to back off in; it skips moving in and letting go. On a push door
-    (``psi_x`` > 0) a base turned past ``pass_ready_yaw`` does not move in either: the hand
+    (``psi_x`` > 0) a base turned past ``passing.pass_ready_yaw`` does not move in either: the hand
     lets go where it is, and, short of the doorway, the base backs straight out to
-    ``staging_depth`` before the arm folds back to q_init (``withdraw``: folded beside the
+    ``passing.staging_depth`` before the arm folds back to q_init (``withdraw``: folded beside the
     leaf, the forearm swept into it), the hand coming out along the door's normal.
     ``leaf``: the hinge and free edge (door frame) of a pull door's leaf standing open on the
     robot's side; before the arm folds, the base backs away from it (``back_away``) until
     the fold clears it."""
     self.cfg, self.leaf = cfg, leaf
     self.line_y = base_planner.pass_line(psi_y)
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     h = hand_state(r)
     self.hold_pos, self.hold_rot = h.pos_door.copy(), h.rot_door.copy()
     self.phase, self.t = "advance", 0.0
@@ -107,7 +107,7 @@ class PassThrough:
     self.push = psi_x > 0
     self.drive_until = clear_of_leaf(cfg, self.hold_pos, psi_x, held=self.retreat_door is None)
     if (self.retreat_door is None and psi_x > 0
-        and abs(float(wrap_angle(r.base_pose[2]))) > cfg.pass_ready_yaw):
+        and abs(float(wrap_angle(r.base_pose[2]))) > cfg.passing.pass_ready_yaw):
       self.phase = "release"  # too turned to move in holding the door: let go here
       if short_of_doorway(r.base_pose):  # and back out first
         self.withdraw = Staging(cfg, r.base_pose, self.line_y)
@@ -119,7 +119,7 @@ class PassThrough:
     if not (self.push and self.retreat_door is None):
       return False
     width = 2 * (abs(float(self.hold_pos[1])) + rs.HANDLE_STANDOFF)
-    gap = width / 2 - base_planner.HALF_WIDTH - self.cfg.side_margin - rs.DOOR_THICKNESS
+    gap = width / 2 - base_planner.HALF_WIDTH - self.cfg.base.side_margin - rs.DOOR_THICKNESS
     return abs(float(pose[1]) - self.line_y) < gap
 
   def _drive_on(self, pose) -> tuple[float, float]:
@@ -156,8 +156,8 @@ class PassThrough:
       base = (0.0, 0.0)
       if self.phase == "advance":
         # As far in as the arm's reach band allows, on the doorway's line.
-        goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.reach_min
-        squared = abs(float(wrap_angle(pose[2]))) <= cfg.drive_align_yaw
+        goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.base.reach_min
+        squared = abs(float(wrap_angle(pose[2]))) <= cfg.passing.drive_align_yaw
         if not squared:
           # Turn square in place first, the hand holding the door: an RL ST4 leaves the base
           # turned 0.2-0.3 rad, and a closer shuts a door let go of there while the base
@@ -165,10 +165,10 @@ class PassThrough:
           goal_x = pose[0]
         elif not lined_up(pose, self.line_y, cfg) and not self._in_lane(pose):
           # No nearer the doorway than the wall's face, nor back, pulling the door with it.
-          short = -rs.WALL_THICKNESS / 2 - cfg.side_margin - rs.BASE_LENGTH_FRONT
+          short = -rs.WALL_THICKNESS / 2 - cfg.base.side_margin - rs.BASE_LENGTH_FRONT
           goal_x = min(goal_x, max(pose[0], short))
         base = base_planner.drive_to(pose, (goal_x, self.line_y), cfg, max_v=ADVANCE_SPEED,
-                                     max_omega=cfg.hold_max_omega)
+                                     max_omega=cfg.base.hold_max_omega)
         # Within the planner's deadband the base has stopped: waiting on gains nothing.
         if (squared and abs(goal_x - pose[0]) <= base_planner.DEADBAND) or self.t > ADVANCE_TIME:
           self._next("release")
@@ -227,7 +227,7 @@ class PassThrough:
       return Step(cmd)
     if self.phase == "home":
       cmd, err = joint_move(r, Q_INIT, cfg, base=self._drive_on(pose))
-      if err < cfg.home_tolerance:
+      if err < cfg.passing.home_tolerance:
         return Step(cmd, DONE, "arm at q_init")
       if self.t > HOME_TIME:
         return Step(cmd, FAILED, f"arm did not reach q_init (error {err:.2f} rad)")
@@ -252,10 +252,10 @@ class Drive:
 
   def __init__(self, cfg: APFConfig, r: Readings, psi_x: int, psi_y: int,
                until: float | None = None):
-    """``until``: how far past the wall plane (m) to drive (default ``pass_distance``;
+    """``until``: how far past the wall plane (m) to drive (default ``passing.pass_distance``;
     ``PassThrough.drive_until`` for the door it let go of)."""
     self.cfg, self.t = cfg, 0.0
-    self.until = cfg.pass_distance if until is None else float(until)
+    self.until = cfg.passing.pass_distance if until is None else float(until)
     self.push = psi_x > 0
     self.line_y = base_planner.pass_line(psi_y)
     self.staging = None

@@ -2,7 +2,7 @@
 
 Pulled, the handle swings toward the robot and then around to the far side of the leaf: past
 about 60–70° the hand would have to reach around the leaf to keep holding it. So the hand
-pulls to ``pull_release_angle``, lets go, backs off, goes around the free edge — found from
+pulls to ``st4.pull_release_angle``, lets go, backs off, goes around the free edge — found from
 the hinge and width the arc measured (``door_arc``) — and pushes the leaf's inner face with the
 side of the gripper, along the arc, until the door is open. The base stays put: the pull
 already backed it out of the leaf's sweep.
@@ -51,7 +51,7 @@ class PullThenPush:
     self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
     self.rotation = psi_x * psi_y
     self.pull = DoorOpener(cfg, psi_x, psi_y)
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.phase, self.t = "pull", 0.0
     self.u0 = np.array([0.0, -float(psi_y)])
     self.a0 = np.array([1.0, 0.0])
@@ -95,14 +95,14 @@ class PullThenPush:
     rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot_door
     # Workspace checker: a hand target too close to (or far from) the arm moves the base,
     # and one out of reach at its side turns it. Going round the edge, the hand holds
-    # nothing, and the base keeps each waypoint at ``around_reach``.
-    cfg = self.cfg
-    band = ((cfg.around_reach, cfg.around_reach) if self.phase == "around"
-            else (cfg.reach_min, cfg.reach_max))
-    v = workspace.reach_speed(target, h.frames.arm_base, *band, cfg.base_gain)
-    omega = workspace.reach_turn(target, h.frames.arm_base, cfg.reach_max, cfg.heading_gain,
-                                 cfg.hold_max_omega)
-    base = (float(np.clip(v, -cfg.base_max_v, cfg.base_max_v)), omega)
+    # nothing, and the base keeps each waypoint at ``st4.around_reach``.
+    cfg, b = self.cfg, self.cfg.base
+    band = ((cfg.st4.around_reach, cfg.st4.around_reach) if self.phase == "around"
+            else (b.reach_min, b.reach_max))
+    v = workspace.reach_speed(target, h.frames.arm_base, *band, b.base_gain)
+    omega = workspace.reach_turn(target, h.frames.arm_base, b.reach_max, b.heading_gain,
+                                 b.hold_max_omega)
+    base = (float(np.clip(v, -b.base_max_v, b.base_max_v)), omega)
     cmd = hand_to(h, r, target, rot, cfg, self.pi, max_linear=max_linear, base=base)
     return cmd, float(np.linalg.norm(target_door - h.pos_door))
 
@@ -113,7 +113,7 @@ class PullThenPush:
   def track_pull(self, r: Readings) -> str | None:
     """The pull phase's bookkeeping, whoever pulls (APF's opener, or an RL ST4 policy, which
     then calls ``self.pull.observe`` first): the door angle and the grasp point's path; at
-    ``pull_release_angle``, or a stall past 0.6 rad, the hinge and width the release needs,
+    ``st4.pull_release_angle``, or a stall past 0.6 rad, the hinge and width the release needs,
     and on to the release. A failure note, or None."""
     cfg = self.cfg
     self.angle = self.pull.angle
@@ -121,7 +121,7 @@ class PullThenPush:
     self.path.append(h.pos_door[:2].copy())
     hist = self.pull.history[-10:]
     stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE and self.angle > 0.6
-    if self.angle >= cfg.pull_release_angle or stalled:
+    if self.angle >= cfg.st4.pull_release_angle or stalled:
       # Where the leaf is matters from here on (the hand lets go and must find its edge
       # and face): from the path when it is a good arc, else from the hand's turn.
       fitted = self.arc.fit_path(self.path)
@@ -161,7 +161,7 @@ class PullThenPush:
             (self._point(a1, self.edge + 0.15, -0.10), self._hand_rot(a1)),
             (self._point(a1, self.edge + 0.15, t_leaf + SIDE + 0.04), self._hand_rot(a1)),
             (self._point(a1, self.edge - 0.12, t_leaf + SIDE + 0.02),
-             self._hand_rot(a1, cfg.pull_push_toe_in))]
+             self._hand_rot(a1, cfg.st4.pull_push_toe_in))]
         self._next("around")
       return Step(cmd, gripper=GRIPPER_OPEN)
     if self.phase == "around":
@@ -189,21 +189,22 @@ class PullThenPush:
     # of the hand (a 1.5 m bar door coasting to 73° while the estimate held 56°) would
     # otherwise stay out of the reach of the target, which runs at most LEAD ahead.
     hand_angle = float(self.rotation * np.angle(np.exp(1j * rel)))
-    if np.linalg.norm(h.wrench[:3]) > cfg.contact_force:
+    if np.linalg.norm(h.wrench[:3]) > cfg.st2.contact_force:
       self.angle = hand_angle
       self.felt = True
     else:
       self.angle = max(self.angle, hand_angle)
     self.history.append(self.angle)
-    step = cfg.open_speed * cfg.control_dt / self.along
-    self.push_angle = min(self.push_angle + step, self.angle + LEAD, cfg.open_target_angle + 0.05)
+    step = cfg.st4.open_speed * cfg.control_dt / self.along
+    self.push_angle = min(self.push_angle + step, self.angle + LEAD,
+                          cfg.st4.open_target_angle + 0.05)
     target = self._point(self.push_angle, self.along, off - PUSH_DEPTH)
-    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle, cfg.pull_push_toe_in),
-                      max_linear=cfg.open_speed)
+    cmd, _ = self._go(r, h, target, self._hand_rot(self.push_angle, cfg.st4.pull_push_toe_in),
+                      max_linear=cfg.st4.open_speed)
     hist = self.history[-10:]
     stalled = len(hist) == 10 and max(hist) - min(hist) < STALL_ANGLE
-    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.pass_clearance
-    if self.angle >= cfg.open_target_angle or (stalled and wide):
+    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + cfg.st4.pass_clearance
+    if self.angle >= cfg.st4.open_target_angle or (stalled and wide):
       if not self.felt:
         # The hand swept the whole arc without meeting the leaf: it came round on the leaf's
         # near side, as when the edge lies farther out than the pull's estimate. The leaf

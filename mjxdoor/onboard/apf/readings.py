@@ -44,16 +44,16 @@ def fault(r: Readings, cfg: APFConfig) -> str | None:
   for name in ("q", "qd", "effort", "force", "torque", "base_pose", "base_vel"):
     if not np.all(np.isfinite(getattr(r, name))):
       return f"sensor fault: non-finite {name}"
-  if np.any(np.abs(r.force) >= cfg.sensor_force_range) or np.any(
-      np.abs(r.torque) >= cfg.sensor_torque_range):
+  if np.any(np.abs(r.force) >= cfg.safety.sensor_force_range) or np.any(
+      np.abs(r.torque) >= cfg.safety.sensor_torque_range):
     return "sensor fault: wrist force/torque reading saturated"
   # The monitor watches the sensor's stream, not only this period's reading.
   force = max(float(np.linalg.norm(r.force)), r.peak_force)
   torque = max(float(np.linalg.norm(r.torque)), r.peak_torque)
-  if force > cfg.hard_force_limit:
-    return f"hard force limit: {force:.1f} N > {cfg.hard_force_limit} N"
-  if torque > cfg.hard_torque_limit:
-    return f"hard torque limit: {torque:.1f} N·m > {cfg.hard_torque_limit} N·m"
+  if force > cfg.safety.hard_force_limit:
+    return f"hard force limit: {force:.1f} N > {cfg.safety.hard_force_limit} N"
+  if torque > cfg.safety.hard_torque_limit:
+    return f"hard torque limit: {torque:.1f} N·m > {cfg.safety.hard_torque_limit} N·m"
   return None
 
 

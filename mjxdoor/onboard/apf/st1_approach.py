@@ -4,7 +4,7 @@ Each period's wrist view (depth + the segmentation mask) goes through
 ``handle_detection.estimate``; the pose is kept in the door frame (odometry), where a closed
 door's handle does not move, so the estimate survives the frames in which the handle is out
 of view or too close for the camera. The base drives (pure pursuit) to stand
-``approach_reach`` in front of the handle, facing the door's normal, with the hand at most
+``st1.approach_reach`` in front of the handle, facing the door's normal, with the hand at most
 ``MAX_HAND_LATERAL`` to the side; meanwhile the arm aligns the hand with the door normal at
 the handle's height. With no handle in view the base turns in place to look for one.
 
@@ -91,7 +91,7 @@ class Approach:
     # handle None: not classified yet; the caller sets it once a view shows the handle.
     self.cfg, self.handle = cfg, handle
     self.rng = np.random.default_rng(seed)
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.grasp_door: Grasp | None = None  # in the door frame
     self.estimate_base: hd.HandleEstimate | None = None
     self.grasp_cut_off = False  # whether grasp_door came from a view cut off by the border
@@ -177,7 +177,7 @@ class Approach:
     g, yaw = self.grasp_door, self.door_yaw()
     ahead = np.array([np.cos(yaw), np.sin(yaw)])
     left = np.array([-ahead[1], ahead[0]])
-    stand = g.position[:2] - self.cfg.approach_reach * ahead
+    stand = g.position[:2] - self.cfg.st1.approach_reach * ahead
     # Toward the doorway's centre line (y = 0), leaving the hand at most MAX_HAND_LATERAL aside.
     lateral = stand @ left
     return stand - np.clip(lateral, -MAX_HAND_LATERAL, MAX_HAND_LATERAL) * left
@@ -187,7 +187,7 @@ class Approach:
     reason = self.observe(r, view) if view is not None else "no view"
     if self.grasp_door is None:
       self.misses += 1
-      if self.misses > cfg.detection_retries:
+      if self.misses > cfg.st1.detection_retries:
         return Step(_still(r, cfg, self.pi, self.home_pos), FAILED, f"no handle found: {reason}")
       turn = SEARCH_RATE * search_direction(self.misses)
       return Step(_still(r, cfg, self.pi, self.home_pos, base=(0.0, turn)))
@@ -200,18 +200,18 @@ class Approach:
     err = abs(float(off @ ahead))
     lateral = abs(float(off @ np.array([-ahead[1], ahead[0]])))
     yaw_err = abs(float(np.angle(np.exp(1j * (yaw - pose[2])))))
-    base = base_planner.drive_to(pose, goal, cfg, final_yaw=yaw, max_v=cfg.approach_speed,
-                                deadband=cfg.approach_tolerance / 2)
-    if err < cfg.approach_tolerance:
-      base = (0.0, float(np.clip(cfg.heading_gain * (yaw - pose[2]), -cfg.base_max_omega,
-                                 cfg.base_max_omega)))
-    at_depth = err < cfg.approach_tolerance and yaw_err < cfg.approach_heading_tolerance
+    base = base_planner.drive_to(pose, goal, cfg, final_yaw=yaw, max_v=cfg.st1.approach_speed,
+                                deadband=cfg.st1.approach_tolerance / 2)
+    if err < cfg.st1.approach_tolerance:
+      turn = cfg.base.base_max_omega
+      base = (0.0, float(np.clip(cfg.base.heading_gain * (yaw - pose[2]), -turn, turn)))
+    at_depth = err < cfg.st1.approach_tolerance and yaw_err < cfg.st1.approach_heading_tolerance
     self.parked = self.parked + 1 if at_depth and lateral >= LATERAL_TOLERANCE else 0
     if self.parked >= PARKED_PERIODS and lateral >= LATERAL_PARKED_TOLERANCE:
       self.backing, self.parked = BACK_OFF_PERIODS, 0  # too far aside: back off, come again
     if self.backing:
       self.backing -= 1
-      base = (-cfg.approach_speed, 0.0)
+      base = (-cfg.st1.approach_speed, 0.0)
     # The arm aligns: hand at the handle's height, approach axis along the door normal.
     g = self.grasp_in_base(pose)
     target = np.array([self.home_pos[0], self.home_pos[1], g.position[2]])

@@ -1,13 +1,13 @@
 """ST2: reach slowly until the wrist feels the handle, grasp, and unlatch it by type.
 
-Phases: ``pregrasp`` (hand ``pregrasp_distance`` in front of the grasp point, facing the
+Phases: ``pregrasp`` (hand ``st2.pregrasp_distance`` in front of the grasp point, facing the
 door), ``reach`` (a target creeping along the door normal until the wrist force passes
-``contact_force``), ``grasp`` (close the fingers, wait), ``unlatch`` (lever: press the grasp
+``st2.contact_force``), ``grasp`` (close the fingers, wait), ``unlatch`` (lever: press the grasp
 point down on its arc about the lever's axis; knob: twist about the approach axis; bar:
 nothing). Unlatching is the APF controller with high limits on the handle's manipulation axes
 (z and roll for a lever, roll for a knob) and low ones elsewhere; it stops when the
 manipulation axis' force or torque reaches its threshold Ω, Λ — the handle's end stop. A stop
-before ``unlatch_min_turn`` is a failed unlatch (a stuck or locked handle), and so is a hand
+before ``st2.unlatch_min_turn`` is a failed unlatch (a stuck or locked handle), and so is a hand
 that presses on without ever meeting a stop (nothing held).
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ MAX_TWIST = 1.6
 YIELDING_CONTACT = 0.5
 YIELDING_PERIODS = 3
 """A door that is not latched (a bar) swings away from the palm with less than
-``contact_force`` at the handle of a wide leaf (0.8 N at 1.5 m): this fraction of it, held
+``st2.contact_force`` at the handle of a wide leaf (0.8 N at 1.5 m): this fraction of it, held
 for this many periods, is contact too."""
 
 
@@ -49,7 +49,7 @@ class GraspAndUnlatch:
     self.cfg, self.handle, self.g = cfg, handle, grasp
     self.rot = rot_z(door_yaw_base)  # hand axes: approach into the door, z up
     self.approach = -grasp.normal / np.linalg.norm(grasp.normal)
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.phase, self.t = "pregrasp", 0.0
     self.reach_target = None
     self.yielding = 0  # periods in a row with a light contact force
@@ -66,7 +66,7 @@ class GraspAndUnlatch:
     h = hand_state(r)
     self.t += cfg.control_dt
     if self.phase == "pregrasp":
-      target = g.position - self.approach * cfg.pregrasp_distance
+      target = g.position - self.approach * cfg.st2.pregrasp_distance
       cmd = hand_to(h, r, target, self.rot, cfg, self.pi)
       err = np.linalg.norm(target - h.frames.ee_pos)
       if err < 0.01 or self.t > 6.0:
@@ -74,17 +74,17 @@ class GraspAndUnlatch:
         self.reach_target = h.frames.ee_pos.copy()
       return Step(cmd, gripper=GRIPPER_OPEN)
     if self.phase == "reach":
-      self.reach_target = self.reach_target + self.approach * cfg.reach_speed * cfg.control_dt
+      self.reach_target = self.reach_target + self.approach * cfg.st2.reach_speed * cfg.control_dt
       cmd = hand_to(h, r, self.reach_target, self.rot, cfg, self.pi,
-                    max_linear=2 * cfg.reach_speed)
+                    max_linear=2 * cfg.st2.reach_speed)
       force = np.linalg.norm(h.wrench[:3])
-      self.yielding = self.yielding + 1 if force > YIELDING_CONTACT * cfg.contact_force else 0
-      if force > cfg.contact_force or self.yielding >= YIELDING_PERIODS:
+      self.yielding = self.yielding + 1 if force > YIELDING_CONTACT * cfg.st2.contact_force else 0
+      if force > cfg.st2.contact_force or self.yielding >= YIELDING_PERIODS:
         self._enter("grasp")
         self.hold = h.frames.ee_pos.copy()
         return Step(cmd, note="contact")
       past = (h.frames.ee_pos - g.position) @ self.approach
-      if past > cfg.reach_overshoot:
+      if past > cfg.st2.reach_overshoot:
         return Step(cmd, FAILED, f"no contact {past:.3f} m past the estimated grasp point")
       return Step(cmd)
     if self.phase == "grasp":
@@ -108,20 +108,21 @@ class GraspAndUnlatch:
     at its stop builds force until the threshold says so."""
     cfg, g = self.cfg, self.g
     lever = self.handle is HandleType.LEVER
-    lim = np.array([cfg.force_limit_passive] * 3 + [cfg.torque_limit_passive] * 3)
+    fb = cfg.feedback
+    lim = np.array([fb.force_limit_passive] * 3 + [fb.torque_limit_passive] * 3)
     if lever:
       # Press the grip down (z: the manipulation axis, position-controlled so that the end
       # stop builds force); let it swing in y and roll as the lever turns, with a roll
       # feed-forward from the estimated lever radius — the radius is uncertain, so the
       # hand's y and roll follow the handle rather than a computed arc.
-      lim[2] = 2 * cfg.unlatch_force_threshold
-      self.press += cfg.unlatch_speed * cfg.control_dt
+      lim[2] = 2 * cfg.st2.unlatch_force_threshold
+      self.press += cfg.st2.unlatch_speed * cfg.control_dt
       target_pos = np.array([self.start_pos[0], h.frames.ee_pos[1], self.start_pos[2] - self.press])
       beta = _roll(h.frames.ee_rot) - self.turn_start
-      roll_rate = -g.lever_side * cfg.unlatch_speed / g.lever_radius
+      roll_rate = -g.lever_side * cfg.st2.unlatch_speed / g.lever_radius
     else:
-      lim[3] = 2 * cfg.unlatch_torque_threshold
-      self.press += cfg.unlatch_rate * cfg.control_dt
+      lim[3] = 2 * cfg.st2.unlatch_torque_threshold
+      self.press += cfg.st2.unlatch_rate * cfg.control_dt
       beta = self.press
       target_pos = self.start_pos
       roll_rate = 0.0
@@ -135,10 +136,10 @@ class GraspAndUnlatch:
     else:
       pushback = -np.sign(beta) * h.wrench[3]
     self.pushback = pushback
-    threshold = cfg.unlatch_force_threshold if lever else cfg.unlatch_torque_threshold
+    threshold = cfg.st2.unlatch_force_threshold if lever else cfg.st2.unlatch_torque_threshold
     self.result_turn = turn
     if pushback > threshold:
-      if turn < cfg.unlatch_min_turn:
+      if turn < cfg.st2.unlatch_min_turn:
         return Step(_hold_still(h, r, cfg, self.pi), FAILED,
                     f"handle stopped after {np.degrees(turn):.0f}°: not unlatched",
                     gripper=GRIPPER_CLOSED)
@@ -156,7 +157,7 @@ class GraspAndUnlatch:
                   gripper=GRIPPER_CLOSED)
     if turn > (MAX_PRESS / max(g.lever_radius, 0.05) if lever else MAX_TWIST):
       return Step(cmd, FAILED, "no end stop met: the handle is not held", gripper=GRIPPER_CLOSED)
-    if self.t > cfg.unlatch_timeout:
+    if self.t > cfg.st2.unlatch_timeout:
       return Step(cmd, FAILED, f"unlatch timed out after {np.degrees(turn):.0f}°",
                   gripper=GRIPPER_CLOSED)
     return Step(cmd, gripper=GRIPPER_CLOSED)

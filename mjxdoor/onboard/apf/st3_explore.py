@@ -1,7 +1,7 @@
 """ST3: the door's kinematics from exploratory motion and the wrist force (SPEC §6).
 
 Push along x (the door normal, the base faces the door after ST1): if the hand travels
-``explore_free_distance`` while |σ_x| stays under Ω_x the door opens by pushing (ψx = +1);
+``st3.explore_free_distance`` while |σ_x| stays under Ω_x the door opens by pushing (ψx = +1);
 if σ_x reaches Ω_x first it is blocked that way, and the same test is run pulling (ψx = −1);
 blocked both ways, the door is still latched (a failed unlatch). Then the hand opens the door
 compliantly — the low limits on y and yaw let the leaf steer it — until it has moved δ_x
@@ -39,13 +39,13 @@ class ExploreDoor:
   def __init__(self, cfg: APFConfig, r: Readings, normal=(1.0, 0.0, 0.0)):
     """``normal``: the closed door's horizontal normal in the door frame (ST1)."""
     self.cfg = cfg
-    self.pi = ForcePI(*cfg.feedback_gains, cfg.integral_limit)
+    self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     h = hand_state(r)
     self.start_pos, self.start_rot = h.frames.ee_pos.copy(), h.frames.ee_rot.copy()
     self.start_pos_door, self.start_rot_door = h.pos_door.copy(), h.rot_door.copy()
     self.normal = np.asarray(normal, float)
     # The handle's axis, fixed in the hand, turns with the leaf only (door_arc).
-    self.arc = DoorArc.start(1, 1, h.pos_door, h.rot_door, self.normal, cfg.radius_prior)
+    self.arc = DoorArc.start(1, 1, h.pos_door, h.rot_door, self.normal, cfg.st4.radius_prior)
     self.phase, self.t, self.offset = "push", 0.0, 0.0
     self.blocked: list[int] = []
     self.psi_x = self.psi_y = 0
@@ -54,9 +54,10 @@ class ExploreDoor:
   def _limits(self) -> np.ndarray:
     """High on x, where the door's resistance is measured; low elsewhere, y and yaw
     included, so that the hand follows the arc of a door that gives way."""
-    c = self.cfg
-    return np.array([c.explore_force_threshold * 1.5, c.force_limit_passive, c.force_limit_passive,
-                     c.torque_limit_passive, c.torque_limit_passive, c.torque_limit_passive])
+    fb = self.cfg.feedback
+    force, torque = fb.force_limit_passive, fb.torque_limit_passive
+    return np.array([self.cfg.st3.explore_force_threshold * 1.5, force, force,
+                     torque, torque, torque])
 
   def __call__(self, r: Readings) -> Step:
     cfg = self.cfg
@@ -66,9 +67,10 @@ class ExploreDoor:
     if self.phase in ("push", "pull", "return"):
       sign = {"push": 1, "pull": -1, "return": 0}[self.phase]
       if self.phase == "return":
-        self.offset += -np.sign(self.offset) * min(abs(self.offset), cfg.explore_speed * cfg.control_dt)
+        self.offset += -np.sign(self.offset) * min(abs(self.offset),
+                                                   cfg.st3.explore_speed * cfg.control_dt)
       else:
-        self.offset += sign * cfg.explore_speed * cfg.control_dt
+        self.offset += sign * cfg.st3.explore_speed * cfg.control_dt
       target = self.start_pos + np.array([self.offset, 0.0, 0.0])
       # y and yaw yield here too: a door that gives way does so on an arc, and a straight
       # pull against the arc would read as a blocked door.
@@ -79,7 +81,7 @@ class ExploreDoor:
           self.phase, self.t = "pull", 0.0
           self.pi.reset()
         return Step(cmd)
-      if -sign * h.wrench[0] > cfg.explore_force_threshold:  # the door pushes back
+      if -sign * h.wrench[0] > cfg.st3.explore_force_threshold:  # the door pushes back
         self.blocked.append(sign)
         if len(self.blocked) == 2:
           return Step(_hold(h, r, cfg, self.pi), FAILED,
@@ -87,19 +89,20 @@ class ExploreDoor:
         self.phase, self.t = "return", 0.0
         self.pi.reset()
         return Step(_hold(h, r, cfg, self.pi), note=f"{self.phase}: blocked")
-      if sign * moved > cfg.explore_free_distance:
+      if sign * moved > cfg.st3.explore_free_distance:
         self.psi_x = sign
         self.phase, self.t = "open", 0.0
         self.pi.reset()
         return Step(cmd, note=f"psi_x = {sign:+d}")
-      if self.t > cfg.explore_timeout:
-        return Step(cmd, FAILED, f"{self.phase}: neither moved nor blocked in {cfg.explore_timeout} s")
+      if self.t > cfg.st3.explore_timeout:
+        return Step(cmd, FAILED,
+                    f"{self.phase}: neither moved nor blocked in {cfg.st3.explore_timeout} s")
       return Step(cmd)
     # Compliant opening along ψx: y and yaw yield to the leaf.
-    self.offset += self.psi_x * cfg.explore_speed * cfg.control_dt
+    self.offset += self.psi_x * cfg.st3.explore_speed * cfg.control_dt
     target = self.start_pos + np.array([self.offset, h.frames.ee_pos[1] - self.start_pos[1], 0.0])
     cmd = hand_to(h, r, target, self._follow_rot(h), cfg, self.pi, limits=self._limits())
-    if self.psi_x * moved >= cfg.delta_x:
+    if self.psi_x * moved >= cfg.st3.delta_x:
       self.turn = self.arc.angle(h.rot_door)  # counter-clockwise positive (rotation +1)
       self.lateral = float((h.pos_door - self.start_pos_door)[1])
       if abs(self.turn) < MIN_TURN:
@@ -109,7 +112,7 @@ class ExploreDoor:
       return Step(_hold(h, r, cfg, self.pi), DONE,
                   f"psi_x={self.psi_x:+d}, psi_y={self.psi_y:+d} ({kind.value}); hand turned "
                   f"{self.turn:+.3f} rad, drifted {self.lateral:+.4f} m sideways")
-    if self.t > 3 * cfg.explore_timeout:
+    if self.t > 3 * cfg.st3.explore_timeout:
       return Step(cmd, FAILED, "compliant opening did not reach δ_x")
     return Step(cmd)
 

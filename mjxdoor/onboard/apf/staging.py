@@ -4,7 +4,7 @@ APF's own ST4 leaves the base square to a push door's doorway on its centre line
 may leave it turned 0.6–1.1 rad and 0.1–0.2 m off the line, its front already between the
 jambs; driving on from there (pure pursuit, its heading capped) jammed a front corner on the
 wall. A differential drive cannot slide sideways, so the base first backs straight out along
-its heading, the way it came, to ``staging_depth`` behind the wall, where a turn in place
+its heading, the way it came, to ``passing.staging_depth`` behind the wall, where a turn in place
 clears the wall; then it turns to face the doorway's line (``base_planner.pass_line``),
 drives onto it, and turns square to the doorway: turn, drive, turn.
 
@@ -45,10 +45,10 @@ def short_of_doorway(base_pose) -> bool:
 
 def lined_up(base_pose, line_y: float, cfg: APFConfig) -> bool:
   """Whether the base is on the doorway's line y = ``line_y`` and square to the doorway,
-  within ``drive_align_offset`` and ``drive_align_yaw``."""
+  within ``passing.drive_align_offset`` and ``passing.drive_align_yaw``."""
   _, y, yaw = base_pose
-  return (abs(y - line_y) <= cfg.drive_align_offset
-          and abs(float(wrap_angle(yaw))) <= cfg.drive_align_yaw)
+  return (abs(y - line_y) <= cfg.passing.drive_align_offset
+          and abs(float(wrap_angle(yaw))) <= cfg.passing.drive_align_yaw)
 
 
 def needs_staging(base_pose, psi_x: int, line_y: float, cfg: APFConfig) -> bool:
@@ -59,10 +59,10 @@ def needs_staging(base_pose, psi_x: int, line_y: float, cfg: APFConfig) -> bool:
 
 def needs_squaring(base_pose, psi_x: int, cfg: APFConfig) -> bool:
   """Whether a base already between a push door's jambs is turned too far to steer on
-  (beyond ``max_heading``): driving ahead, it would swing its front into the leaf (an RL ST4
+  (beyond ``base.max_heading``): driving ahead, it would swing its front into the leaf (an RL ST4
   left it 0.7–1.1 rad on 1.25–1.5 m doors); turning in place there, its corners stay clear."""
   return (psi_x > 0 and not short_of_doorway(base_pose)
-          and abs(float(wrap_angle(base_pose[2]))) > cfg.max_heading)
+          and abs(float(wrap_angle(base_pose[2]))) > cfg.base.max_heading)
 
 
 class Staging:
@@ -101,13 +101,13 @@ class Staging:
     """Turn rate toward ``target``: proportional, capped, and slow enough near it to stop
     there at ``TURN_ACCELERATION``."""
     err = float(wrap_angle(target - yaw))
-    rate = min(self.cfg.heading_gain * abs(err), self.cfg.base_max_omega,
+    rate = min(self.cfg.base.heading_gain * abs(err), self.cfg.base.base_max_omega,
                np.sqrt(2 * TURN_ACCELERATION * abs(err)))
     return float(np.sign(err) * rate)
 
   def _speed(self, distance: float) -> float:
     """Speed for ``distance`` left, as ``_turn``'s rate, but never below ``CREEP_SPEED``."""
-    speed = min(self.cfg.base_gain * distance, self.cfg.base_max_v,
+    speed = min(self.cfg.base.base_gain * distance, self.cfg.base.base_max_v,
                 np.sqrt(2 * LINEAR_ACCELERATION * distance))
     return float(max(speed, CREEP_SPEED))
 
@@ -135,7 +135,7 @@ class Staging:
       self.failed = f"could not line up with the doorway in {STAGING_TIME:.0f} s ({self.phase})"
       return 0.0, 0.0
     if self.phase == "back":
-      left = x + cfg.staging_depth
+      left = x + cfg.passing.staging_depth
       if left > 0:
         if np.linalg.norm(np.array([x, y]) - self.start) > BACK_OUT_MAX:
           self.failed = (f"backed out {BACK_OUT_MAX} m and still {left:.2f} m short of the "

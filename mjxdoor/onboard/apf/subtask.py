@@ -33,12 +33,12 @@ def facing(yaw: float) -> np.ndarray:
 
 
 def joint_move(r: Readings, target: np.ndarray, cfg: APFConfig, base=(0.0, 0.0)):
-  """Joint-space P move toward ``target`` (rad), scaled into ``cfg.joint_move_scale`` of the
+  """Joint-space P move toward ``target`` (rad), scaled into ``cfg.arm.joint_move_scale`` of the
   velocity limits. Slow on purpose: near q_init joints 1 and 3 are nearly coaxial, and the
   two velocity servos driving fast, opposite turns of the links between them were seen to
   whip the arm around in simulation."""
-  qd = cfg.pose_gain * arm_model.joint_error(target, r.q)
-  peak = np.max(np.abs(qd) / (arm_model.MAX_VELOCITY * cfg.joint_move_scale))
+  qd = cfg.arm.pose_gain * arm_model.joint_error(target, r.q)
+  peak = np.max(np.abs(qd) / (arm_model.MAX_VELOCITY * cfg.arm.joint_move_scale))
   qd = qd / peak if peak > 1 else qd
   err = float(np.max(np.abs(arm_model.joint_error(target, r.q))))
   return controller.Command(qd, float(base[0]), float(base[1]), np.zeros(6), np.zeros(6)), err
@@ -49,9 +49,9 @@ def hand_to(h: HandState, r: Readings, pos, rot, cfg: APFConfig, pi: ForcePI,
             feedforward=None, carried: bool = False) -> controller.Command:
   """APF step with the position controller aimed at a hand pose (base frame). ``carried``:
   the target rides with the base (ST1), so the arm does not counter the base's motion."""
-  twist = controller.pose_twist(h.frames.ee_pos, h.frames.ee_rot, pos, rot, cfg.pose_gain,
-                                cfg.max_linear_speed if max_linear is None else max_linear,
-                                cfg.max_angular_speed)
+  twist = controller.pose_twist(h.frames.ee_pos, h.frames.ee_rot, pos, rot, cfg.arm.pose_gain,
+                                cfg.arm.max_linear_speed if max_linear is None else max_linear,
+                                cfg.arm.max_angular_speed)
   if feedforward is not None:
     twist = twist + feedforward
   if carried:

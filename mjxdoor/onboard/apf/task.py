@@ -115,8 +115,8 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfi
 
 def _policy_pulls(opener) -> bool:
   """Whether an RL ST4 still commands: on a pull door that APF finishes
-  (``rl_pull_handover``) only until APF's pull phase would let go; on a push door until APF
-  takes it over (``rl_push_handover_angle``), if it does."""
+  (``guard.rl_pull_handover``) only until APF's pull phase would let go; on a push door until APF
+  takes it over (``guard.rl_push_handover_angle``), if it does."""
   if isinstance(opener, PullThenPush):
     return opener.phase == "pull"
   return not opener.taken_over
@@ -125,16 +125,16 @@ def _policy_pulls(opener) -> bool:
 def check_policy_fits(policy, cfg: APFConfig) -> None:
   """Refuse a policy whose training never covered the pull this configuration would ask of
   it: one trained to hand pull doors over (its environment's ``pull_handover_angle``) pulls
-  only that far, so APF must take over (``rl_pull_handover``) no later than there."""
+  only that far, so APF must take over (``guard.rl_pull_handover``) no later than there."""
   handover = getattr(policy, "trained_pull_handover_angle", 0.0)  # an onboard.Policy says
   if not handover:
     return
-  if not cfg.rl_pull_handover:
+  if not cfg.guard.rl_pull_handover:
     raise ValueError(f"the policy was trained to hand pull doors over at {handover:.2f} rad "
-                     "and never pulled further: run it with rl_pull_handover = 1")
-  if cfg.pull_release_angle > handover + 1e-6:
-    raise ValueError(f"pull_release_angle {cfg.pull_release_angle:.2f} rad lies beyond the "
-                     f"{handover:.2f} rad the policy was trained to pull doors to")
+                     "and never pulled further: run it with guard.rl_pull_handover = True")
+  if cfg.st4.pull_release_angle > handover + 1e-6:
+    raise ValueError(f"st4.pull_release_angle {cfg.st4.pull_release_angle:.2f} rad lies beyond "
+                     f"the {handover:.2f} rad the policy was trained to pull doors to")
 
 
 def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float = 180.0,
@@ -185,7 +185,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
                     why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)")
       else:
         opener.observe_policy(h)
-        if 0 < cfg.rl_push_handover_angle <= opener.angle:  # APF opens on from the next period
+        # APF opens on from the next period.
+        if 0 < cfg.guard.rl_push_handover_angle <= opener.angle:
           opener.taken_over = True
         # The policy's training episodes ended at its open angle: past it, it would go on
         # pushing a door already at its stop (the wrist force then spikes past the limit).
@@ -204,18 +205,18 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     c = step.command
     qd = c.joint_velocity
     if not rl_now:
-      qd = limit_acceleration(sent, qd, cfg.joint_acceleration_limit * cfg.control_dt,
+      qd = limit_acceleration(sent, qd, cfg.arm.joint_acceleration_limit * cfg.control_dt,
                               *_limit_velocities(r.q, cfg))
     elif guard.enabled:  # off, the policy's raw actions go out, as in its training
-      qd = limit_acceleration(sent, qd, cfg.rl_guard_acceleration * cfg.control_dt)
+      qd = limit_acceleration(sent, qd, cfg.guard.rl_guard_acceleration * cfg.control_dt)
     robot.command(qd, c.v, c.omega)
     sent = qd
     robot.step()
     t += cfg.control_dt
     if name == "ST4":
       st4_t += cfg.control_dt
-      if step.status != DONE and st4_t >= cfg.st4_timeout:
-        step = Step(c, FAILED, f"door not open after {cfg.st4_timeout:.0f} s "
+      if step.status != DONE and st4_t >= cfg.st4.st4_timeout:
+        step = Step(c, FAILED, f"door not open after {cfg.st4.st4_timeout:.0f} s "
                                f"({np.degrees(opener.angle):.0f}° estimated)")
     if on_step:
       on_step()
@@ -236,7 +237,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       gb = st1.grasp_in_base(r.base_pose)
       # The handle is on the latch side of the doorway's centre line (door frame y = 0).
       latch_side = float(np.sign(g.position[1]) or 1.0)
-      hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.grasp_yaw
+      hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.st2.grasp_yaw
       handle = st1.handle
       result.handle_class = handle.value
       current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(hand_yaw)))
@@ -245,7 +246,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     elif name == "ST3":
       result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
       result.opening = opening_type(st3.psi_x, st3.psi_y).value
-      pull = st3.psi_x < 0 and (policy is None or cfg.rl_pull_handover == 1)
+      pull = st3.psi_x < 0 and (policy is None or cfg.guard.rl_pull_handover)
       opener = (PullThenPush if pull else DoorOpener)(cfg, st3.psi_x, st3.psi_y)
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
@@ -279,9 +280,9 @@ def limit_acceleration(previous: np.ndarray, wanted: np.ndarray, max_change: flo
 
 def _limit_velocities(q, cfg: APFConfig) -> tuple[np.ndarray, np.ndarray]:
   """Per joint, the velocities (rad/s) that stay, for one period, within the position limits
-  less ``joint_limit_margin`` (as ``ik.solve`` bounds them)."""
-  lo = arm_model.LOWER + cfg.joint_limit_margin
-  hi = arm_model.UPPER - cfg.joint_limit_margin
+  less ``arm.joint_limit_margin`` (as ``ik.solve`` bounds them)."""
+  lo = arm_model.LOWER + cfg.arm.joint_limit_margin
+  hi = arm_model.UPPER - cfg.arm.joint_limit_margin
   return (lo - q) / cfg.control_dt, (hi - q) / cfg.control_dt
 
 
