@@ -49,14 +49,14 @@ def _start_posture_tables(config: DoorEnvConfig):
   """``config.start_postures`` as tables over (opening, handle) in the order of
   ``config.openings`` × ``config.handles``: joint angles (…, K, 7), grasp points in the base
   frame (…, K, 3) and the count of recorded postures per pair (rows past it repeat)."""
-  from mjxdoor.sim import handover
-  path = handover.resolve(config.start_postures)
-  rec = handover.load(path)
+  from mjxdoor.onboard import postures
+  path = postures.resolve(config.start_postures)
+  rec = postures.load(path)
   rows = []
   for o in config.openings:
     for h in config.handles:
-      match = np.nonzero((rec["opening"] == handover.OPENINGS.index(o.value))
-                         & (rec["handle"] == handover.HANDLES.index(h.value)))[0]
+      match = np.nonzero((rec["opening"] == postures.OPENINGS.index(o.value))
+                         & (rec["handle"] == postures.HANDLES.index(h.value)))[0]
       if not len(match):
         raise ValueError(f"start_postures {path}: no hand-over posture of a {o.value} door "
                          f"with a {h.value} handle")

@@ -69,6 +69,10 @@ GRIPPER_STROKE = 0.106
 GRIPPER_FORCE = 170.0
 GRIPPER_LENGTH = 0.14  # flange to fingertip
 GRASP_DEPTH = 0.115  # flange to the point held between the fingers
+# Rotation from the tool flange frame (z = approach) to the "ee" frame (x = approach, z =
+# up at the home posture), as a quaternion (w, x, y, z): x_ee = z_tool, y_ee = −y_tool...
+# worked out from the Gen3 chain; tests/test_scene.py pins it against forward kinematics.
+EE_FROM_TOOL_QUAT = (0.5, -0.5, -0.5, -0.5)
 GRIPPER_HALF_WIDTH = 0.045
 
 # Omo R1 differential-drive base. Base link = wheel-axle centre on the floor.

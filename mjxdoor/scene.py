@@ -36,10 +36,6 @@ BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 ARM_JOINTS = tuple(j.name for j in rs.GEN3_JOINTS)
 ARM_BODIES = ("shoulder", "half_arm_1", "half_arm_2", "forearm", "wrist_1", "wrist_2",
               "bracelet")
-# Rotation from the tool flange frame (z = approach) to the "ee" frame (x = approach, z =
-# up at the home posture), as a quaternion (w, x, y, z): x_ee = z_tool, y_ee = −y_tool...
-# worked out from the Gen3 chain; tests/test_scene.py pins it against forward kinematics.
-EE_FROM_TOOL_QUAT = (0.5, -0.5, -0.5, -0.5)
 
 
 @dataclass(frozen=True)
@@ -211,7 +207,7 @@ def _arm_xml(cfg: SceneConfig) -> str:
   gripper = f"""
       <body name="gripper" pos="0 0 {rs.TOOL_OFFSET_Z}" euler="{rs.TOOL_ROLL:.6g} 0 0" gravcomp="1">
         <site name="ft" pos="0 0 0" size="0.01" group="{DECOR_GROUP}"/>
-        <site name="ee" pos="0 0 {rs.GRASP_DEPTH}" quat="{_f(*EE_FROM_TOOL_QUAT)}" size="0.01" group="{DECOR_GROUP}"/>
+        <site name="ee" pos="0 0 {rs.GRASP_DEPTH}" quat="{_f(*rs.EE_FROM_TOOL_QUAT)}" size="0.01" group="{DECOR_GROUP}"/>
         <geom name="ft_disk" type="cylinder" fromto="0 0 0 0 0 0.03" size="0.04" mass="{rs.FT_SENSOR_MASS}"
               group="{ROBOT_GROUP}" material="dark" contype="0" conaffinity="0"/>
         <geom name="gripper_col" type="box" pos="0 0 0.075" size="0.03 {rs.GRIPPER_HALF_WIDTH} 0.045"

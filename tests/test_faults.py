@@ -10,7 +10,7 @@ import pytest
 from mjxdoor import cli, robot_spec as rs
 from mjxdoor.onboard import Policy, PolicyFileError, layout, npzfile
 from mjxdoor.onboard.segmentation import HandleSegmenter, SegmentationFileError
-from mjxdoor.sim import handover
+from mjxdoor.onboard import postures
 
 SHIPPED = "artifacts/door_push_ccw.npz"
 
@@ -71,7 +71,7 @@ def test_a_file_of_the_older_container_is_refused_then_converted_never_blessed(t
 
 @pytest.mark.parametrize("loader, error", [(Policy.load, PolicyFileError),
                                            (HandleSegmenter.load, SegmentationFileError),
-                                           (handover.load, handover.HandoverFileError)])
+                                           (postures.load, postures.HandoverFileError)])
 def test_files_that_are_not_npz_files_say_so_and_never_suggest_pickle(tmp_path, loader, error):
   (tmp_path / "random.npz").write_bytes(np.random.default_rng(0).bytes(4096))
   (tmp_path / "text.npz").write_text("hidden_0_kernel = [[1, 2], [3, 4]]\n")

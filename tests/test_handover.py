@@ -6,9 +6,10 @@ import pytest
 
 import envs
 from mjxdoor import kinematics, robot_spec as rs
+from mjxdoor.onboard import postures
 from mjxdoor.sim import handover
 
-SHIPPED = handover.resolve("artifacts/handover_postures.npz")
+SHIPPED = postures.resolve("artifacts/handover_postures.npz")
 
 
 def test_the_sequence_pauses_before_st4_in_a_posture_unlike_the_grasp_posture():
@@ -28,27 +29,27 @@ def test_run_task_rejects_an_unknown_subtask_to_stop_before():
 
 
 def test_the_shipped_file_covers_every_opening_and_handle_type():
-  rec = handover.load(SHIPPED)
+  rec = postures.load(SHIPPED)
   pairs = set(zip(rec["opening"].tolist(), rec["handle"].tolist()))
   assert pairs == {(o, h) for o in range(4) for h in range(3)}
   assert ((rec["door_angle"] > 0.0) & (rec["door_angle"] < 0.5)).all()
 
 
 def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
-  rec = handover.load(SHIPPED)
-  path = handover.write(tmp_path / "h.npz", rec, {"note": "test"})
-  np.testing.assert_array_equal(handover.load(path)["q"], rec["q"])
+  rec = postures.load(SHIPPED)
+  path = postures.write(tmp_path / "h.npz", rec, {"note": "test"})
+  np.testing.assert_array_equal(postures.load(path)["q"], rec["q"])
   with np.load(path) as f:
     arrays = dict(f)
   arrays["q"] = arrays["q"] + 0.1  # changed after writing: the checksum no longer matches
   np.savez(tmp_path / "bad.npz", **arrays)
-  with pytest.raises(handover.HandoverFileError, match="checksum"):
-    handover.load(tmp_path / "bad.npz")
+  with pytest.raises(postures.HandoverFileError, match="checksum"):
+    postures.load(tmp_path / "bad.npz")
   (tmp_path / "junk.npz").write_bytes(b"not a zip")
-  with pytest.raises(handover.HandoverFileError, match="not an .npz hand-over postures file"):
-    handover.load(tmp_path / "junk.npz")
+  with pytest.raises(postures.HandoverFileError, match="not an .npz hand-over postures file"):
+    postures.load(tmp_path / "junk.npz")
   one_type = {k: v[rec["opening"] == 0] for k, v in rec.items()}
-  partial = handover.write(tmp_path / "push_ccw_only.npz", one_type, {})
+  partial = postures.write(tmp_path / "push_ccw_only.npz", one_type, {})
   with pytest.raises(ValueError, match="no hand-over posture of a push_cw door"):
     envs.make("door_any", start_postures=str(partial))
   with pytest.raises(ValueError, match="start_postures_share"):
@@ -59,7 +60,7 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   # Fixed doors: no closer pushes an ajar leaf back against the hand standing still.
   env = envs.make("door_any", handle="any", start_postures=str(SHIPPED),
                   start_postures_share=0.5, initial_angle_range=(0.0, 0.2), door_dynamics="fixed")
-  rec = handover.load(SHIPPED)
+  rec = postures.load(SHIPPED)
   names = [o.value for o in env.config.openings]
   n = 16
   s0 = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
@@ -70,7 +71,7 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   for i in range(n):
     opening = next(k for k, o in enumerate(env.config.openings)
                    if (o.psi_x, o.psi_y) == tuple(psi[i]))
-    own = rec["q"][(rec["opening"] == handover.OPENINGS.index(names[opening]))
+    own = rec["q"][(rec["opening"] == postures.OPENINGS.index(names[opening]))
                    & (rec["handle"] == handle[i])]
     side_grasp, _ = kinematics.grasp_posture(rs.HANDLE_HEIGHT, -psi[i, 1] * rs.GRASP_LATERAL_OFFSET)
     if np.abs(own - q[i]).max(1).min() < 1e-5:

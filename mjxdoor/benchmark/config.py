@@ -97,8 +97,8 @@ def validate(cfg: BenchmarkConfig) -> None:
   if cfg.start_postures:
     if set(cfg.controllers) != {"rl-mjx"}:
       raise ValueError(f"start_postures is for the rl-mjx controller only, not {list(cfg.controllers)}")
-    from mjxdoor.sim import handover  # a bad file is named before any episode runs
-    handover.load(handover.resolve(cfg.start_postures))
+    from mjxdoor.onboard import postures  # a bad file is named before any episode runs
+    postures.load(postures.resolve(cfg.start_postures))
   from mjxdoor.onboard.apf.config import APFConfig  # the robot's control period
   rs.hold_periods(cfg.hold_time, APFConfig.control_dt)  # named as itself, not as a grid problem
   # The environment's own checks hold the supported ranges (one home for those numbers).

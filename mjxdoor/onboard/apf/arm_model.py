@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjxdoor import robot_spec as rs
-from mjxdoor.scene import EE_FROM_TOOL_QUAT
 
 
 def _rot_x(a: float) -> np.ndarray:
@@ -38,7 +37,7 @@ _MOUNT = _transform(np.eye(3), rs.ARM_MOUNT_XYZ)
 _JOINT_OFFSETS = tuple(_transform(_rot_x(j.parent_to_child_roll), j.parent_to_child_xyz)
                        for j in rs.GEN3_JOINTS)
 _FLANGE = _transform(_rot_x(rs.TOOL_ROLL), (0.0, 0.0, rs.TOOL_OFFSET_Z))
-_EE = _transform(_quat_to_mat(EE_FROM_TOOL_QUAT), (0.0, 0.0, rs.GRASP_DEPTH))
+_EE = _transform(_quat_to_mat(rs.EE_FROM_TOOL_QUAT), (0.0, 0.0, rs.GRASP_DEPTH))
 
 LOWER = np.array([-j.limit if j.limit is not None else -np.inf for j in rs.GEN3_JOINTS])
 UPPER = -LOWER
