@@ -7,10 +7,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxdoor import paper_results
 from mjxdoor.onboard import layout
 
-PAPER_WIDTHS = (0.75, 0.9, 1.0, 1.25)
-PAPER_YAWS = (-0.3, 0.0, 0.3)
+PAPER_WIDTHS = paper_results.WIDTHS  # the paper's grid, defined once (mjxdoor/paper_results.py)
+PAPER_YAWS = paper_results.YAWS
 
 
 def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDTHS,

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 from agents.evaluate import PAPER_WIDTHS, PAPER_YAWS, make_grid_evaluator  # noqa: E402
 from mjxdoor import experiment  # noqa: E402
 from mjxdoor.onboard import Policy  # noqa: E402
-from mjxdoor.sim.sim2sim import jax_act  # noqa: E402
+from mjxdoor.benchmark.sim2sim import jax_act  # noqa: E402
 
 
 def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPER_WIDTHS,

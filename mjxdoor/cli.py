@@ -92,7 +92,7 @@ def _run_policy(args) -> int:
 
 def _sim2sim(args) -> int:
   import json
-  from mjxdoor.sim import sim2sim
+  from mjxdoor.benchmark import sim2sim
   r = sim2sim.measure(args.policy, episodes=args.episodes, opening=args.door,
                       lidar_rays_per_sector=args.lidar_rays,
                       collision_revokes_success=not args.paper_success,

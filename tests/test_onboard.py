@@ -164,7 +164,7 @@ def test_observation_builder_equals_the_environment_on_the_same_states():
 
 
 def test_sim2sim_compares_mjx_and_c_cell_by_cell(exported):
-  from mjxdoor.sim import sim2sim
+  from mjxdoor.benchmark import sim2sim
   r = sim2sim.measure(exported[0], widths=(0.9,), yaws=(0.1,), episodes=1, episode_steps=4)
   assert r["width"] == [pytest.approx(0.9)] and r["yaw"] == [pytest.approx(0.1)]
   assert len(r["mjx_success"]) == len(r["c_success"]) == 1
@@ -172,7 +172,7 @@ def test_sim2sim_compares_mjx_and_c_cell_by_cell(exported):
 
 
 def test_jax_twin_of_the_exported_policy_matches_numpy(exported):
-  from mjxdoor.sim import sim2sim
+  from mjxdoor.benchmark import sim2sim
   policy = Policy.load(exported[0])
   obs = np.asarray(jax.random.normal(jax.random.PRNGKey(8), (16, 53)) * 3)
   np.testing.assert_allclose(np.asarray(sim2sim.jax_act(policy)(None, jnp.asarray(obs))),
@@ -356,7 +356,8 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
 def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_path):
   """The C-robot episode of a policy trained to hand pulls over ends at its hand-over angle,
   a success, as its MJX episodes do; push doors and policies without one are unchanged."""
-  from mjxdoor.sim import run_policy, sim2sim
+  from mjxdoor.benchmark import sim2sim
+  from mjxdoor.sim import run_policy
   shipped = "artifacts/door_any_signs.npz"  # opens a 1 m Pull-CCW door alone in ~10 periods
 
   def handover_at(arrays):

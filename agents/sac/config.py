@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from mjxdoor import paper_results
+
 
 @dataclass(frozen=True)
 class SACConfig:
@@ -74,9 +76,9 @@ class TrainConfig:
   compile_eval_early: bool = True
   """Compile the grid evaluator in a background thread while the training program compiles,
   rather than at the first evaluation."""
-  eval_widths: tuple[float, ...] = (0.75, 0.9, 1.0, 1.25)
+  eval_widths: tuple[float, ...] = paper_results.WIDTHS
   """Door widths (m) of the evaluation grid: the paper's, 0.9 m unseen in its training."""
-  eval_yaws: tuple[float, ...] = (-0.3, 0.0, 0.3)
+  eval_yaws: tuple[float, ...] = paper_results.YAWS
   """Initial base yaws (rad) of the evaluation grid."""
   eval_from_start_postures: bool = False
   """Start every evaluation episode where ``env.start_postures`` records APF's ST3 handing

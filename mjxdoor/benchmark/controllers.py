@@ -90,7 +90,7 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   import envs
   from agents.evaluate import make_grid_evaluator
   from mjxdoor.sim.run_policy import EpisodeResult
-  from mjxdoor.sim.sim2sim import jax_act, policy_env_settings
+  from mjxdoor.benchmark.sim2sim import jax_act, policy_env_settings
   env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
                   start_postures=cfg.start_postures, door_dynamics=cfg.door_dynamics,
                   hold_time=cfg.hold_time, **policy_env_settings(policy))

@@ -1,10 +1,12 @@
-"""Sim-to-sim: one exported policy in batched MJX and on the MuJoCo C robot, cell by cell."""
+"""Sim-to-sim: one exported policy in batched MJX and on the MuJoCo C robot, cell by cell.
+It drives the learner's environment and evaluator as well as the simulated robot, so it sits
+with the benchmark, not in ``mjxdoor.sim`` (which knows no learner)."""
 from __future__ import annotations
 
 import numpy as np
 
-from agents.evaluate import PAPER_WIDTHS, PAPER_YAWS
 from mjxdoor import door_model
+from mjxdoor.paper_results import WIDTHS as PAPER_WIDTHS, YAWS as PAPER_YAWS
 from mjxdoor.onboard import Policy
 from mjxdoor.sim import run_policy
 
