@@ -211,8 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
   ts.add_argument("--out", help="run directory (default runs/<experiment name>)")
   ts.add_argument("--quiet", action="store_true")
   ts.set_defaults(func=_train_seg)
-  from mjxdoor.benchmark import cli as benchmark_cli  # benchmark, render, run
+  from mjxdoor.benchmark import cli as benchmark_cli  # benchmark, render
   benchmark_cli.add_commands(sub)
+  from mjxdoor import pipeline  # run
+  pipeline.add_command(sub)
   return parser
 
 

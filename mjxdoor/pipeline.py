@@ -19,6 +19,7 @@ import time
 
 from mjxdoor import experiment
 from mjxdoor.benchmark import config as bconfig
+from mjxdoor.benchmark.cli import command_line
 
 DEFAULT_CONTROLLERS = ("rl-mjx", "rl-c")
 
@@ -76,3 +77,24 @@ def run(name: str, sets=(), out=None, progress: bool = True, command: str | None
   record["grid_success"] = {k: sum(v) / len(v) for k, v in rates.items()}
   (run_dir / "run.json").write_text(json.dumps(record, indent=1), encoding="utf-8")
   return {"run_dir": run_dir, "record": record, "benchmark": result, "train": trained}
+
+
+def add_command(sub) -> None:
+  """The ``run`` subcommand (registered by ``mjxdoor.cli``)."""
+  rn = sub.add_parser("run", help="train → export → benchmark one experiment in one directory")
+  rn.add_argument("experiment", help="a file in experiments/ (name or path)")
+  rn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                  help="override a value: train.num_envs=64, benchmark.episodes=2 (repeatable)")
+  rn.add_argument("--out", help="run directory (default runs/<experiment name>)")
+  rn.add_argument("--quiet", action="store_true")
+  rn.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+  out = run(args.experiment, args.set, args.out, progress=not args.quiet,
+            command=command_line(args, ("experiment",)))
+  from mjxdoor.benchmark import report
+  print(report.markdown(out["benchmark"]))
+  stages = ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in out["record"]["stages"].items())
+  print(f"run directory {out['run_dir']} ({stages})")
+  return 0

@@ -1,4 +1,4 @@
-"""The ``benchmark``, ``render`` and ``run`` subcommands (registered by ``mjxdoor.cli``)."""
+"""The ``benchmark`` and ``render`` subcommands (registered by ``mjxdoor.cli``)."""
 from __future__ import annotations
 
 import shlex
@@ -9,7 +9,7 @@ from mjxdoor.sim.apf_cli import door_width
 OPENINGS = ["push_ccw", "push_cw", "pull_ccw", "pull_cw"]
 
 
-def _command_line(args, positional: tuple[str, ...] = ()) -> str:
+def command_line(args, positional: tuple[str, ...] = ()) -> str:
   """The command, rebuilt from the parsed arguments (whoever called ``mjxdoor.cli.main``)."""
   words = ["mjxdoor", args.command, *(str(getattr(args, p)) for p in positional)]
   for key, value in vars(args).items():
@@ -39,7 +39,7 @@ def _benchmark(args) -> int:
   from mjxdoor import benchmark
   cfg = benchmark.load(args.config, args.set, **_flags(args))
   result = benchmark.run(cfg, args.out, progress=not args.quiet, video_dir=args.video,
-                         command=_command_line(args))
+                         command=command_line(args))
   from mjxdoor.benchmark import report
   print(report.markdown(result))
   print(f"wrote {args.out}/grid.json, grid.md, grid.png")
@@ -57,17 +57,6 @@ def _render(args) -> int:
   print(f"{args.controller}, {cfg.openings[0]}, {args.width:g} m, yaw {args.yaw:+.2f}, seed "
         f"{cfg.seed}: success {bool(c['success_rate'])}, time to open {t}, collision "
         f"{bool(c['collision_rate'])}; wrote {args.out}")
-  return 0
-
-
-def _run(args) -> int:
-  from mjxdoor import pipeline
-  out = pipeline.run(args.experiment, args.set, args.out, progress=not args.quiet,
-                     command=_command_line(args, ("experiment",)))
-  from mjxdoor.benchmark import report
-  print(report.markdown(out["benchmark"]))
-  stages = ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in out["record"]["stages"].items())
-  print(f"run directory {out['run_dir']} ({stages})")
   return 0
 
 
@@ -120,11 +109,4 @@ def add_commands(sub) -> None:
   _grid_args(rd, controllers=False)
   rd.add_argument("--out", default="episode.gif", help=".gif (or .mp4 with imageio-ffmpeg)")
   rd.set_defaults(func=_render)
-  rn = sub.add_parser("run", help="train → export → benchmark one experiment in one directory")
-  rn.add_argument("experiment", help="a file in experiments/ (name or path)")
-  rn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                  help="override a value: train.num_envs=64, benchmark.episodes=2 (repeatable)")
-  rn.add_argument("--out", help="run directory (default runs/<experiment name>)")
-  rn.add_argument("--quiet", action="store_true")
-  rn.set_defaults(func=_run)
 
