@@ -15,6 +15,7 @@ from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import layout
 from mjxdoor.onboard.apf.config import SafetyConfig
+from mjxdoor import scene
 from mjxdoor.scene import PhysicsConfig
 
 _SAFETY = SafetyConfig()
@@ -141,6 +142,12 @@ class DoorEnvConfig:
   the door opened with nothing touched until the episode ends, as the paper and the onboard
   pipeline judge a run (any touch before the robot is through fails it). False: the door
   opened before any collision, whatever happens after."""
+  collision_clearance: float = 0.0
+  """Safety envelope (m) of the collision judgement (``SceneConfig.clearance``): a link or the
+  base this close to the wall or the leaf collides. 0: touching collides, as the benchmarks
+  judge on the C robot. A few millimetres of room in training are what a policy needs to
+  stay clear on the other simulator, whose trajectory drifts from MJX's by that much
+  (docs/FINDINGS.md)."""
   force_stop: float = _SAFETY.hard_force_limit
   """Peak grasp force (N) within a control period that ends the episode unopened, as the
   onboard safety monitor stops the robot at its hard force limit (``APFConfig.safety``: 90 N
@@ -253,6 +260,9 @@ class DoorEnvConfig:
     if not 0.0 <= self.pull_handover_angle < self.open_angle:
       raise ValueError(f"pull_handover_angle {self.pull_handover_angle} outside [0, open_angle "
                        f"{self.open_angle}) (0: no hand-over)")
+    if not 0.0 <= self.collision_clearance <= scene.MAX_CLEARANCE:
+      raise ValueError(f"collision_clearance {self.collision_clearance} m outside [0, "
+                       f"{scene.MAX_CLEARANCE}]")
     if not isinstance(self.collision_revokes_success, bool):
       raise ValueError(f"collision_revokes_success {self.collision_revokes_success!r} must be "
                        "true or false")

@@ -82,7 +82,8 @@ class DoorEnv(Env):
     scene_cfg = scene.SceneConfig(
         width=float(np.mean(config.width_range)), opening=first,
         handle=HandleType.LEVER if self._mixed_handles else self._handles[0],
-        latched=False, grasped=True, finger_joints=False, physics=config.physics)
+        latched=False, grasped=True, finger_joints=False, physics=config.physics,
+        clearance=config.collision_clearance)
     mj_model = scene.load_model(scene_cfg)
     # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR

@@ -32,6 +32,13 @@ DECOR_GROUP = 3
 OBSTACLE_GEOMS = ("wall_left", "wall_right", "leaf")
 ROBOT_COLLISION_GEOMS = ("base_col", "half_arm_1_col", "half_arm_2_col", "forearm_col",
                          "wrist_2_col", "gripper_col")
+"""The robot's shapes that meet the wall and the leaf (through their envelopes, if any); the
+gripper meets the walls only (the leaf is its to touch)."""
+MAX_CLEARANCE = 0.05
+"""Widest safety envelope (m) a scene takes: the robot is 0.66 m wide, the narrowest door
+0.75 m."""
+ENVELOPE_SUFFIX = "_envelope"
+"""Name suffix of the massless, invisible copy of a collision shape grown by the clearance."""
 BASE_JOINTS = ("base_x", "base_y", "base_yaw")
 ARM_JOINTS = tuple(j.name for j in rs.GEN3_JOINTS)
 ARM_BODIES = ("shoulder", "half_arm_1", "half_arm_2", "forearm", "wrist_1", "wrist_2",
@@ -86,10 +93,21 @@ class SceneConfig:
   hand_contacts: bool = False
   """Let the gripper touch the handle's grip and the leaf (``TOUCH_PAIR_PREFIX`` pairs), so
   the wrist sensor feels a reach; off in the RL env, which starts with the hand welded."""
+  clearance: float = 0.0
+  """Safety envelope (m) of the robot against the wall and the leaf: each link and the base
+  meets them through a copy of its shape grown by this much (``ENVELOPE_SUFFIX``), so that
+  coming this close is a contact, and so a collision. 0: touching is, as on the real robot.
+  Training may judge more strictly than the benchmarks, so that a policy keeps room for what
+  the other simulator (or the robot) does differently. Self-collision keeps the true shapes.
+  (A pair's ``margin`` cannot do this: MJX's box and capsule–box collisions report only
+  penetrating contacts.)"""
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
   def __post_init__(self):
     object.__setattr__(self, "opening", OpeningType.parse(self.opening))
+    if not 0.0 <= self.clearance <= MAX_CLEARANCE:
+      raise ValueError(f"clearance {self.clearance} m outside [0, {MAX_CLEARANCE}] (a safety "
+                       "envelope of a few centimetres at most)")
     object.__setattr__(self, "handle", HandleType.parse(self.handle))
     rs.check_door_width(self.width)
     if not 0.6 <= self.handle_height <= 1.3:
@@ -201,7 +219,8 @@ def _arm_xml(cfg: SceneConfig) -> str:
       <body name="{body}" pos="{_f(*j.parent_to_child_xyz)}" euler="{_f(j.parent_to_child_roll, 0, 0)}" gravcomp="1">
         <joint name="{j.name}" axis="0 0 1" {rng} armature="{rs.ARM_ARMATURE}" damping="{rs.ARM_JOINT_DAMPING}"/>
         <geom name="{name}" type="capsule" fromto="0 0 0 {_f(*nxt)}" size="{j.capsule_radius}"
-              mass="{j.link_mass}" group="{ROBOT_GROUP}" material="arm" contype="0" conaffinity="0"/>""")
+              mass="{j.link_mass}" group="{ROBOT_GROUP}" material="arm" contype="0" conaffinity="0"/>
+        {_envelope(name, "capsule", f'fromto="0 0 0 {_f(*nxt)}"', (j.capsule_radius,), cfg.clearance) if name in ROBOT_COLLISION_GEOMS else ""}""")
   # Bracelet -> gripper: the F/T sensor sits on the flange, the gripper in front of it.
   fingers = _fingers_xml(cfg)
   gripper = f"""
@@ -212,6 +231,7 @@ def _arm_xml(cfg: SceneConfig) -> str:
               group="{ROBOT_GROUP}" material="dark" contype="0" conaffinity="0"/>
         <geom name="gripper_col" type="box" pos="0 0 0.075" size="0.03 {rs.GRIPPER_HALF_WIDTH} 0.045"
               mass="{rs.GRIPPER_MASS}" group="{ROBOT_GROUP}" material="dark" contype="0" conaffinity="0"/>
+        {_envelope("gripper_col", "box", 'pos="0 0 0.075"', (0.03, rs.GRIPPER_HALF_WIDTH, 0.045), cfg.clearance)}
         <geom name="camera_body" type="box" pos="0 0.065 0.03" size="0.06 0.013 0.013" mass="0.01"
               group="{ROBOT_GROUP}" material="dark" contype="0" conaffinity="0"/>
         <camera name="wrist_rgbd" pos="0 0.065 0.045" xyaxes="-1 0 0 0 1 0" fovy="58"/>
@@ -236,10 +256,21 @@ def _fingers_xml(cfg: SceneConfig) -> str:
   return "".join(parts)
 
 
-def _contact_pairs() -> str:
-  pairs = [(r, o) for r in ("base_col", "half_arm_1_col", "half_arm_2_col", "forearm_col",
-                            "wrist_2_col") for o in OBSTACLE_GEOMS]
-  pairs += [("gripper_col", "wall_left"), ("gripper_col", "wall_right")]
+def _envelope(name: str, shape: str, placement: str, size: tuple[float, ...],
+              clearance: float) -> str:
+  """The envelope of collision shape ``name`` (a box's half-sizes or a capsule's radius grown
+  by ``clearance``), or nothing without a clearance."""
+  if clearance <= 0:
+    return ""
+  grown = _f(*(v + clearance for v in size))
+  return (f'<geom name="{name}{ENVELOPE_SUFFIX}" type="{shape}" {placement} size="{grown}" '
+          f'mass="0" rgba="0 0 0 0" group="{DECOR_GROUP}" contype="0" conaffinity="0"/>')
+
+
+def _contact_pairs(clearance: float = 0.0) -> str:
+  near = (lambda g: g + ENVELOPE_SUFFIX) if clearance > 0 else (lambda g: g)
+  pairs = [(near(r), o) for r in ROBOT_COLLISION_GEOMS[:-1] for o in OBSTACLE_GEOMS]
+  pairs += [(near("gripper_col"), "wall_left"), (near("gripper_col"), "wall_right")]
   # Self-collision: the distal links against the base and its column.
   pairs += [("forearm_col", "base_col"), ("wrist_2_col", "base_col"), ("gripper_col", "base_col")]
   return "\n    ".join(f'<pair geom1="{a}" geom2="{b}" condim="3" friction="0.6 0.6 0.005"/>'
@@ -287,6 +318,9 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
                   f'ctrlrange="0 {rs.GRIPPER_STROKE / 2:.6g}" forcerange="{-rs.GRIPPER_FORCE:.6g} {rs.GRIPPER_FORCE:.6g}"/>')
     finger_eq = '<joint name="finger_mimic" joint1="finger_right" joint2="finger_left" polycoef="0 1 0 0 0"/>'
   grasp_anchor = (0.0, 0.0, rs.GRASP_DEPTH)
+  base_centre = ((rs.BASE_LENGTH_FRONT - rs.BASE_LENGTH_REAR) / 2, 0, (rs.BASE_TOP + rs.BASE_BOTTOM) / 2)
+  base_half = ((rs.BASE_LENGTH_FRONT + rs.BASE_LENGTH_REAR) / 2, rs.ROBOT_WIDTH / 2,
+               (rs.BASE_TOP - rs.BASE_BOTTOM) / 2)
   integrator = {"euler": "Euler", "rk4": "RK4", "implicitfast": "implicitfast"}[p.integrator]
   return f"""<mujoco model="mjxdoor_{cfg.opening.value}_{cfg.handle.value}">
   <compiler angle="radian" autolimits="true"/>
@@ -327,9 +361,9 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
       <joint name="base_y" type="slide" axis="0 1 0" damping="1"/>
       <joint name="base_yaw" type="hinge" axis="0 0 1" damping="1"/>
       <inertial pos="-0.12 0 0.18" mass="{rs.BASE_MASS}" diaginertia="{_f(1.2, 1.5, rs.BASE_YAW_INERTIA)}"/>
-      <geom name="base_col" type="box" pos="{_f((rs.BASE_LENGTH_FRONT - rs.BASE_LENGTH_REAR) / 2, 0, (rs.BASE_TOP + rs.BASE_BOTTOM) / 2)}"
-            size="{_f((rs.BASE_LENGTH_FRONT + rs.BASE_LENGTH_REAR) / 2, rs.ROBOT_WIDTH / 2, (rs.BASE_TOP - rs.BASE_BOTTOM) / 2)}"
+      <geom name="base_col" type="box" pos="{_f(*base_centre)}" size="{_f(*base_half)}"
             material="base" group="{ROBOT_GROUP}" mass="0"/>
+      {_envelope("base_col", "box", f'pos="{_f(*base_centre)}"', base_half, cfg.clearance)}
       <geom name="wheel_left" type="cylinder" pos="0 {rs.WHEEL_TRACK / 2:.6g} {rs.WHEEL_RADIUS}" euler="1.5708 0 0"
             size="{rs.WHEEL_RADIUS} 0.03" material="dark" group="{DECOR_GROUP}" mass="0"/>
       <geom name="wheel_right" type="cylinder" pos="0 {-rs.WHEEL_TRACK / 2:.6g} {rs.WHEEL_RADIUS}" euler="1.5708 0 0"
@@ -359,7 +393,7 @@ def build_mjcf(cfg: SceneConfig = SceneConfig()) -> str:
     </body>
   </worldbody>
   <contact>
-    {_contact_pairs()}
+    {_contact_pairs(cfg.clearance)}
     {_touch_pairs() if cfg.hand_contacts else ""}
   </contact>
   <equality>

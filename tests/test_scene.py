@@ -112,3 +112,50 @@ def test_bad_scene_values_are_rejected():
     scene.SceneConfig(handle="rope")
   with pytest.raises(ValueError, match="timestep"):
     scene.PhysicsConfig(timestep=1.0)
+
+
+
+def _robot_near_wall(clearance: float, gap: float):
+  """A C robot whose closest part stands ``gap`` (m) in front of the wall beside the doorway."""
+  from mjxdoor.sim.robot import SimRobot
+  cfg = scene.SceneConfig(width=0.9, base_pose=(-1.5, 0.8, 0.0), clearance=clearance)
+  robot = SimRobot(cfg)
+  m, d = robot.m, robot.d
+  parts = [m.geom(n).id for n in scene.ROBOT_COLLISION_GEOMS]
+  walls = [m.geom(n).id for n in ("wall_left", "wall_right")]
+  dist = min(mujoco.mj_geomDistance(m, d, p, w, 2.0, None) for p in parts for w in walls)
+  d.qpos[robot.base_q[0]] += dist - gap
+  mujoco.mj_forward(m, d)
+  return robot
+
+
+@pytest.mark.parametrize("clearance, collides", [(0.0, False), (0.02, True)])
+def test_the_safety_envelope_judges_a_near_miss_alike_in_c_and_mjx(clearance, collides):
+  robot = _robot_near_wall(clearance, gap=0.01)  # 1 cm from the wall, touching nothing
+  m, d = robot.m, robot.d
+  assert m.npair == scene.num_contact_pairs() == 20  # the envelope replaces, adds no pair
+  mx = mjx.forward(mjx.put_model(m), mjx.put_data(m, d))
+  c_dist = d.contact.dist[:d.ncon].copy()
+  assert robot._is_collision() is collides  # pylint: disable=protected-access
+  robot.step()
+  assert robot.collided is collides
+  mjx_dist = np.asarray(mx._impl.contact.dist)  # pylint: disable=protected-access
+  assert bool(np.any(mjx_dist < 0)) is collides
+  if collides:  # both simulators see the envelope 1 cm deep in the wall
+    assert np.allclose(c_dist, -0.01, atol=1e-3)
+    assert np.allclose(mjx_dist[mjx_dist < 0], -0.01, atol=1e-3)
+  pairs = [{m.geom(m.pair_geom1[i]).name, m.geom(m.pair_geom2[i]).name} for i in range(m.npair)]
+  against_obstacles = [p - set(scene.OBSTACLE_GEOMS) for p in pairs if p & set(scene.OBSTACLE_GEOMS)]
+  own = [p for p in pairs if not p & set(scene.OBSTACLE_GEOMS)]
+  assert len(against_obstacles) == 17 and len(own) == 3
+  assert not any(g.endswith(scene.ENVELOPE_SUFFIX) for p in own for g in p)  # the true shapes
+  assert all(g.endswith(scene.ENVELOPE_SUFFIX) for (g,) in against_obstacles) is collides
+  assert m.body_subtreemass[0] == pytest.approx(
+      scene.load_model(scene.SceneConfig(width=0.9)).body_subtreemass[0])  # massless
+
+
+def test_a_bad_envelope_is_refused():
+  with pytest.raises(ValueError, match="clearance"):
+    scene.SceneConfig(clearance=-0.01)
+  with pytest.raises(ValueError, match="clearance"):
+    scene.SceneConfig(clearance=0.2)
