@@ -77,7 +77,7 @@ def main(argv=None) -> int:
   import argparse
   import mjxdoor  # noqa: F401
   import envs
-  from mjxdoor import experiment, export
+  from mjxdoor import export
   p = argparse.ArgumentParser(description=main.__doc__)
   p.add_argument("--env", default="door_push_ccw")
   p.add_argument("--worlds", type=int, default=96)
@@ -88,10 +88,10 @@ def main(argv=None) -> int:
   obs, act, success = collect(env, args.worlds, jax.random.PRNGKey(0))
   params, stats, loss = train(obs, act, steps=args.steps)
   arrays, names = export.policy_arrays(params, stats, True)
-  cfg = experiment.ExperimentConfig(name="bc_scripted", env=args.env)
-  export.write_policy(args.out, arrays, names, cfg, env.config, {
+  export.write_policy(args.out, arrays, names, env.config.policy_contract(), {
       "source": f"behaviour cloning of envs.scripted ({args.worlds} episodes, "
-                f"{obs.shape[0]} samples, scripted success {success:.2f}, fit MSE {loss:.4f})"})
+                f"{obs.shape[0]} samples, scripted success {success:.2f}, fit MSE {loss:.4f})"},
+      args.env, env.config)
   print(f"{obs.shape[0]} samples (scripted success {success:.2f}), fit MSE {loss:.4f}: wrote {args.out}")
   return 0
 

@@ -15,6 +15,7 @@ from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import layout
 from mjxdoor.onboard.apf.config import SafetyConfig
+from mjxdoor.onboard.contract import PolicyContract
 from mjxdoor import scene
 from mjxdoor.scene import PhysicsConfig
 
@@ -287,6 +288,16 @@ class DoorEnvConfig:
     if self.opening == ANY_OPENING:
       return tuple(OpeningType)
     return (OpeningType(self.opening),)
+
+  def policy_contract(self) -> PolicyContract:
+    """What a policy trained here reads and commands, as its exported file tells the robot
+    (flags as Python's own bools and numbers: a TOML override may have given numpy's)."""
+    return PolicyContract(observe_wrench=bool(self.observe_wrench),
+                          observe_door_signs=bool(self.observe_door_signs),
+                          action_space=self.action_space, action_speed=float(self.action_speed),
+                          open_angle=float(self.open_angle),
+                          pull_handover_angle=float(self.pull_handover_angle),
+                          wrist_guard=bool(self.wrist_guard))
 
 
 def _field_types(cls) -> dict[str, dataclasses.Field]:

@@ -549,19 +549,22 @@ class DoorEnv(Env):
     base = d.qpos[ids.base_qpos]
     base_pose = base.at[2].set(spatial.wrap_angle(base[2], jnp))
     base_vel = d.qvel[ids.base_dof]
-    obs = jnp.concatenate([q, qd, effort, ee_pos, ee_rpy, noisy, base_pose, base_vel])
+    obs = jnp.concatenate(layout.in_order({
+        "joint_pos": q, "joint_vel": qd, "joint_effort": effort,
+        "ee_pose": jnp.concatenate([ee_pos, ee_rpy]), "lidar": noisy, "base_pose": base_pose,
+        "base_vel": base_vel}))
     return obs, clean
 
   def _with_extras(self, obs, d, psi):
     """The observation with what the policy is told beyond the 53 readings
     (``layout.observation_fields``): the wrist's wrench at the end of the period, then the
     door's (ψx, ψy)."""
-    extras = []
+    extras = {}
     if self._cfg.observe_wrench:
-      extras.append(self._hand_wrench(d, *self._grasp_wrench(d)))
+      extras[layout.WRENCH_FIELD] = self._hand_wrench(d, *self._grasp_wrench(d))
     if self._cfg.observe_door_signs:
-      extras.append(psi)
-    return jnp.concatenate([obs, *extras]) if extras else obs
+      extras[layout.DOOR_SIGNS_FIELD] = psi
+    return jnp.concatenate([obs, *layout.in_order(extras)]) if extras else obs
 
   def _lidar(self, m, d):
     """Closest return per sector from ``mjx.ray`` against walls and door (noise-free)."""

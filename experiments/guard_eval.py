@@ -31,14 +31,15 @@ from mjxdoor.benchmark.sim2sim import jax_act  # noqa: E402
 def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPER_WIDTHS,
              yaws=PAPER_YAWS, initial_angle: float = 0.0) -> dict:
   policy = Policy.load(policy_path)
-  told = {"wrist_guard": guard, "observe_wrench": policy.observes_wrench,
-          "observe_door_signs": policy.door_signs}  # what the policy's inputs need
+  contract = policy.contract
+  told = {"wrist_guard": guard, "observe_wrench": contract.observe_wrench,
+          "observe_door_signs": contract.observe_door_signs}  # what the policy's inputs need
   overrides = [f"env.{k}={str(v).lower()}" for k, v in told.items()]
-  overrides.append(f'env.action_space="{policy.action_space}"')
+  overrides.append(f'env.action_space="{contract.action_space}"')
   cfg = experiment.load(exp, overrides)
   env = cfg.make_env()
-  if abs(policy.action_speed - env.config.action_speed) > 1e-6:
-    raise ValueError(f"{policy_path} was trained at action_speed {policy.action_speed:g}, the "
+  if abs(contract.action_speed - env.config.action_speed) > 1e-6:
+    raise ValueError(f"{policy_path} was trained at action_speed {contract.action_speed:g}, the "
                      f"experiment's environment runs {env.config.action_speed}")
   openings = env.config.openings
   start = time.perf_counter()

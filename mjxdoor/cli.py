@@ -58,8 +58,8 @@ def _compare_brax(args) -> int:
 
 
 def _export(args) -> int:
-  from mjxdoor import export
-  path = export.export(args.run_dir, args.checkpoint, args.out)
+  from agents.sac import runner
+  path = runner.export_checkpoint(args.run_dir, args.checkpoint, args.out)
   print(f"wrote {path}")
   return 0
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjxdoor.door_types import HandleType, OpeningType
-from mjxdoor.onboard import Policy
+from mjxdoor.onboard import Policy, PolicyContract
 from mjxdoor.onboard.apf import readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.st1_approach import Approach
@@ -148,9 +148,10 @@ def test_blind_camera_gives_no_handle_never_a_pose(broken):
 
 
 class _StillPolicy:
-  """The exported-policy interface (act, to_physical), commanding no motion."""
+  """The exported-policy interface (contract, act, to_physical), commanding no motion."""
 
   def __init__(self):
+    self.contract = PolicyContract()  # 53 readings in, joint velocities out, no hand-over
     self.observations, self.door_signs = [], []
 
   def act(self, obs, door_signs=None):
@@ -190,7 +191,7 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
   monkeypatch.setattr(apf_full, "run_full", fake_run_full)
   row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz",  # pylint: disable=protected-access
                             {"guard.rl_guard_force": 30.0}))
-  assert isinstance(seen[-1], Policy) and seen[-1].door_signs
+  assert isinstance(seen[-1], Policy) and seen[-1].contract.observe_door_signs
   # One door's error is recorded as that door's failure, named; the grid goes on.
   assert row["success"] is False and row["state"] == "ERROR"
   assert row["reason"] == "error: RuntimeError: the simulator broke" and row["width"] == 0.9

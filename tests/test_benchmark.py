@@ -21,7 +21,7 @@ CELL_KEYS = {"controller", "opening", "handle", "width", "yaw", "episodes", "suc
 def write_policy(path, scale: float = 1.0, seed: int = 0):
   """An exported policy file (the real format) with random (or, scale 0, zero) weights."""
   from mjxdoor import experiment, export
-  from mjxdoor.onboard import bench
+  from mjxdoor.onboard import PolicyContract, bench
   p = bench.random_policy(seed=seed)
   arrays = {}
   names = [f"hidden_{i}" for i in range(len(p.hidden))] + ["mean"]
@@ -31,7 +31,7 @@ def write_policy(path, scale: float = 1.0, seed: int = 0):
   arrays["obs_mean"] = p.obs_mean.astype(np.float32)
   arrays["obs_std"] = p.obs_std.astype(np.float32)
   cfg = experiment.load("smoke_cpu")
-  return export.write_policy(path, arrays, names, cfg, None, {"source": "test"})
+  return export.write_policy(path, arrays, names, PolicyContract(), {"source": "test"}, cfg.env)
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,12 @@ import pytest
 
 import envs
 from agents.checkpoint import Checkpointer
+from agents.sac import runner
 from agents.sac.train import Trainer
 from mjxdoor import experiment, export
-from mjxdoor.onboard import Policy, PolicyFileError, build_observation, layout, npzfile
+from mjxdoor.onboard import (Policy, PolicyContract, PolicyFileError, build_observation, layout,
+                             npzfile)
+from mjxdoor.onboard.policy import SCHEMA_VERSION
 
 BLOCKED = ("jax", "jaxlib", "flax", "brax", "mujoco", "optax", "orbax")
 
@@ -52,7 +55,7 @@ def exported(tmp_path_factory):
   ckpt = Checkpointer(run / "checkpoints")
   ckpt.save(100, ts)
   ckpt.close()
-  path = export.export(run)
+  path = runner.export_checkpoint(run)
   return path, trainer, ts
 
 
@@ -60,7 +63,7 @@ def test_the_policy_a_run_writes_equals_the_export_of_its_checkpoint(exported, t
   path, trainer, ts = exported
   cfg = experiment.load(str(path.parent / "config.toml"))
   direct = export.write_run_policy(path.parent, ts.policy_params, ts.normalizer, cfg,
-                                   trainer.env, 100, out=tmp_path / "direct.npz")
+                                   trainer.env.config, 100, out=tmp_path / "direct.npz")
   with np.load(path) as a, np.load(direct) as b:
     assert sorted(a.files) == sorted(b.files)
     for k in a.files:
@@ -76,9 +79,13 @@ def test_export_round_trip_and_parity_with_flax(exported):
   path, trainer, ts = exported
   policy = Policy.load(path)
   meta = policy.metadata
-  assert meta["schema_version"] == 1 and meta["layers"] == ["hidden_0", "hidden_1", "mean"]
-  assert meta["observation"]["size"] == 53 and meta["provenance"]["checkpoint_step"] == 100
-  assert [f["name"] for f in meta["observation"]["fields"]] == [n for n, _ in layout.OBSERVATION_FIELDS]
+  assert meta["schema_version"] == SCHEMA_VERSION == 2
+  assert meta["layers"] == ["hidden_0", "hidden_1", "mean"]
+  assert meta["contract"]["observation"]["size"] == 53
+  assert meta["provenance"]["checkpoint_step"] == 100
+  assert [f["name"] for f in meta["contract"]["observation"]["fields"]] == [
+      n for n, _ in layout.OBSERVATION_FIELDS]
+  assert policy.contract == experiment.load("smoke_cpu").make_env().config.policy_contract()
   obs = np.asarray(jax.random.normal(jax.random.PRNGKey(2), (64, 53)) * 2 + 1)
   flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(obs)))
   np.testing.assert_allclose(policy.act_batch(obs), flax_actions, atol=1e-5)
@@ -195,9 +202,9 @@ def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
   ckpt = Checkpointer(run / "checkpoints")
   ckpt.save(1, ts)
   ckpt.close()
-  policy = Policy.load(export.export(run))
-  assert policy.door_signs and policy.metadata["observation"]["size"] == 55
-  assert policy.metadata["observation"]["fields"][-1]["name"] == layout.DOOR_SIGNS_FIELD
+  policy = Policy.load(runner.export_checkpoint(run))
+  assert policy.contract.observe_door_signs and policy.contract.observation_size == 55
+  assert policy.metadata["contract"]["observation"]["fields"][-1]["name"] == layout.DOOR_SIGNS_FIELD
   flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(env_obs)))
   np.testing.assert_allclose(policy.act_batch(env_obs[:, :53], psi), flax_actions, atol=1e-5)
   np.testing.assert_allclose(policy.act(env_obs[0, :53], psi[0]), flax_actions[0], atol=1e-5)
@@ -213,7 +220,6 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   wrench scale); exported, the policy needs the wrench, refuses a non-finite one by name, and
   acts as the flax policy on the same 61 inputs."""
   from agents.checkpoint import saved_leaves
-  from agents.sac import runner
   base = ["train.num_envs=4", "train.replay_capacity=64", "train.min_replay=0",
           "env.observe_door_signs=true"]
   old_cfg = experiment.load("smoke_cpu", base)
@@ -259,10 +265,10 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   ckpt = Checkpointer(run / "checkpoints")
   ckpt.save(1, ts)
   ckpt.close()
-  policy_path = export.export(run)
+  policy_path = runner.export_checkpoint(run)
   policy = Policy.load(policy_path)
-  assert policy.observes_wrench and policy.door_signs
-  assert [f["name"] for f in policy.metadata["observation"]["fields"]][-2:] == [
+  assert policy.contract.observe_wrench and policy.contract.observe_door_signs
+  assert [f["name"] for f in policy.metadata["contract"]["observation"]["fields"]][-2:] == [
       layout.WRENCH_FIELD, layout.DOOR_SIGNS_FIELD]
   psi = obs[:, 59:]
   flax_actions = np.asarray(trainer.policy_fn(ts)(jnp.asarray(obs)))
@@ -273,11 +279,11 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
     policy.act(obs[0, :53], psi[0])
   with pytest.raises(ValueError, match="wrist_wrench"):
     policy.act(obs[0, :53], psi[0], np.full(6, np.nan))
-  assert not Policy.load(export.export(old_run)).observes_wrench
+  assert not Policy.load(runner.export_checkpoint(old_run)).contract.observe_wrench
 
   def swap_extras(arrays):  # the wrench and the door signs named in the wrong order
     meta = json.loads(str(arrays["metadata"]))
-    fields = meta["observation"]["fields"]
+    fields = meta["contract"]["observation"]["fields"]
     fields[-2]["name"], fields[-1]["name"] = fields[-1]["name"], fields[-2]["name"]
     arrays["metadata"] = np.asarray(json.dumps(meta))
   with pytest.raises(PolicyFileError, match="not the robot's layout"):
@@ -301,17 +307,24 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
 
 def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
   """The onboard pipeline stops commanding an RL ST4 at the door angle where the policy's
-  training episodes ended; a file that does not record it has no such angle."""
+  training episodes ended, as its contract says (not the environment's record, which is for
+  people); a contract that does not record it has no such angle."""
   path, _, _ = exported
   cfg = experiment.load("smoke_cpu")
-  assert Policy.load(path).trained_open_angle == pytest.approx(cfg.make_env().config.open_angle)
+  assert Policy.load(path).contract.open_angle == pytest.approx(cfg.make_env().config.open_angle)
 
   def drop_env(arrays):
     meta = json.loads(str(arrays["metadata"]))
     meta["env"] = {}
     arrays["metadata"] = np.asarray(json.dumps(meta))
   bare = _rewrite(path, tmp_path / "bare.npz", drop_env)
-  assert Policy.load(bare).trained_open_angle is None
+  assert Policy.load(bare).contract.open_angle == pytest.approx(cfg.make_env().config.open_angle)
+
+  def no_angle(arrays):
+    meta = json.loads(str(arrays["metadata"]))
+    meta["contract"]["open_angle"] = None
+    arrays["metadata"] = np.asarray(json.dumps(meta))
+  assert Policy.load(_rewrite(path, tmp_path / "unsaid.npz", no_angle)).contract.open_angle is None
 
 
 def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(exported, tmp_path):
@@ -320,18 +333,18 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
   from mjxdoor.onboard.apf import task
   from mjxdoor.onboard.apf.config import APFConfig
   path, _, _ = exported
-  assert Policy.load(path).trained_pull_handover_angle == 0.0
+  assert Policy.load(path).contract.pull_handover_angle == 0.0
   alone = APFConfig().with_changes({"guard.rl_pull_handover": False})
   task.check_policy_fits(Policy.load(path), alone)  # opens alone
 
   def handover_at(angle):
     def change(arrays):
       meta = json.loads(str(arrays["metadata"]))
-      meta["env"]["config"]["pull_handover_angle"] = angle
+      meta["contract"]["pull_handover_angle"] = angle
       arrays["metadata"] = np.asarray(json.dumps(meta))
     return change
   handing = Policy.load(_rewrite(path, tmp_path / "handover.npz", handover_at(1.0)))
-  assert handing.trained_pull_handover_angle == pytest.approx(1.0)
+  assert handing.contract.pull_handover_angle == pytest.approx(1.0)
   task.check_policy_fits(handing, APFConfig())  # APF lets go at 0.9 rad, within its 1.0
   with pytest.raises(ValueError, match="rl_pull_handover = True"):
     task.check_policy_fits(handing, APFConfig().with_changes({"guard.rl_pull_handover": False}))
@@ -341,16 +354,6 @@ def test_a_policy_trained_to_hand_pulls_over_runs_only_where_apf_takes_them(expo
   for bad in ("1.0", None, float("nan"), -0.5):
     with pytest.raises(PolicyFileError, match="pull_handover_angle"):
       Policy.load(_rewrite(path, tmp_path / "garbled.npz", handover_at(bad)))
-
-  def env_as(value):
-    def change(arrays):
-      meta = json.loads(str(arrays["metadata"]))
-      meta["env"] = value
-      arrays["metadata"] = np.asarray(json.dumps(meta))
-    return change
-  for bad in ("door_any", {"config": [1.0]}):
-    with pytest.raises(PolicyFileError, match="metadata env"):
-      Policy.load(_rewrite(path, tmp_path / "garbled_env.npz", env_as(bad)))
 
 
 def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_path):
@@ -382,12 +385,11 @@ def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path
   """``env.action_speed`` scales what an action of ±1 commands, in training and, through
   the file's ``scale_to_physical``, on the robot; a file that asks for more than the
   robot's velocity limits is refused by name."""
-  from mjxdoor import export as ex
   from envs.config import DoorEnvConfig
   env = experiment.load("smoke_cpu", ["env.action_speed=0.4"]).make_env()
   np.testing.assert_allclose(np.asarray(env._action_scale), 0.4 * np.asarray(layout.ACTION_SCALE),  # pylint: disable=protected-access
                              rtol=1e-6)
-  record = ex._layout_record(False, 0.4)["action"]["scale_to_physical"]  # pylint: disable=protected-access
+  record = env.config.policy_contract().to_dict()["action"]["scale_to_physical"]
   np.testing.assert_allclose(record, 0.4 * np.asarray(layout.ACTION_SCALE))
   path = exported[0]
   assert np.allclose(Policy.load(path).to_physical(np.ones(9)), layout.ACTION_SCALE)
@@ -395,21 +397,23 @@ def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path
   def scaled(factor):
     def edit(arrays):
       meta = json.loads(str(arrays["metadata"]))
-      meta["action"]["scale_to_physical"] = [factor * s for s in layout.ACTION_SCALE]
+      meta["contract"]["action"]["speed"] = factor
+      meta["contract"]["action"]["scale_to_physical"] = [factor * s for s in layout.ACTION_SCALE]
       arrays["metadata"] = np.asarray(json.dumps(meta))
     return edit
   slow = Policy.load(_rewrite(path, tmp_path / "slow.npz", scaled(0.4)))
   np.testing.assert_allclose(slow.to_physical(-np.ones(9)), -0.4 * np.asarray(layout.ACTION_SCALE))
-  assert slow.action_speed == pytest.approx(0.4) and Policy.load(path).action_speed == 1.0
+  assert slow.contract.action_speed == pytest.approx(0.4)
+  assert Policy.load(path).contract.action_speed == 1.0
 
   def uneven(arrays):
     scaled(0.4)(arrays)
     meta = json.loads(str(arrays["metadata"]))
-    meta["action"]["scale_to_physical"][0] *= 2
+    meta["contract"]["action"]["scale_to_physical"][0] *= 2
     arrays["metadata"] = np.asarray(json.dumps(meta))
-  with pytest.raises(PolicyFileError, match="times one factor"):
+  with pytest.raises(PolicyFileError, match="scale_to_physical .* velocity limits times speed 0.4"):
     Policy.load(_rewrite(path, tmp_path / "uneven.npz", uneven))
-  with pytest.raises(PolicyFileError, match="scale_to_physical"):
+  with pytest.raises(PolicyFileError, match="action_speed"):
     Policy.load(_rewrite(path, tmp_path / "fast.npz", scaled(1.5)))
   with pytest.raises(ValueError, match="action_speed"):
     DoorEnvConfig(action_speed=0.0)
@@ -428,11 +432,11 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
       arrays["mean_kernel"] = np.zeros_like(arrays["mean_kernel"])
       arrays["mean_bias"] = np.full_like(arrays["mean_bias"], 5.0)  # tanh(5): every action ~1
       meta = json.loads(str(arrays["metadata"]))
-      meta["env"]["config"]["wrist_guard"] = guarded
+      meta["contract"]["wrist_guard"] = guarded
       arrays["metadata"] = np.asarray(json.dumps(meta))
     return edit
 
-  assert Policy.load(exported[0]).wrist_guard is False
+  assert Policy.load(exported[0]).contract.wrist_guard is False
   sent = []
   original = run_policy.SimRobot.command
   monkeypatch.setattr(run_policy.SimRobot, "command",
@@ -441,7 +445,7 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
   runs = {}
   for guarded in (False, True):
     policy = Policy.load(_rewrite(exported[0], tmp_path / f"fast_{guarded}.npz", full_speed(guarded)))
-    assert policy.wrist_guard is guarded
+    assert policy.contract.wrist_guard is guarded
     sent.clear()
     run_policy.run_episode(policy, 0.9, 0.0, steps=3)
     runs[guarded] = [s for s in sent]
@@ -461,10 +465,9 @@ def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velo
   the C robot's runner sends the IK's joint velocities for the hand's twist (with the base's
   motion made up for); a file of an unknown space, or whose scale is not the hand's limits,
   is refused by name."""
-  from mjxdoor import export as ex
   from mjxdoor.onboard import hand_action
   from mjxdoor.sim import run_policy
-  record = ex._layout_record(False, 0.4, False, layout.HAND_ACTIONS)["action"]  # pylint: disable=protected-access
+  record = PolicyContract(action_space=layout.HAND_ACTIONS, action_speed=0.4).to_dict()["action"]
   assert record["space"] == "hand" and [f["name"] for f in record["fields"]][:2] == [
       "hand_linear", "hand_angular"]
   np.testing.assert_allclose(record["scale_to_physical"], 0.4 * np.asarray(layout.HAND_ACTION_SCALE))
@@ -472,7 +475,7 @@ def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velo
   def hand_file(action, constant=None):
     def edit(arrays):
       meta = json.loads(str(arrays["metadata"]))
-      meta["action"] = action
+      meta["contract"]["action"] = action
       if constant is not None:  # every action this constant, whatever the observation
         arrays["mean_kernel"] = np.zeros_like(arrays["mean_kernel"])
         arrays["mean_bias"] = np.arctanh(np.asarray(constant, np.float32))
@@ -482,7 +485,8 @@ def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velo
   # A pure sideways hand motion, the base turning: the arm must make up for the turn.
   act = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3])
   policy = Policy.load(_rewrite(exported[0], tmp_path / "hand.npz", hand_file(record, act)))
-  assert policy.action_space == "hand" and policy.action_speed == pytest.approx(0.4)
+  assert policy.contract.action_space == "hand"
+  assert policy.contract.action_speed == pytest.approx(0.4)
   sent = []
   original = run_policy.SimRobot.command
   monkeypatch.setattr(run_policy.SimRobot, "command",

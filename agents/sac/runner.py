@@ -20,15 +20,17 @@ import tomllib
 import jax
 import jax.numpy as jnp
 import numpy as np
+import orbax.checkpoint as ocp
 from tqdm import tqdm
 
 from agents import plots
 from agents.background_compile import BackgroundCompiled
-from agents.checkpoint import Checkpointer, saved_leaves
+from agents.checkpoint import Checkpointer, first_line, quiet_orbax, saved_leaves
 from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac.train import Trainer
 from mjxdoor import distributed
 from mjxdoor import experiment as exp
+from mjxdoor import export
 from mjxdoor.onboard import layout
 
 METRIC_COLUMNS = ("env_steps", "grad_steps", "wall_s", "env_steps_per_s", "grad_steps_per_s",
@@ -371,9 +373,8 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       plots.plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_dir / "eval.csv",
                         title=cfg.name)
       if openings:  # a door environment: the policy the robot loads, ready to use
-        from mjxdoor import export  # pylint: disable=import-outside-toplevel  (imports this package)
         result["policy"] = str(export.write_run_policy(run_dir, ts.policy_params, ts.normalizer,
-                                                       cfg, env, int(ts.env_steps)))
+                                                       cfg, env.config, int(ts.env_steps)))
   elif chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
     ckpt.save(int(ts.env_steps), ts)
   ckpt.close()
@@ -384,3 +385,42 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   result["state"] = ts
   result["trainer"] = trainer
   return result
+
+
+def export_checkpoint(run_dir, step: int | None = None, out=None) -> pathlib.Path:
+  """``mjxdoor export RUN_DIR``: the policy of a run's checkpoint at ``step`` (default: the
+  latest) as ``out`` (default RUN_DIR/policy.npz). Reads only the policy parameters and
+  observation statistics (no environment is stepped, no buffer is loaded)."""
+  run_dir = pathlib.Path(run_dir)
+  if not (run_dir / "config.toml").exists():
+    raise ValueError(f"{run_dir} is not a run directory (no config.toml)")
+  cfg = exp.load(str(run_dir / "config.toml"))
+  directory = (run_dir / "checkpoints").resolve()
+  if not directory.is_dir():  # checked first: orbax would create the directory
+    raise ValueError(f"no checkpoint in {run_dir}: it has no checkpoints/ directory")
+  env = cfg.make_env()
+  if not _eval_openings(env):
+    raise ValueError(f"{run_dir} trained {cfg.env!r}, not a door environment: no policy for "
+                     "the robot")
+  trainer = Trainer(env, cfg.sac, cfg.train)
+  with quiet_orbax():
+    mgr = ocp.CheckpointManager(directory, options=ocp.CheckpointManagerOptions(create=False,
+                                                                               read_only=True))
+    steps = list(mgr.all_steps())
+    if not steps:
+      raise ValueError(f"no checkpoint in {directory}")
+    step = max(steps) if step is None else step
+    if step not in steps:
+      raise ValueError(f"no checkpoint {step} in {run_dir}; available: {sorted(steps)}")
+    try:
+      saved = mgr.restore(step, args=ocp.args.StandardRestore())
+    except Exception as e:
+      raise ValueError(f"checkpoint {step} in {run_dir} could not be read "
+                       f"({first_line(e)}); export another step with --checkpoint "
+                       f"(available: {sorted(steps)})") from None
+  # Policy and normaliser come before the environment state among the saved leaves.
+  template = trainer.learner_state(jax.random.PRNGKey(0))
+  leaves, treedef = jax.tree.flatten(template)
+  restored = jax.tree.unflatten(treedef, [saved.get(f"{i:05d}", x) for i, x in enumerate(leaves)])
+  return export.write_run_policy(run_dir, restored.policy_params, restored.normalizer, cfg,
+                                 env.config, int(step), out)

@@ -35,9 +35,9 @@ def resolve_policy(path, out_dir=None) -> pathlib.Path:
     if (p / "policy.npz").is_file():
       return p / "policy.npz"
     if (p / "checkpoints").is_dir():
-      from mjxdoor import export
+      from agents.sac import runner
       out = pathlib.Path(out_dir or tempfile.mkdtemp()) / "policy.npz"
-      return export.export(p, out=out)
+      return runner.export_checkpoint(p, out=out)
     raise ValueError(f"policy {p}: a directory with neither policy.npz nor checkpoints/")
   if not p.is_file():
     raise ValueError(f"policy {p}: no such file")

@@ -31,10 +31,7 @@ def policy_env_settings(policy: Policy) -> dict:
   """The environment settings an exported policy's file implies for an MJX evaluation of
   it: what it observes, how fast its actions command, whether the wrist guard is in, where
   its pull episodes were handed over."""
-  return {"observe_door_signs": policy.door_signs, "observe_wrench": policy.observes_wrench,
-          "action_speed": policy.action_speed, "action_space": policy.action_space,
-          "wrist_guard": policy.wrist_guard,
-          "pull_handover_angle": policy.trained_pull_handover_angle}
+  return policy.contract.env_settings()
 
 
 def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4,

@@ -37,8 +37,8 @@ def measure(policy_path=None, calls: int = 20000) -> dict:
   readings = _readings(rng)
   obs = build_observation(**readings)
   # What a policy takes beyond the readings: ST3's door signs, the F/T sensor's wrench.
-  told = {"door_signs": (1.0, 1.0) if policy.door_signs else None,
-          "wrench": rng.normal(scale=10.0, size=6) if policy.observes_wrench else None}
+  told = {"door_signs": (1.0, 1.0) if policy.contract.observe_door_signs else None,
+          "wrench": rng.normal(scale=10.0, size=6) if policy.contract.observe_wrench else None}
   act_times, full_times = np.empty(calls), np.empty(calls)
   for i in range(calls):
     t = time.perf_counter_ns()

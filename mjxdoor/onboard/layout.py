@@ -4,6 +4,8 @@ The one definition used by the MJX environment, the exporter and the onboard run
 """
 from __future__ import annotations
 
+from typing import Any, Mapping
+
 from mjxdoor import robot_spec as rs
 
 # (name, size) in order; SPEC §4.
@@ -47,13 +49,27 @@ found the opening type. A policy trained with ``env.observe_door_signs`` takes t
 (recorded in its file); the default policy infers the type."""
 DOOR_SIGNS_SIZE = 2
 OBS_SIZE_WITH_SIGNS = OBS_SIZE + DOOR_SIGNS_SIZE
+EXTRA_FIELDS: tuple[tuple[str, int], ...] = ((WRENCH_FIELD, WRENCH_SIZE),
+                                             (DOOR_SIGNS_FIELD, DOOR_SIGNS_SIZE))
+"""The optional inputs, in their order after the 53 readings."""
+
+
+def in_order(parts: Mapping[str, Any]) -> list:
+  """The arrays of ``parts`` (by field name) in the inputs' one order: ``OBSERVATION_FIELDS``,
+  then ``EXTRA_FIELDS``. Every builder of an observation (numpy or jax) joins its parts by it."""
+  order = [name for name, _ in (*OBSERVATION_FIELDS, *EXTRA_FIELDS)]
+  unknown = sorted(set(parts) - set(order))
+  if unknown:
+    raise ValueError(f"no observation field {unknown}; the fields are {order}")
+  return [parts[name] for name in order if name in parts]
 
 
 def observation_fields(door_signs: bool, wrench: bool = False) -> list[tuple[str, int, int]]:
   """(name, start, stop) of every input of a policy told the door signs and/or the wrench:
   the 53 readings, then the wrench, then the signs."""
   fields = [(name, sl.start, sl.stop) for name, sl in OBS_SLICES.items()]
-  extras = [(WRENCH_FIELD, WRENCH_SIZE)] * wrench + [(DOOR_SIGNS_FIELD, DOOR_SIGNS_SIZE)] * door_signs
+  told = {WRENCH_FIELD: wrench, DOOR_SIGNS_FIELD: door_signs}
+  extras = [(name, size) for name, size in EXTRA_FIELDS if told[name]]
   start = OBS_SIZE
   for name, size in extras:
     fields.append((name, start, start + size))

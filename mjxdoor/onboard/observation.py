@@ -33,7 +33,7 @@ def build_observation(*, joint_pos, joint_vel, joint_effort, ee_pos_base, ee_rot
   ee_rot = np.asarray(ee_rot_base, np.float64)
   ranges = np.asarray(lidar_ranges, np.float64)
   angles = np.asarray(lidar_angles, np.float64)
-  expected = {"joint_pos": 7, "joint_vel": 7, "joint_effort": 7, "base_pose": 3, "base_vel": 3}
+  expected = {name: size for name, size in layout.OBSERVATION_FIELDS if name in parts}
   for name, n in expected.items():
     if parts[name].shape != (n,):
       raise ValueError(f"{name} must have shape ({n},), got {parts[name].shape}")
@@ -50,8 +50,8 @@ def build_observation(*, joint_pos, joint_vel, joint_effort, ee_pos_base, ee_rot
   base_pose = parts["base_pose"].copy()
   base_pose[2] = spatial.wrap_angle(base_pose[2])
   sectors = lidar.sector_min(np.where(np.isinf(ranges), rs.LIDAR_MAX_RANGE, ranges), angles)
-  obs = np.concatenate([parts["joint_pos"], parts["joint_vel"], parts["joint_effort"], ee_pos,
-                        spatial.mat_to_rpy(ee_rot), np.clip(sectors, 0.0, rs.LIDAR_MAX_RANGE),
-                        base_pose, parts["base_vel"]])
+  obs = np.concatenate(layout.in_order({
+      **parts, "ee_pose": np.concatenate([ee_pos, spatial.mat_to_rpy(ee_rot)]),
+      "lidar": np.clip(sectors, 0.0, rs.LIDAR_MAX_RANGE), "base_pose": base_pose}))
   assert obs.shape == (layout.OBS_SIZE,)
   return obs

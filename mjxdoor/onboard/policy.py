@@ -2,16 +2,22 @@
 
 File format: ``docs/EXPORT.md``. ``Policy.load`` refuses a malformed, truncated or
 mismatched file with ``PolicyFileError`` naming the problem; ``act`` refuses non-finite or
-ill-shaped observations with ``ValueError`` naming the bad input.
+ill-shaped observations with ``ValueError`` naming the bad input. What the policy reads and
+commands is its ``contract`` (``onboard.contract.PolicyContract``), read from the file.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from mjxdoor.onboard import layout, npzfile
+from mjxdoor.onboard.contract import ContractError, PolicyContract
 
 FORMAT = "mjxdoor-policy"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: the ``contract`` record says what the policy reads and commands. 1 (still read, through
+``_contract_from_legacy_metadata``): the same spread over ``observation``, ``action`` and the
+training environment's ``env.config``."""
+LEGACY_SCHEMA_VERSION = 1
 NORMALIZER_CLIP = 10.0
 
 
@@ -32,39 +38,93 @@ def _bad_inputs(obs: np.ndarray) -> str:
   return f"row {', '.join(str(r) for r in rows[:5])}{more}: {', '.join(names)}"
 
 
+def _contract_from_legacy_metadata(meta: dict) -> PolicyContract:
+  """The contract of a schema-1 file, read where schema 1 kept it: the extras from the
+  observation's field names, the space from ``action`` and the speed from its
+  ``scale_to_physical`` over the space's limits, the angles and the wrist guard from
+  ``env.config`` (absent: no hand-over, no guard, no open angle). Refuses what schema 1
+  refused, by name."""
+  obs, act = meta.get("observation"), meta.get("action")
+  if not isinstance(obs, dict) or not isinstance(act, dict):
+    raise ContractError("schema-1 metadata must hold observation and action tables")
+  fields = [(f.get("name"), f.get("start"), f.get("stop")) for f in obs.get("fields", [])]
+  names = [f[0] for f in fields]
+  door_signs, wrench = layout.DOOR_SIGNS_FIELD in names, layout.WRENCH_FIELD in names
+  size = layout.observation_size(door_signs, wrench)
+  if obs.get("size") != size or act.get("size") != layout.ACTION_SIZE:
+    told = [what for what, on in (("the wrist wrench", wrench), ("the door signs ψx, ψy",
+                                                                 door_signs)) if on]
+    raise ContractError(
+        f"policy for {obs.get('size')} inputs / {act.get('size')} actions; the robot provides "
+        f"{size} / {layout.ACTION_SIZE}"
+        + (f" (53 readings + {' + '.join(told)})" if told else ""))
+  if fields and fields != layout.observation_fields(door_signs, wrench):
+    raise ContractError(f"observation fields {fields} are not the robot's layout "
+                        f"{layout.observation_fields(door_signs, wrench)}")
+  space = act.get("space", layout.JOINT_ACTIONS)
+  if space not in layout.ACTION_SPACES:
+    raise ContractError(f"unknown action space {space!r}; the robot runs "
+                        f"{list(layout.ACTION_SPACES)}")
+  top = np.asarray(layout.action_scale(space))
+  scale = np.asarray(act.get("scale_to_physical", top), np.float64)
+  ratio = scale / top if scale.shape == top.shape else np.array([np.nan])
+  if not np.all(np.isfinite(ratio)) or np.any(ratio <= 0) or np.any(ratio > 1 + 1e-6) \
+      or np.ptp(ratio) > 1e-6:
+    raise ContractError(f"action.scale_to_physical must be the robot's {space}-space "
+                        f"velocity limits {top.tolist()} times one factor in (0, 1], got "
+                        f"{scale.tolist()}")
+  env = meta.get("env", {})
+  trained = env.get("config", {}) if isinstance(env, dict) else None
+  if not isinstance(trained, dict):
+    raise ContractError(f"metadata env must be a table with a config table, got {env!r}")
+  for key in ("open_angle", "pull_handover_angle"):  # what the task's hand-overs rely on
+    value = trained.get(key, 0.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 \
+        or not np.isfinite(value):
+      raise ContractError(f"env.config.{key} in its metadata must be a finite angle >= 0 "
+                          f"(rad), got {value!r}")
+  # The file kept only speed × limits: 12 digits give back the environment's own number, whose
+  # product with the limits is the file's scale again.
+  speed = min(float(f"{ratio[0]:.12g}"), 1.0)
+  angle = trained.get("open_angle")
+  return PolicyContract(observe_wrench=wrench, observe_door_signs=door_signs, action_space=space,
+                        action_speed=speed, open_angle=None if angle is None else float(angle),
+                        pull_handover_angle=float(trained.get("pull_handover_angle", 0.0)),
+                        wrist_guard=bool(trained.get("wrist_guard", False)))
+
+
+def _contract_of(meta: dict) -> PolicyContract:
+  if meta["schema_version"] == LEGACY_SCHEMA_VERSION:
+    return _contract_from_legacy_metadata(meta)
+  if "contract" not in meta:
+    raise ContractError("metadata has no 'contract' record")
+  return PolicyContract.from_dict(meta["contract"])
+
+
 class Policy:
   """Deterministic policy: ``tanh(μ(normalise(obs)))``."""
 
   def __init__(self, hidden: list[tuple[np.ndarray, np.ndarray]], head: tuple[np.ndarray, np.ndarray],
                obs_mean: np.ndarray, obs_std: np.ndarray, metadata: dict,
-               action_scale=layout.ACTION_SCALE):
+               contract: PolicyContract = PolicyContract()):
     self.hidden, self.head = hidden, head
     self.obs_mean, self.obs_std = obs_mean, obs_std
     self.metadata = metadata
-    self.action_scale = np.asarray(action_scale, np.float64)
-    """Physical units per unit of action (the file's ``scale_to_physical``: a policy trained
-    at a fraction of the velocity limits commands that fraction)."""
+    self.contract = contract
+    """What the policy reads and commands, and where its training episodes ended."""
+    self.action_scale = np.asarray(contract.action_scale, np.float64)
+    """Physical units per unit of action (a policy trained at a fraction of the velocity
+    limits commands that fraction)."""
 
   @classmethod
   def load(cls, path) -> "Policy":
-    arrays, meta = npzfile.read(path, FORMAT, SCHEMA_VERSION, PolicyFileError, "policy")
-    obs_size, act_size = meta["observation"]["size"], meta["action"]["size"]
-    fields = [(f.get("name"), f.get("start"), f.get("stop"))
-              for f in meta["observation"].get("fields", [])]
-    names_in = [f[0] for f in fields]
-    door_signs = layout.DOOR_SIGNS_FIELD in names_in
-    wrench = layout.WRENCH_FIELD in names_in
-    size = layout.observation_size(door_signs, wrench)
-    if obs_size != size or act_size != layout.ACTION_SIZE:
-      told = [what for what, on in (("the wrist wrench", wrench), ("the door signs ψx, ψy",
-                                                                   door_signs)) if on]
-      raise PolicyFileError(
-          f"{path}: policy for {obs_size} inputs / {act_size} actions; the robot provides "
-          f"{size} / {layout.ACTION_SIZE}"
-          + (f" (53 readings + {' + '.join(told)})" if told else ""))
-    if fields and fields != layout.observation_fields(door_signs, wrench):
-      raise PolicyFileError(f"{path}: observation fields {fields} are not the robot's layout "
-                            f"{layout.observation_fields(door_signs, wrench)}")
+    arrays, meta = npzfile.read(path, FORMAT, (SCHEMA_VERSION, LEGACY_SCHEMA_VERSION),
+                                PolicyFileError, "policy")
+    try:
+      contract = _contract_of(meta)
+    except ContractError as e:
+      raise PolicyFileError(f"{path}: {e}") from None
+    obs_size, act_size = contract.observation_size, layout.ACTION_SIZE
     names = meta.get("layers")
     if not isinstance(names, list) or not names or names[-1] != "mean" \
         or not all(isinstance(n, str) for n in names) or len(set(names)) != len(names):
@@ -95,47 +155,7 @@ class Policy:
     if mean.shape != (obs_size,) or std.shape != (obs_size,) or np.any(std <= 0):
       raise PolicyFileError(f"{path}: observation normaliser must be two ({obs_size},) "
                             "arrays with positive std")
-    space = meta["action"].get("space", layout.JOINT_ACTIONS)
-    if space not in layout.ACTION_SPACES:
-      raise PolicyFileError(f"{path}: unknown action space {space!r}; the robot runs "
-                            f"{list(layout.ACTION_SPACES)}")
-    top = np.asarray(layout.action_scale(space))
-    scale = np.asarray(meta["action"].get("scale_to_physical", top), np.float64)
-    ratio = scale / top if scale.shape == top.shape else np.array([np.nan])
-    if not np.all(np.isfinite(ratio)) or np.any(ratio <= 0) or np.any(ratio > 1 + 1e-6) \
-        or np.ptp(ratio) > 1e-6:
-      raise PolicyFileError(f"{path}: action.scale_to_physical must be the robot's {space}-space "
-                            f"velocity limits {top.tolist()} times one factor in (0, 1], got "
-                            f"{scale.tolist()}")
-    env = meta.get("env", {})
-    trained = env.get("config", {}) if isinstance(env, dict) else None
-    if not isinstance(trained, dict):
-      raise PolicyFileError(f"{path}: metadata env must be a table with a config table, got "
-                            f"{env!r}")
-    for key in ("open_angle", "pull_handover_angle"):  # what the task's hand-overs rely on
-      value = trained.get(key, 0.0)
-      if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0 \
-          or not np.isfinite(value):
-        raise PolicyFileError(f"{path}: env.config.{key} in its metadata must be a finite "
-                              f"angle >= 0 (rad), got {value!r}")
-    return cls(layers[:-1], layers[-1], mean, std, meta, scale)
-
-  @property
-  def _field_names(self) -> list:
-    return [f.get("name") for f in self.metadata.get("observation", {}).get("fields", [])]
-
-  @property
-  def door_signs(self) -> bool:
-    """Whether the policy is told the opening type: ``act`` then needs ``door_signs``."""
-    if self._field_names:
-      return layout.DOOR_SIGNS_FIELD in self._field_names
-    return self.obs_mean.shape[0] == layout.OBS_SIZE_WITH_SIGNS
-
-  @property
-  def observes_wrench(self) -> bool:
-    """Whether the policy sees the wrist's wrench (``layout.WRENCH_FIELD``): ``act`` then
-    needs ``wrench``."""
-    return layout.WRENCH_FIELD in self._field_names
+    return cls(layers[:-1], layers[-1], mean, std, meta, contract)
 
   def act_batch(self, obs, door_signs=None, wrench=None) -> np.ndarray:
     """Actions (N, 9) in [−1, 1] for observations (N, 53). ``door_signs`` = (ψx, ψy), or
@@ -147,8 +167,8 @@ class Policy:
       raise ValueError(f"observations must have shape (N, {layout.OBS_SIZE}), got {obs.shape}")
     if not np.all(np.isfinite(obs)):
       raise ValueError(f"refusing to act on non-finite readings: {_bad_inputs(obs)}")
-    extras = []
-    if self.observes_wrench:
+    given = {}
+    if self.contract.observe_wrench:
       if wrench is None:
         raise ValueError("this policy observes the wrist wrench: pass wrench=(fx, fy, fz, "
                          "tx, ty, tz)")
@@ -158,8 +178,8 @@ class Policy:
                          f"({len(obs)}, {layout.WRENCH_SIZE}), got {w.shape}")
       if not np.all(np.isfinite(w)):
         raise ValueError(f"refusing to act on a non-finite wrist_wrench reading: {w.tolist()}")
-      extras.append(np.broadcast_to(w, (len(obs), layout.WRENCH_SIZE)))
-    if self.door_signs:
+      given[layout.WRENCH_FIELD] = np.broadcast_to(w, (len(obs), layout.WRENCH_SIZE))
+    if self.contract.observe_door_signs:
       if door_signs is None:
         raise ValueError("this policy is told the opening type: pass door_signs=(ψx, ψy)")
       signs = np.asarray(door_signs, np.float64)
@@ -169,8 +189,8 @@ class Policy:
       signs = np.broadcast_to(signs, (len(obs), 2))
       if not np.all(np.abs(signs) == 1.0):
         raise ValueError(f"door_signs must be ±1 (ψx, ψy), got {np.unique(signs).tolist()}")
-      extras.append(signs)
-    obs = np.concatenate([obs, *extras], 1)
+      given[layout.DOOR_SIGNS_FIELD] = signs
+    obs = np.concatenate([obs, *layout.in_order(given)], 1)
     x = np.clip((obs - self.obs_mean) / self.obs_std, -NORMALIZER_CLIP, NORMALIZER_CLIP)
     for w, b in self.hidden:
       x = np.maximum(x @ w + b, 0.0)
@@ -184,39 +204,6 @@ class Policy:
     if obs.shape != (layout.OBS_SIZE,):
       raise ValueError(f"observation must have shape ({layout.OBS_SIZE},), got {obs.shape}")
     return self.act_batch(obs[None], door_signs, wrench)[0]
-
-  @property
-  def trained_open_angle(self) -> float | None:
-    """Door angle (rad) at which the policy's training episodes ended (the environment's
-    ``open_angle``), or None when its file does not say: beyond it the policy never acted."""
-    angle = self.metadata.get("env", {}).get("config", {}).get("open_angle")
-    return float(angle) if isinstance(angle, (int, float)) else None
-
-  @property
-  def trained_pull_handover_angle(self) -> float:
-    """Door angle (rad) at which the policy's training episodes handed pull doors over (the
-    environment's ``pull_handover_angle``; 0: it was trained to open them alone)."""
-    return float(self.metadata.get("env", {}).get("config", {}).get("pull_handover_angle", 0.0))
-
-  @property
-  def wrist_guard(self) -> bool:
-    """Whether the policy was trained behind the wrist guard (its environment's
-    ``wrist_guard``): its commands are then meant to pass through ``apf.rl_guard`` on the
-    robot, and simulations of it put the guard in too."""
-    return bool(self.metadata.get("env", {}).get("config", {}).get("wrist_guard", False))
-
-  @property
-  def action_space(self) -> str:
-    """What the 9 actions command (``layout.ACTION_SPACES``): ``"joint"`` velocities, or the
-    ``"hand"``'s twist (``hand_action``, which turns it into joint velocities)."""
-    return self.metadata.get("action", {}).get("space", layout.JOINT_ACTIONS)
-
-  @property
-  def action_speed(self) -> float:
-    """The fraction of the velocity limits an action of ±1 commands (the training
-    environment's ``action_speed``): MJX evaluations of this policy build their environment
-    with it."""
-    return float(self.action_scale[0] / layout.action_scale(self.action_space)[0])
 
   def to_physical(self, action) -> np.ndarray:
     """An action in [−1, 1] in physical units: joint velocities (rad/s) or the hand's twist

@@ -116,7 +116,7 @@ def run_one(run: Run) -> dict:
     policy = Policy.load(run.policy) if run.controller == "rl" else None
     # The guard off, unless asked for or the policy was trained behind it: the policy's own
     # commands reach the robot, as the paper ran it.
-    guard_on = run.guard or bool(policy is not None and policy.wrist_guard)
+    guard_on = run.guard or bool(policy is not None and policy.contract.wrist_guard)
     cfg = APFConfig() if guard_on else APFConfig().with_changes({"guard.rl_guard_force": 0.0})
     r = run_full(run.door, run.handle, run.width, run.seed, cfg=cfg, policy=policy,
                  masks=run.masks, door=door, yaw=run.yaw, on_step=trace)

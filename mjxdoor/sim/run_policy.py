@@ -54,9 +54,9 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   door = OpeningType.parse(opening)
   # A policy trained to hand pull doors over to APF was never asked to pull further: its
   # commands end there, as its training episodes' did.
-  handover = policy.trained_pull_handover_angle if door.psi_x < 0 else 0.0
+  handover = policy.contract.pull_handover_angle if door.psi_x < 0 else 0.0
   # A policy trained behind the wrist guard runs behind it here too, as in the task.
-  guard = PolicyGuard(APFConfig()) if policy.wrist_guard else None
+  guard = PolicyGuard(APFConfig()) if policy.contract.wrist_guard else None
   sent = np.zeros(7)
   stopped = ""
   hold = 0  # periods since the open angle; the policy commands nothing then
@@ -71,10 +71,11 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
       robot.command(np.zeros(7), 0.0, 0.0)
     else:
       told = ({"wrench": hand_state(Readings.from_robot(robot)).wrench}
-              if policy.observes_wrench else {})
+              if policy.contract.observe_wrench else {})
       action = policy.to_physical(policy.act(observe(robot), (door.psi_x, door.psi_y), **told))
       r = Readings.from_robot(robot)
-      arm, v, omega = policy_arm(policy.action_space, action, r.q, r.base_pose[2]), action[7], action[8]
+      arm = policy_arm(policy.contract.action_space, action, r.q, r.base_pose[2])
+      v, omega = action[7], action[8]
       if guard is not None:
         qd, v, omega = guard(r, arm, v, omega)
         ramp = guard.cfg.guard.rl_guard_acceleration * robot.control_dt

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjxdoor.door_types import HandleType
-from mjxdoor.onboard import layout
 from mjxdoor.onboard.apf import arm_model, readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
@@ -107,10 +106,10 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfi
   obs = build_observation(joint_pos=r.q, joint_vel=r.qd, joint_effort=r.effort,
                           ee_pos_base=f.ee_pos, ee_rot_base=f.ee_rot, lidar_ranges=ranges,
                           lidar_angles=angles, base_pose_door=r.base_pose, base_vel_door=r.base_vel)
-  told = {"wrench": rd.hand_state(r).wrench} if getattr(policy, "observes_wrench", False) else {}
+  told = {"wrench": rd.hand_state(r).wrench} if policy.contract.observe_wrench else {}
   a = policy.to_physical(policy.act(obs, door_signs, **told))
-  space = getattr(policy, "action_space", layout.JOINT_ACTIONS)
-  return policy_arm(space, a, r.q, r.base_pose[2], cfg), float(a[7]), float(a[8])
+  return (policy_arm(policy.contract.action_space, a, r.q, r.base_pose[2], cfg), float(a[7]),
+          float(a[8]))
 
 
 def _policy_pulls(opener) -> bool:
@@ -126,7 +125,7 @@ def check_policy_fits(policy, cfg: APFConfig) -> None:
   """Refuse a policy whose training never covered the pull this configuration would ask of
   it: one trained to hand pull doors over (its environment's ``pull_handover_angle``) pulls
   only that far, so APF must take over (``guard.rl_pull_handover``) no later than there."""
-  handover = getattr(policy, "trained_pull_handover_angle", 0.0)  # an onboard.Policy says
+  handover = policy.contract.pull_handover_angle
   if not handover:
     return
   if not cfg.guard.rl_pull_handover:
@@ -190,7 +189,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
           opener.taken_over = True
         # The policy's training episodes ended at its open angle: past it, it would go on
         # pushing a door already at its stop (the wrist force then spikes past the limit).
-        trained = getattr(policy, "trained_open_angle", None)  # an onboard.Policy says
+        trained = policy.contract.open_angle
         done = opener.opened or (trained is not None and opener.angle >= trained)
         if done:  # the policy's episode is over: it does not command this period
           qd, v, w = np.zeros(7), 0.0, 0.0
