@@ -48,7 +48,8 @@ def draw_opening(key, n: int, weights=()):
 def _start_posture_tables(config: DoorEnvConfig):
   """``config.start_postures`` as tables over (opening, handle) in the order of
   ``config.openings`` × ``config.handles``: joint angles (…, K, 7), grasp points in the base
-  frame (…, K, 3) and the count of recorded postures per pair (rows past it repeat)."""
+  frame (…, K, 3), the door widths they were recorded at (…, K) and the count of recorded
+  postures per pair (rows past it repeat)."""
   from mjxdoor.onboard import postures
   path = postures.resolve(config.start_postures)
   rec = postures.load(path)
@@ -65,8 +66,10 @@ def _start_posture_tables(config: DoorEnvConfig):
   shape = (len(config.openings), len(config.handles), k)
   q = np.stack([rec["q"][np.resize(r, k)] for r in rows]).reshape(shape + (7,))
   ee = kinematics.ee_in_base(q.reshape(-1, 7)).reshape(shape + (3,))
+  widths = np.stack([rec["width"][np.resize(r, k)] for r in rows]).reshape(shape)
   counts = np.array([len(r) for r in rows]).reshape(shape[:2])
-  return (jnp.asarray(q, jnp.float32), jnp.asarray(ee, jnp.float32), jnp.asarray(counts))
+  return (jnp.asarray(q, jnp.float32), jnp.asarray(ee, jnp.float32),
+          jnp.asarray(widths, jnp.float32), jnp.asarray(counts))
 
 
 class DoorEnv(Env):
@@ -199,7 +202,7 @@ class DoorEnv(Env):
       in_leaf = jnp.stack(lay["handle_pos"]) + self._grasp_point(psi[1], handle)
       turned = spatial.yaw_rotation(psi[0] * psi[1] * angle, jnp) @ in_leaf[:2]
       target = jnp.stack(lay["hinge"])[:2] + turned
-      arm_q, ee_in_base = self._start_posture(psi, handle, posture)
+      arm_q, ee_in_base = self._start_posture(psi, handle, posture, width)
       base_xy = target - spatial.yaw_rotation(yaw, jnp) @ ee_in_base[:2]
       qpos = (self._data0.qpos.at[ids.base_qpos].set(jnp.stack([base_xy[0], base_xy[1], yaw]))
               .at[ids.arm_qpos].set(arm_q)
@@ -372,15 +375,24 @@ class DoorEnv(Env):
         rows[f].append(np.asarray(getattr(own, f)[hb], np.float32))
     return {f: jnp.asarray(np.stack(v)) for f, v in rows.items()}
 
-  def _start_posture(self, psi, handle, posture):
-    """Arm joint angles and grasp point in the base frame an episode starts from."""
+  def _start_posture(self, psi, handle, posture, width):
+    """Arm joint angles and grasp point in the base frame an episode starts from. A recorded
+    posture comes from a door of the nearest recorded width: APF's ST1–ST3 leave the base
+    near the doorway's centre line whatever the width, so the arm's posture at the handle
+    depends on it (a 1.5 m door's posture on a 0.75 m door would start the base 0.2 m off
+    the line, where APF never leaves it)."""
     side = (psi[1] < 0).astype(jnp.int32)
     q, ee = self._grasp_qpos_table[side], self._ee_in_base_table[side]
     if self._start_postures is None:
       return q, ee
-    table_q, table_ee, counts = self._start_postures
+    table_q, table_ee, table_w, counts = self._start_postures
     opening = jnp.argmin(jnp.abs(self._psi_table - psi).sum(-1))
-    k = jnp.maximum(posture, 0) % counts[opening, handle]
+    recorded = jnp.arange(table_w.shape[-1]) < counts[opening, handle]
+    gap = jnp.where(recorded, jnp.abs(table_w[opening, handle] - width), jnp.inf)
+    nearest = recorded & (gap <= gap.min() + 1e-4)
+    # The (posture mod n)-th of the n postures recorded at the nearest width.
+    pick = jnp.maximum(posture, 0) % jnp.sum(nearest)
+    k = jnp.argmax(nearest & (jnp.cumsum(nearest) == pick + 1))
     use = jnp.asarray(posture) >= 0
     return (jnp.where(use, table_q[opening, handle, k], q),
             jnp.where(use, table_ee[opening, handle, k], ee))

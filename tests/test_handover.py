@@ -71,11 +71,14 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   for i in range(n):
     opening = next(k for k, o in enumerate(env.config.openings)
                    if (o.psi_x, o.psi_y) == tuple(psi[i]))
-    own = rec["q"][(rec["opening"] == postures.OPENINGS.index(names[opening]))
-                   & (rec["handle"] == handle[i])]
+    mine = (rec["opening"] == postures.OPENINGS.index(names[opening])) & (rec["handle"] == handle[i])
+    own, own_width = rec["q"][mine], rec["width"][mine]
     side_grasp, _ = kinematics.grasp_posture(rs.HANDLE_HEIGHT, -psi[i, 1] * rs.GRASP_LATERAL_OFFSET)
     if np.abs(own - q[i]).max(1).min() < 1e-5:
       recorded += 1
+      # ... recorded on a door of the nearest width, where APF's base stood as it does here
+      gap = np.abs(own_width - float(s0.info["width"][i]))
+      assert gap[np.abs(own - q[i]).max(1).argmin()] == pytest.approx(gap.min(), abs=1e-4)
     else:  # the other share starts in the grasp posture of its latch side
       np.testing.assert_allclose(q[i], side_grasp, atol=1e-5)
   assert 3 <= recorded <= n - 3
