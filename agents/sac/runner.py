@@ -372,7 +372,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
     if primary:
       plots.plot_curves(run_dir / "metrics.csv", run_dir / "curves.png", run_dir / "eval.csv",
                         title=cfg.name)
-      if openings:  # a door environment: the policy the robot loads, ready to use
+      if openings and hasattr(env, "reset_to"):  # a door environment: the robot's policy
         result["policy"] = str(export.write_run_policy(run_dir, ts.policy_params, ts.normalizer,
                                                        cfg, env.config, int(ts.env_steps)))
   elif chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
