@@ -20,7 +20,11 @@ Q_INIT = np.array(rs.HOME_QPOS)
 HOME = arm_model.forward(Q_INIT)
 GRIPPER_OPEN = 0.09
 RETREAT = 0.12
-"""The hand backs off the released handle this far along its approach axis (m)."""
+"""The hand backs off the released handle this far along its approach axis (m)..."""
+RETREAT_TIME = 0.8
+"""... in this long (s; 0.15 m/s). The base stands still meanwhile, and a closer swings the
+released leaf back: 1.5 s of it let a 1.25 m door's 15 N·m closer bring the leaf's edge onto
+the base's rear corner as the base drove out of its sweep."""
 ADVANCE_TIME = 6.0
 """Longest the base moves in while holding the door (s)."""
 ADVANCE_SPEED = 0.1
@@ -179,8 +183,8 @@ class PassThrough:
       else:
         away = (rot[:, 0] if self.retreat_door is None
                 else -to_base(self.retreat_door, pose[2]))
-        target = target - RETREAT * min(self.t / 1.5, 1.0) * away
-        if self.t > 1.6:
+        target = target - RETREAT * min(self.t / RETREAT_TIME, 1.0) * away
+        if self.t > RETREAT_TIME + 1e-9:
           self._next("withdraw" if self.withdraw is not None
                      else "back_away" if self.leaf is not None else "clear")
           self.out_from = (h.pos_door.copy(), h.rot_door.copy(), float(pose[0]))
