@@ -22,8 +22,6 @@ HAND_GUARDED = PolicyContract(observe_wrench=True, observe_door_signs=True,
 # Actions of the shipped policies on one fixed observation (rng 32: obs, then the wrench),
 # told the signs (1, −1), computed by the schema-1 runtime before the contract existed.
 SHIPPED_ACTIONS = {
-    "door_push_ccw": [0.6030936, 0.88750246, 0.99990457, 0.95176361, -0.99519907, 0.43057336,
-                      -0.99982229, 0.98567545, 0.16118539],
     "door_any_handover": [-0.66451444, 0.37848842, 0.99471391, -0.85494667, -0.94513977,
                           -0.77191251, -0.9895918, -0.94672605, 0.92282723],
     "door_any_handover_guard": [-0.9905383, -0.11974702, 0.99999991, -0.57755975, -0.98613905,
@@ -32,7 +30,6 @@ SHIPPED_ACTIONS = {
                        -0.84333349, -0.99952802, 0.9698799],
 }
 SHIPPED_CONTRACTS = {
-    "door_push_ccw": PolicyContract(action_speed=0.3, open_angle=math.pi / 2),
     "door_any_handover": dataclasses.replace(HAND_GUARDED, observe_wrench=False,
                                              wrist_guard=False),
     "door_any_handover_guard": dataclasses.replace(HAND_GUARDED, observe_wrench=False),
@@ -188,7 +185,7 @@ def test_a_file_with_a_bad_or_no_contract_is_refused_by_name(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_ACTIONS))
 def test_the_shipped_schema_1_policies_load_and_act_as_before(name):
-  """The shipped files stay in schema 1 (their checksums are on record): ``Policy.load``
+  """The older shipped files stay in schema 1 (their checksums are on record): ``Policy.load``
   builds their contract from the old metadata, and they act as they always did."""
   path = f"artifacts/{name}.npz"
   policy = Policy.load(path)
@@ -201,15 +198,22 @@ def test_the_shipped_schema_1_policies_load_and_act_as_before(name):
   assert policy.to_physical(np.ones(9)).tolist() == policy.metadata["action"]["scale_to_physical"]
 
 
+def test_the_shipped_push_ccw_policy_carries_its_contract():
+  policy = Policy.load("artifacts/door_push_ccw.npz")  # exported by training, schema 2
+  assert policy.metadata["schema_version"] == SCHEMA_VERSION
+  assert policy.contract == PolicyContract(action_speed=0.3, open_angle=math.pi / 2)
+
+
 def test_a_garbled_schema_1_file_is_refused_by_name(tmp_path):
-  shipped = "artifacts/door_push_ccw.npz"
+  shipped = "artifacts/door_any_signs.npz"
   with np.load(shipped, allow_pickle=False) as f:
     arrays = {k: f[k] for k in f.files}
   base = json.loads(str(arrays.pop("metadata")))
   cases = {"env": ("door_any", "metadata env must be a table"),
            "env.config.pull_handover_angle": (-0.5, "env.config.pull_handover_angle"),
            "action.space": ("cartesian", "unknown action space 'cartesian'"),
-           "observation.size": (55, "policy for 55 inputs")}
+           "observation.size": (base["observation"]["size"] + 2,
+                                f"policy for {base['observation']['size'] + 2} inputs")}
   for key, (value, match) in cases.items():
     meta = json.loads(json.dumps(base))
     *head, last = key.split(".")

@@ -51,10 +51,11 @@ q_init), and the straight joint-space move then swept the wrist into the open le
 the guard-trained policy's 0.9 m Pull-CW lever door, the base backed off to HOME_REACH +
 LEAF_MARGIN); the base then keeps ``FAR_SWEEP_MARGIN`` more off the leaf."""
 FAR_SWEEP_MARGIN = 0.3
-DRIVE_SPEED = 0.5
+DRIVE_SPEED = 0.8
 """Base speed (m/s) through a push door's doorway once lined up, the hand off the door: at
 ``base.base_max_v`` (0.25 m/s) a 0.9 m door's 12 N·m closer brought the released leaf back onto
-the base's side before its rear was past the leaf. (Past a pull door's leaf, on the robot's
+the base's side before its rear was past the leaf; at 0.5 m/s a 1.4 m door's 14 N·m closer
+caught the rear corner, and a 1.1 m leaf swung back onto the folding elbow. (Past a pull door's leaf, on the robot's
 side, the base keeps ``base.base_max_v``: at 0.5 m/s the folded wrist met a 0.9 m leaf, 114 N.)"""
 BACK_AWAY_SPEED = 0.1
 """Base speed (m/s) backing away from the open leaf."""
