@@ -1,11 +1,13 @@
 """What APF's ST1–ST3 hand over to ST4, and training episodes that start from it."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import envs
-from mjxdoor import kinematics, robot_spec as rs
+from mjxdoor import kinematics, robot_spec as rs, scene
 from mjxdoor.onboard import postures
 from mjxdoor.sim import handover
 
@@ -104,3 +106,23 @@ def test_training_can_evaluate_from_the_hand_over_postures(monkeypatch):
   # Without a postures file there is nothing to start from: refused when the file loads.
   with pytest.raises(ValueError, match="eval_from_start_postures needs env.start_postures"):
     exp.load("door_any_signs", ["train.eval_from_start_postures=true"])
+
+
+def test_training_judges_its_grid_at_contact_whatever_its_envelope(monkeypatch):
+  """A training world may judge collisions early (``collision_clearance``); its grid is
+  judged as every benchmark judges, at contact, in an environment otherwise the same."""
+  from agents.sac import runner
+  from mjxdoor import experiment as exp
+  seen = {}
+  monkeypatch.setattr(runner, "make_grid_evaluator", lambda env, *a, **kw: seen.update(env=env))
+  cfg = exp.load("paper_push_ccw")
+  env = cfg.make_env()
+  assert env.config.collision_clearance == pytest.approx(0.015)
+  runner._grid_evaluator(env, None, cfg.train)  # pylint: disable=protected-access
+  judged = seen["env"]
+  assert judged.config == dataclasses.replace(env.config, collision_clearance=0.0)
+  names = [judged.mj_model.geom(i).name for i in range(judged.mj_model.ngeom)]
+  assert not any(n.endswith(scene.ENVELOPE_SUFFIX) for n in names)
+  unchanged = envs.make("door_push_ccw")  # no envelope: the training world itself
+  runner._grid_evaluator(unchanged, None, cfg.train)  # pylint: disable=protected-access
+  assert seen["env"] is unchanged

@@ -1,6 +1,7 @@
 """The world model: one MJCF for MuJoCo C and MJX, with the figures of ROBOT.md."""
 import math
 
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -134,7 +135,7 @@ def test_the_safety_envelope_judges_a_near_miss_alike_in_c_and_mjx(clearance, co
   robot = _robot_near_wall(clearance, gap=0.01)  # 1 cm from the wall, touching nothing
   m, d = robot.m, robot.d
   assert m.npair == scene.num_contact_pairs() == 20  # the envelope replaces, adds no pair
-  mx = mjx.forward(mjx.put_model(m), mjx.put_data(m, d))
+  mx = jax.jit(mjx.forward)(mjx.put_model(m), mjx.put_data(m, d))
   c_dist = d.contact.dist[:d.ncon].copy()
   assert robot._is_collision() is collides  # pylint: disable=protected-access
   robot.step()
