@@ -1,14 +1,8 @@
 """Typed configuration of the door-opening environment: the one home of its numbers."""
 from __future__ import annotations
 
-import dataclasses
 import math
-import numbers
-import typing
 from dataclasses import dataclass, field
-from typing import Any, Mapping
-
-import numpy as np
 
 from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
@@ -298,48 +292,3 @@ class DoorEnvConfig:
                           open_angle=float(self.open_angle),
                           pull_handover_angle=float(self.pull_handover_angle),
                           wrist_guard=bool(self.wrist_guard))
-
-
-def _field_types(cls) -> dict[str, dataclasses.Field]:
-  return {f.name: f for f in dataclasses.fields(cls)}
-
-
-def _checked(cls, name: str, value: Any) -> Any:
-  """``value`` for field ``name`` of ``cls``, refused by name where a flag is not a bool or a
-  number is not a number (a TOML string would otherwise pass as a truthy flag)."""
-  kind = typing.get_type_hints(cls)[name]
-  if kind is bool and not isinstance(value, (bool, np.bool_)):
-    raise ValueError(f"{cls.__name__}.{name} must be true or false, got {value!r}")
-  if kind in (int, float) and (isinstance(value, (bool, np.bool_))
-                               or not isinstance(value, numbers.Real)):
-    raise ValueError(f"{cls.__name__}.{name} must be a number, got {value!r}")
-  return value
-
-
-def apply_overrides(cfg: Any, overrides: Mapping[str, Any]) -> Any:
-  """Return ``cfg`` with overrides applied; nested fields as ``"reward.opening"`` or dicts.
-
-  Unknown keys raise ``ValueError`` naming the valid ones; values are validated by the
-  dataclasses' own checks.
-  """
-  fields = _field_types(type(cfg))
-  changes: dict[str, Any] = {}
-  nested: dict[str, dict[str, Any]] = {}
-  for key, value in overrides.items():
-    head, _, rest = key.partition(".")
-    if head not in fields:
-      raise ValueError(f"unknown config key {key!r} for {type(cfg).__name__}; valid keys: "
-                       f"{sorted(fields)}")
-    sub = getattr(cfg, head)
-    if rest or (dataclasses.is_dataclass(sub) and isinstance(value, Mapping)):
-      if not dataclasses.is_dataclass(sub):
-        raise ValueError(f"config key {head!r} has no sub-keys (got {key!r})")
-      items = {rest: value} if rest else dict(value)
-      nested.setdefault(head, {}).update(items)
-    else:
-      if isinstance(value, list):
-        value = tuple(value)
-      changes[head] = _checked(type(cfg), head, value)
-  for head, items in nested.items():
-    changes[head] = apply_overrides(getattr(cfg, head), items)
-  return dataclasses.replace(cfg, **changes)

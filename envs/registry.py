@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from envs.config import ANY_OPENING, DoorEnvConfig, apply_overrides
+from envs.config import ANY_OPENING, DoorEnvConfig
+from mjxdoor.overrides import apply as apply_overrides
 
 _REGISTRY: dict[str, Callable[[], DoorEnvConfig]] = {
     "door_push_ccw": lambda: DoorEnvConfig(opening="push_ccw"),
@@ -57,8 +58,9 @@ def register(name: str, default_config: Callable[[], DoorEnvConfig]) -> None:
 
 
 def config(name: str, **overrides: Any) -> DoorEnvConfig | None:
-  """The validated config of ``name`` with ``overrides`` (nested keys as ``reward.opening``);
-  None for a custom environment, whose factory validates its own overrides."""
+  """The validated config of ``name`` with ``overrides`` (nested keys as ``reward.opening``, or
+  tables: ``mjxdoor.overrides``); None for a custom environment, whose factory validates
+  its own overrides."""
   if name in _CUSTOM:
     return None
   if name not in _REGISTRY:

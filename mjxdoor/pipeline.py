@@ -30,7 +30,7 @@ def load(name: str, sets=()) -> tuple[experiment.ExperimentConfig, bconfig.Bench
   bench_sets, train_sets = bconfig.split_sets(sets)
   cfg = experiment.load(name, train_sets)
   import envs.registry
-  env_cfg = envs.registry.config(cfg.env, **experiment._flatten(cfg.env_overrides))  # pylint: disable=protected-access
+  env_cfg = envs.registry.config(cfg.env, **cfg.env_overrides)
   if env_cfg is None:
     raise ValueError(f"environment {cfg.env!r} has no door to benchmark; use a door_* env")
   base = bconfig.BenchmarkConfig(

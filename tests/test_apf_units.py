@@ -29,7 +29,7 @@ READY = np.array([0.3, 0.6, 3.0, -1.6, 0.2, 1.0, 1.5])  # a posture away from si
     ({"st1.detection_retry": 5}, "st1 has approach_speed, .*detection_retries"),
     ({"stage1.detection_retries": 5}, "group 'stage1'.*one of st1, st2"),
     ({"detection_retries": 5}, "GROUP.KNOB"),
-    ({"st1": {"detection_retries": 5}}, "st1 is a group.*ApproachConfig")])
+    ({"st1": 5}, "st1 is a group.*ApproachConfig")])
 def test_config_rejects_bad_values(change, match):
   with pytest.raises(ValueError, match=match):
     APFConfig().with_changes(change)
@@ -42,6 +42,7 @@ def test_config_changes_by_dotted_name_leave_the_rest_as_it_was():
   assert cfg.guard.rl_pull_handover is False and cfg.control_dt == 0.1
   assert cfg.st2 == APFConfig().st2 and cfg.guard.rl_guard_force == APFConfig().guard.rl_guard_force
   assert APFConfig().with_changes({}) == APFConfig()
+  assert APFConfig().with_changes({"st1": {"detection_retries": 5}}).st1.detection_retries == 5
   assert APFConfig.knob_types()["guard.rl_pull_handover"] == "bool"
   # A group validates itself when built alone too.
   with pytest.raises(ValueError, match="UnlatchConfig.contact_force"):

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
-import tomllib
 from dataclasses import dataclass
 
-from mjxdoor import experiment, paper_results
+from mjxdoor import experiment, overrides, paper_results
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 
@@ -120,7 +119,7 @@ def from_dict(values: dict, base: BenchmarkConfig | None = None) -> BenchmarkCon
   if "openings" not in values and "opening" in values:  # a convenience: one opening type
     op = values.pop("opening")
     values["openings"] = [op] if isinstance(op, str) else op
-  checked = experiment.build(_Fields, values, SECTION)  # names unknown keys, checks types
+  checked = overrides.build(_Fields, values, SECTION)  # names unknown keys, checks types
   changes = {f.name: getattr(checked, f.name) for f in dataclasses.fields(_Fields)
              if f.name in values}
   return base.replace(**changes)
@@ -147,7 +146,7 @@ def split_sets(sets) -> tuple[dict, list[str]]:
   """``--set`` assignments: (the ``benchmark.*`` ones as a table, all the others)."""
   table, rest = {}, []
   for assignment in sets:
-    key, value = experiment.parse_set(assignment)
+    key, value = overrides.parse_set(assignment)
     section, _, leaf = key.partition(".")
     if section == SECTION:
       if not leaf or "." in leaf:
@@ -161,10 +160,7 @@ def split_sets(sets) -> tuple[dict, list[str]]:
 def read_table(path) -> dict:
   """The ``[benchmark]`` table of a TOML file (an experiment name or path), or {}."""
   p = experiment.resolve_path(str(path))
-  try:
-    data = tomllib.loads(p.read_text(encoding="utf-8"))
-  except tomllib.TOMLDecodeError as e:
-    raise ValueError(f"{p}: not valid TOML: {e}") from None
+  data = overrides.read_toml(p)
   table = data.get(SECTION, {})
   if not isinstance(table, dict):
     raise ValueError(f"{p}: [{SECTION}] must be a table")

@@ -8,17 +8,16 @@ name = "seg_handles"
 [train]      # SegTrainConfig
 ```
 Unknown sections or keys and ill-typed values are errors; ``--set section.key=value``
-overrides take TOML values, as for ``mjxdoor train``.
+overrides take TOML values, as for ``mjxdoor train`` (both through ``mjxdoor.overrides``).
 """
 from __future__ import annotations
 
 import dataclasses
 import os
-import pathlib
-import tomllib
 from dataclasses import dataclass, field
 
 from mjxdoor import experiment as exp
+from mjxdoor import overrides
 from mjxdoor.seg.model import SegNetConfig
 
 SECTIONS = ("experiment", "data", "model", "train")
@@ -145,32 +144,19 @@ class SegExperimentConfig:
 def load(experiment: str | dict, sets: list[str] = ()) -> SegExperimentConfig:
   """Read a segmentation experiment (a path, a name in experiments/, or a dict)."""
   if isinstance(experiment, dict):
-    data = {k: dict(v) for k, v in experiment.items()}
-    default_name = "seg"
+    data, default_name = experiment, "seg"
   else:
     path = exp.resolve_path(experiment)
-    try:
-      data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as e:
-      raise ValueError(f"{path}: not valid TOML: {e}") from None
-    default_name = pathlib.Path(path).stem
-  unknown = sorted(set(data) - set(SECTIONS))
-  if unknown:
-    raise ValueError(f"unknown section(s) {unknown}; valid: {list(SECTIONS)}")
-  for assignment in sets:
-    key, value = exp.parse_set(assignment)
-    section, _, leaf = key.partition(".")
-    if section not in SECTIONS or not leaf or "." in leaf:
-      raise ValueError(f"--set {key!r}: the key must be one of {list(SECTIONS)}.<key>")
-    data.setdefault(section, {})[leaf] = value
+    data, default_name = overrides.read_toml(path), path.stem
+  data = overrides.with_sets(data, sets, SECTIONS)
   meta = data.get("experiment", {})
   unknown = sorted(set(meta) - {"name"})
   if unknown:
     raise ValueError(f"unknown key(s) {unknown} in [experiment]; valid: ['name']")
   cfg = SegExperimentConfig(name=str(meta.get("name", default_name)),
-                            data=exp.build(SegDataConfig, data.get("data", {}), "data"),
-                            model=exp.build(SegNetConfig, data.get("model", {}), "model"),
-                            train=exp.build(SegTrainConfig, data.get("train", {}), "train"))
+                            data=overrides.build(SegDataConfig, data.get("data", {}), "data"),
+                            model=overrides.build(SegNetConfig, data.get("model", {}), "model"),
+                            train=overrides.build(SegTrainConfig, data.get("train", {}), "train"))
   if cfg.train.trainable == "refine" and not cfg.model.refine_width:
     raise ValueError("train.trainable = 'refine' needs a refinement: model.refine_width > 0")
   return cfg

@@ -24,39 +24,32 @@ limits so the hand may push; the passive axes (z, roll, pitch) get low ones so i
 """
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mjxdoor import overrides
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import arm_model
 
-KNOB_TYPES = ("float", "int", "bool")
-"""The types a knob may have (as annotated); any other field of ``APFConfig`` is a group."""
+KNOBS = (float, int, bool)
+"""The types a knob may have; any other field of ``APFConfig`` is a group."""
 
 
 def _check_knobs(group, may_be_zero: tuple[str, ...] = ()) -> None:
-  """Each knob of ``group`` of its declared type, and each number finite and > 0 (or 0 where
-  named in ``may_be_zero``: a P-only feedback, a switch turned off). Raises ValueError naming
-  the knob as ``Class.knob``."""
+  """Each knob of ``group`` of its declared type (``overrides.check``: a group built directly
+  is checked as one changed by name), and each number finite and > 0 (or 0 where named in
+  ``may_be_zero``: a P-only feedback, a switch turned off). Raises ValueError naming the knob
+  as ``Class.knob``."""
   cls = type(group).__name__
-  for f in dataclasses.fields(group):
-    if f.type not in KNOB_TYPES:
+  for name, kind in overrides.field_types(type(group)).items():
+    if kind not in KNOBS:
       continue  # a group: it checked itself
-    value = getattr(group, f.name)
-    if f.type == "bool":
-      if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{cls}.{f.name} must be True or False, got {value!r}")
-      continue
-    # A bool is an int to Python; as a number it is a mistake (a switch given to a count).
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
-      raise ValueError(f"{cls}.{f.name} must be a number, got {value!r}")
-    if f.type == "int" and not float(value).is_integer():
-      raise ValueError(f"{cls}.{f.name} must be an integer, got {value!r}")
-    if not np.isfinite(value) or value < 0 or (value == 0 and f.name not in may_be_zero):
-      raise ValueError(f"{cls}.{f.name} must be finite and > 0, got {value!r}")
+    value = overrides.check(f"{cls}.{name}", getattr(group, name), kind)
+    if kind is not bool and (not np.isfinite(value) or value < 0
+                             or (value == 0 and name not in may_be_zero)):
+      raise ValueError(f"{cls}.{name} must be finite and > 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -403,10 +396,10 @@ class APFConfig:
 
   def __post_init__(self) -> None:
     _check_knobs(self)
-    for f in dataclasses.fields(self):
-      value = getattr(self, f.name)
-      if f.type not in KNOB_TYPES and type(value).__name__ != f.type:
-        raise ValueError(f"APFConfig.{f.name} must be a {f.type}, got {value!r}")
+    for name, kind in overrides.field_types(APFConfig).items():
+      value = getattr(self, name)
+      if kind not in KNOBS and not isinstance(value, kind):
+        raise ValueError(f"APFConfig.{name} must be a {kind.__name__}, got {value!r}")
     # Rules between groups; each group checked its own.
     base = self.base
     if not base.reach_min <= self.st4.around_reach <= base.reach_max:
@@ -422,46 +415,11 @@ class APFConfig:
   @classmethod
   def knob_types(cls) -> dict[str, str]:
     """Every knob's dotted name (``"st1.detection_retries"``, ``"control_dt"``) → its type."""
-    types = {}
-    for f in dataclasses.fields(cls):
-      if f.type in KNOB_TYPES:
-        types[f.name] = f.type
-      else:
-        group = f.default_factory
-        types.update({f"{f.name}.{k.name}": k.type for k in dataclasses.fields(group)})
-    return types
+    return {name: kind.__name__ for name, kind in overrides.leaf_types(cls).items()}
 
   def with_changes(self, changes: Mapping[str, object]) -> APFConfig:
     """This config with ``changes`` made, each by dotted name: ``{"st1.detection_retries": 5,
-    "guard.rl_pull_handover": False, "control_dt": 0.1}``; a group's name alone replaces the
-    whole group. An unknown name raises ValueError listing the names there are; a bad value,
-    the group's own ValueError."""
-    top = {f.name: f for f in dataclasses.fields(self)}
-    groups = [name for name, f in top.items() if f.type not in KNOB_TYPES]
-    direct, nested = {}, {}
-    for name, value in changes.items():
-      group, dot, knob = name.partition(".")
-      if not dot:
-        if name not in top:
-          plain = ", ".join(n for n in top if n not in groups)
-          raise ValueError(f"unknown APF knob {name!r}: a knob is GROUP.KNOB with GROUP one of "
-                           f"{', '.join(groups)}, or {plain}")
-        if name in groups and type(value).__name__ != top[name].type:
-          raise ValueError(f"{name} is a group: give it a whole {top[name].type}, or change "
-                           f"its knobs as {name}.KNOB ({', '.join(self._knobs(name))})")
-        direct[name] = value
-        continue
-      if group not in groups:
-        raise ValueError(f"unknown APF knob group {group!r} in {name!r}: one of "
-                         f"{', '.join(groups)}")
-      if knob not in self._knobs(group):
-        raise ValueError(f"unknown APF knob {name!r}: {group} has "
-                         f"{', '.join(self._knobs(group))}")
-      nested.setdefault(group, {})[knob] = value
-    for group, knobs in nested.items():
-      direct[group] = dataclasses.replace(direct.get(group, getattr(self, group)), **knobs)
-    return dataclasses.replace(self, **direct)
-
-  def _knobs(self, group: str) -> list[str]:
-    """The knob names of ``group``, in their order."""
-    return [k.name for k in dataclasses.fields(getattr(self, group))]
+    "guard.rl_pull_handover": False, "control_dt": 0.1}``; a group's name alone takes a whole
+    group or a table of its knobs. An unknown name raises ValueError listing the names there
+    are; a bad value, its group's own ValueError (``mjxdoor.overrides.apply``)."""
+    return overrides.apply(self, changes)
