@@ -218,6 +218,12 @@ def build_parser() -> argparse.ArgumentParser:
   return parser
 
 
+COMPILING_COMMANDS = ("train", "throughput", "benchmark", "run", "compare-brax", "sim2sim",
+                      "train-seg")
+"""Commands that compile XLA programs: they keep them in the persistent cache
+(``mjxdoor.compile_cache``)."""
+
+
 def main(argv: list[str] | None = None) -> int:
   import mjxdoor  # noqa: F401  (XLA CPU flag before JAX starts)
   try:
@@ -230,6 +236,9 @@ def main(argv: list[str] | None = None) -> int:
       print(f"mjxdoor: error: unknown environment {args.env!r}; registered: {envs.names()}",
             file=sys.stderr)
       return 2
+  if args.command in COMPILING_COMMANDS:
+    from mjxdoor import compile_cache
+    compile_cache.enable()
   try:
     return args.func(args)
   except (ValueError, FileNotFoundError, FileExistsError) as e:  # bad config, missing run or checkpoint
