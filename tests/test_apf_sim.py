@@ -394,26 +394,21 @@ def test_through_a_closer_door_the_base_drives_past_the_leaf_before_it_swings_ba
   assert r.final_base_x - rs.BASE_LENGTH_REAR > 0.9  # the rear past the 0.9 m leaf's edge
 
 
-@pytest.mark.parametrize("controller, width, yaw, before", [
-    ("rl", 1.25, 0.0, {"RETREAT_TIME": 1.6, "DRIVE_SPEED": 0.5}),
-    ("apf", 1.4, -0.115, {"DRIVE_SPEED": 0.5})])
-def test_the_base_leaves_a_wide_closer_doors_sweep_before_the_leaf_swings_back(
-    monkeypatch, controller, width, yaw, before):
-  """Wide doors with a 14–15 N·m closer (real doors, seed 0), ST4 by the shipped policy or
-  by APF, as ``mjxdoor compare`` runs them. Once let go, the leaf swings back while the hand
-  backs off the handle and the base drives out of its sweep: with a 1.6 s back-off, or at
-  0.5 m/s, the leaf's free edge caught the base's rear corner."""
+@pytest.mark.parametrize("width, yaw", [(1.4, -0.115), (1.5, None)])
+def test_the_leaf_of_a_wide_closer_door_is_swung_on_before_the_hand_lets_go(
+    monkeypatch, width, yaw):
+  """Wide doors with a 14–17 N·m closer (real doors, seed 0), ST4 by APF, as ``mjxdoor
+  compare`` runs them. Once let go, the leaf swings back while the hand backs off the handle
+  and the base drives out of its sweep. Let go where ST4 left it (75–90°), not swung on to
+  95° first, the leaf came back onto the folding arm or the base's side."""
   from mjxdoor import door_model
   from mjxdoor.onboard.apf import pass_through
   door = door_model.of("real", width, 0)
   assert door.closer_moment > 13.0
-  policy = Policy.load("artifacts/door_push_ccw.npz") if controller == "rl" else None
-  cfg = APFConfig().with_changes({"guard.rl_guard_force": 0.0})
-  run = lambda: run_full("push_ccw", "lever", width, seed=0, cfg=cfg, policy=policy,
-                         masks="renderer", door=door, yaw=yaw)
+  run = lambda: run_full("push_ccw", "lever", width, seed=0, masks="renderer", door=door,
+                         yaw=yaw)
   passed = run()
   assert passed.success and not passed.collided, passed.task.reason
-  for name, value in before.items():
-    monkeypatch.setattr(pass_through, name, value)
+  monkeypatch.setattr(pass_through, "WIDEN_ANGLE", 0.0)
   caught = run()
-  assert caught.collided and not caught.success
+  assert not caught.success and (caught.collided or caught.task.state == "STOPPED")

@@ -197,3 +197,56 @@ def test_the_base_drives_on_through_while_the_arm_folds_on_a_push_door():
   p, _ = _holding((-0.2, LINE + 0.1, 0.0))
   p._next("home")
   assert p(_readings((-0.2, LINE + 0.1, 0.0))).command.v == 0.0
+
+
+def test_on_a_push_door_the_hand_swings_the_leaf_on_about_its_hinge_before_letting_go():
+  """A push door held at 75° (a 1.5 m leaf APF's ST4 left stalled there): the hold pose
+  turns about the estimated hinge at WIDEN_SPEED, the grasp keeping its distance from the
+  hinge, and the hand lets go only once it has turned the leaf to WIDEN_ANGLE."""
+  from mjxdoor.onboard.apf import pass_through as pt
+  from mjxdoor.onboard.apf.door_arc import DoorArc
+  from mjxdoor.onboard.apf.readings import hand_state
+  r = _readings((0.0, LINE, 0.0))
+  h = hand_state(r)
+  hinge = np.array([rs.DOOR_THICKNESS / 2, 0.75])
+  closed = hinge + np.array([0.0, -1.4])  # the grasp point, the door closed
+  arc = DoorArc.start(+1, +1, np.r_[closed, h.pos_door[2]], h.rot_door, (-1.0, 0.0, 0.0), 0.8)
+  held = arc.angle(h.rot_door)
+  p = PassThrough(CFG, r, psi_x=+1, psi_y=+1, arc=arc, angle=held)
+  # ``DoorArc.hinge`` from where the hand is now and its turn; put it where the test says.
+  p.hinge, p.swing_to = hinge, pt.WIDEN_ANGLE - np.radians(75.0)
+  p.held_pos = np.r_[hinge + 1.4 * np.array([np.sin(1.31), -np.cos(1.31)]), 1.0]
+  p(r)
+  assert p.swing == pytest.approx(pt.WIDEN_SPEED * CFG.control_dt)
+  pos, rot = p._swung(0.2)
+  assert np.linalg.norm(pos[:2] - hinge) == pytest.approx(1.4)
+  turned = np.arctan2(*(pos[:2] - hinge)[::-1]) - np.arctan2(*(p.held_pos[:2] - hinge)[::-1])
+  assert turned == pytest.approx(0.2)  # counter-clockwise, as a Push-CCW leaf opens
+  assert arc.angle(rot) - arc.angle(p.held_rot) == pytest.approx(0.2)
+  assert not p._widened(h)  # the hand has not turned: it holds on
+  from types import SimpleNamespace
+  assert p._widened(SimpleNamespace(rot_door=p._swung(p.swing_to)[1]))  # turned: it may let go
+  assert p.phase == "advance"
+  assert PassThrough(CFG, r, psi_x=+1, psi_y=+1, arc=arc, angle=1.7).hinge is None  # wide already
+  assert PassThrough(CFG, r, psi_x=-1, psi_y=+1, arc=arc, angle=1.0).hinge is None  # a pull door
+
+
+def test_letting_go_the_hand_backs_off_at_the_targets_speed_and_waits_until_it_has():
+  """The back-off's target speed is fed forward (on the pose gain alone the hand lagged
+  10 cm behind it and had backed off 3 cm when the base drove on, dragging the fingers along
+  the lever); the arm folds only once the hand has backed off, or after RETREAT_TIMEOUT."""
+  from mjxdoor.onboard.apf import pass_through as pt
+  from mjxdoor.onboard.apf.readings import hand_state
+  r = _readings((0.0, LINE, 0.0))
+  p = PassThrough(CFG, r, psi_x=+1, psi_y=+1)
+  p._next("retreat")
+  away = hand_state(r).frames.ee_rot[:, 0]  # the approach axis, base frame (the base at yaw 0)
+  step = p(r)
+  backing = -step.command.hand_twist[:3] @ away
+  assert backing >= pt.RETREAT / pt.RETREAT_TIME  # the target's own speed, at least
+  for _ in range(int(round(pt.RETREAT_TIME / CFG.control_dt)) + 1):
+    p(r)  # the hand has not moved (the same readings): it has not backed off
+  assert p.phase == "retreat"
+  while p.phase == "retreat" and p.t < pt.RETREAT_TIMEOUT + CFG.control_dt:
+    p(r)
+  assert p.phase == "clear" and p.t == 0.0

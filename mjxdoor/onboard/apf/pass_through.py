@@ -9,6 +9,7 @@ import numpy as np
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.door_arc import DoorArc
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
 from mjxdoor.onboard.apf.staging import (Staging, lined_up, needs_squaring, needs_staging,
@@ -19,12 +20,26 @@ from mjxdoor.onboard.spatial import wrap_angle
 Q_INIT = np.array(rs.HOME_QPOS)
 HOME = arm_model.forward(Q_INIT)
 GRIPPER_OPEN = 0.09
-RETREAT = 0.12
+RETREAT = 0.25
 """The hand backs off the released handle this far along its approach axis (m)..."""
-RETREAT_TIME = 0.8
+RETREAT_TIME = 1.0
 """... in this long (s; 0.15 m/s). The base stands still meanwhile, and a closer swings the
 released leaf back: 1.5 s of it let a 1.25 m door's 15 N·m closer bring the leaf's edge onto
 the base's rear corner as the base drove out of its sweep."""
+RETREAT_DONE = 0.8
+"""The share of ``RETREAT`` the hand must have backed off (measured) before the arm folds and
+the base drives on, ..."""
+RETREAT_TIMEOUT = 2.0
+"""... or this long after letting go (s)."""
+WIDEN_ANGLE = 1.65
+"""On a push door it held open, the hand swings the leaf on to this angle (rad, 95°; the
+scene's stop stands at 100°) while the base moves in, and lets go there: a closer swings a
+released leaf back at 0.05-0.08 rad/s, and a 1.4-1.5 m leaf let go of at 75-86° came back
+onto the base's side or the folding arm before the base was out of its sweep."""
+WIDEN_SPEED = 0.1
+"""How fast the hand swings the leaf on (rad/s): 0.14 m/s at a 1.4 m door's handle."""
+WIDEN_TOLERANCE = 0.05
+"""How close to ``WIDEN_ANGLE`` (rad, by the hand's turn) counts as there."""
 ADVANCE_TIME = 6.0
 """Longest the base moves in while holding the door (s)."""
 ADVANCE_SPEED = 0.1
@@ -89,7 +104,7 @@ def segment_distance(point, segment) -> float:
 
 class PassThrough:
   def __init__(self, cfg: APFConfig, r: Readings, retreat_door=None, psi_x: int = 1,
-               psi_y: int = 1, leaf=None):
+               psi_y: int = 1, leaf=None, arc: DoorArc | None = None, angle: float = 0.0):
     """``retreat_door``: for a hand that holds nothing (it pushed the leaf), the door-frame
     direction (3,) to back off in; it skips moving in and letting go. On a push door
     (``psi_x`` > 0) a base turned past ``passing.pass_ready_yaw`` does not move in either: the hand
@@ -98,7 +113,9 @@ class PassThrough:
     leaf, the forearm swept into it), the hand coming out along the door's normal.
     ``leaf``: the hinge and free edge (door frame) of a pull door's leaf standing open on the
     robot's side; before the arm folds, the base backs away from it (``back_away``) until
-    the fold clears it."""
+    the fold clears it. ``arc`` and ``angle``: the opened door's arc (ST3-ST4's estimate)
+    and angle; on a push door held open, the hand swings the leaf on to ``WIDEN_ANGLE``
+    about the arc's hinge while the base moves in."""
     self.cfg, self.leaf = cfg, leaf
     self.line_y = base_planner.pass_line(psi_y)
     self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
@@ -110,12 +127,34 @@ class PassThrough:
       self.phase = "retreat"
     self.withdraw = None
     self.push = psi_x > 0
+    self.arc, self.swing, self.swing_to, self.hinge = arc, 0.0, 0.0, None
+    if self.push and self.retreat_door is None and arc is not None and angle < WIDEN_ANGLE:
+      self.hinge = arc.hinge(h.pos_door, angle)
+      self.swing_to = WIDEN_ANGLE - angle
+    self.held_pos, self.held_rot = self.hold_pos, self.hold_rot
     self.drive_until = clear_of_leaf(cfg, self.hold_pos, psi_x, held=self.retreat_door is None)
     if (self.retreat_door is None and psi_x > 0
         and abs(float(wrap_angle(r.base_pose[2]))) > cfg.passing.pass_ready_yaw):
       self.phase = "release"  # too turned to move in holding the door: let go here
       if short_of_doorway(r.base_pose):  # and back out first
         self.withdraw = Staging(cfg, r.base_pose, self.line_y)
+
+  def _swung(self, by: float):
+    """The hand's hold pose (door frame) with the leaf swung on by ``by`` (rad) about the
+    estimated hinge."""
+    a = self.arc.rotation * by
+    c, s = np.cos(a), np.sin(a)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    pos = self.held_pos.copy()
+    pos[:2] = self.hinge + rz[:2, :2] @ (self.held_pos[:2] - self.hinge)
+    return pos, rz @ self.held_rot
+
+  def _widened(self, h) -> bool:
+    """Whether the leaf stands where the swing goes (by the hand's turn), if it swings."""
+    if self.hinge is None:
+      return True
+    held = self.arc.angle(self.held_rot)
+    return self.arc.angle(h.rot_door) - held >= self.swing_to - WIDEN_TOLERANCE
 
   def _in_lane(self, pose) -> bool:
     """Whether a square base off the doorway's line may still move in, holding a push door
@@ -157,8 +196,12 @@ class PassThrough:
     if self.phase in ("advance", "release", "retreat"):
       # The hand keeps the door where it is (door frame), whatever the base does.
       target, rot = _in_base(self.hold_pos, self.hold_rot, pose)
-      base = (0.0, 0.0)
+      base, feedforward = (0.0, 0.0), None
       if self.phase == "advance":
+        if self.hinge is not None:
+          self.swing = min(self.swing + WIDEN_SPEED * cfg.control_dt, self.swing_to)
+          self.hold_pos, self.hold_rot = self._swung(self.swing)
+          target, rot = _in_base(self.hold_pos, self.hold_rot, pose)
         # As far in as the arm's reach band allows, on the doorway's line.
         goal_x = self.hold_pos[0] - h.frames.arm_base[0] - cfg.base.reach_min
         squared = abs(float(wrap_angle(pose[2]))) <= cfg.passing.drive_align_yaw
@@ -174,7 +217,8 @@ class PassThrough:
         base = base_planner.drive_to(pose, (goal_x, self.line_y), cfg, max_v=ADVANCE_SPEED,
                                      max_omega=cfg.base.hold_max_omega)
         # Within the planner's deadband the base has stopped: waiting on gains nothing.
-        if (squared and abs(goal_x - pose[0]) <= base_planner.DEADBAND) or self.t > ADVANCE_TIME:
+        moved_in = squared and abs(goal_x - pose[0]) <= base_planner.DEADBAND
+        if (moved_in and self._widened(h)) or self.t > ADVANCE_TIME:
           self._next("release")
       elif self.phase == "release":
         if self.t > 3 * cfg.control_dt:
@@ -185,7 +229,13 @@ class PassThrough:
         away = (rot[:, 0] if self.retreat_door is None
                 else -to_base(self.retreat_door, pose[2]))
         target = target - RETREAT * min(self.t / RETREAT_TIME, 1.0) * away
-        if self.t > RETREAT_TIME + 1e-9:
+        # The target's own speed fed forward: on the pose gain alone the hand lagged 0.1 m
+        # behind it and had backed off 3 cm when the base drove on, dragging the fingers
+        # along a lever held 86° open (1.4 m door, 108 N).
+        moving = self.t <= RETREAT_TIME
+        feedforward = np.r_[-(RETREAT / RETREAT_TIME) * away, np.zeros(3)] if moving else None
+        backed = np.linalg.norm(h.pos_door - self.hold_pos) >= RETREAT_DONE * RETREAT
+        if not moving and (backed or self.t > RETREAT_TIMEOUT):
           self._next("withdraw" if self.withdraw is not None
                      else "back_away" if self.leaf is not None else "clear")
           self.out_from = (h.pos_door.copy(), h.rot_door.copy(), float(pose[0]))
@@ -195,7 +245,7 @@ class PassThrough:
             self.clearance = (arm_model.HOME_REACH + LEAF_MARGIN
                               + (FAR_SWEEP_MARGIN if far else 0.0))
             self.back_from = pose[:2].copy()
-      return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base))
+      return Step(hand_to(h, r, target, rot, cfg, self.pi, base=base, feedforward=feedforward))
     if self.phase == "back_away":
       # Straight back along the heading, the hand held where it let go (door frame), until
       # the folded arm's sweep clears the leaf.
