@@ -1,6 +1,8 @@
 """The host side of a training run: progress, metrics files, evaluation, checkpoints, resume.
 
-The host only logs and checkpoints between compiled chunks (``Trainer.run_chunk``). A run
+The loop itself (``agents.sac.loop``: chunks, and when to evaluate, checkpoint and stop)
+writes nothing; ``train`` hands it callbacks that log, evaluate and checkpoint between
+compiled chunks (``Trainer.run_chunk``). A run
 directory holds ``config.toml``, ``metrics.csv``, ``eval.csv``, ``eval_grid.json``,
 ``tb/`` (TensorBoard), ``checkpoints/`` and, at the end, ``curves.png``.
 
@@ -27,6 +29,7 @@ from agents import plots
 from agents.background_compile import BackgroundCompiled
 from agents.checkpoint import Checkpointer, first_line, quiet_orbax, saved_leaves
 from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
+from agents.sac import loop
 from agents.sac.train import Trainer
 from mjxdoor import distributed
 from mjxdoor import experiment as exp
@@ -80,28 +83,6 @@ def _tensorboard(run_dir):
   except ImportError:  # optional: CSV and PNG remain
     return None
   return SummaryWriter(str(run_dir / "tb"))
-
-
-def _chunk_row(stats: dict) -> dict:
-  s = {k: np.asarray(v) for k, v in stats.items()}
-  episodes = float(s["episodes"].sum())
-  successes = float(s["successes"].sum())
-  row = {"episodes": episodes,
-         "success_rate": successes / episodes if episodes else float("nan"),
-         "time_to_open": float(s["time_to_open_sum"].sum()) / successes if successes else float("nan"),
-         "collision_rate": float(s["collisions"].sum()) / episodes if episodes else float("nan"),
-         "nonfinite": float(s["nonfinite"].sum())}
-  if "reward" in s:
-    row["reward"] = float(s["reward"].mean())
-  # Learner metrics only over iterations that learned (α > 0): the random warm-up reports 0s.
-  learned = s["alpha"] > 0 if "alpha" in s else None
-  for k in ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean"):
-    if k in s:
-      row[k] = float(s[k][learned].mean()) if learned is not None and learned.any() else float("nan")
-  for k in s:
-    if k.startswith("reward/"):
-      row[k] = float(s[k].mean())
-  return row
 
 
 def _eval_openings(env) -> tuple:
@@ -313,56 +294,42 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       writer.flush()
     return res, row
 
-  start_steps = int(ts.env_steps)
-  per_chunk = tc.num_envs * tc.iterations_per_chunk
-  next_eval = (start_steps // tc.eval_every + 1) * tc.eval_every if tc.eval_every else None
-  next_ckpt = ((start_steps // tc.checkpoint_every + 1) * tc.checkpoint_every
-               if tc.checkpoint_every else None)
   # Logged wall-clock includes building, compiling and prefilling, and goes on from where the
   # resumed checkpoint's row left it.
-  t0 = t_start - (metrics_log.last("wall_s") if resume_step is not None else 0.0)
-  bar = tqdm(total=tc.total_env_steps, initial=start_steps, unit="step", unit_scale=True,
+  wall_offset = metrics_log.last("wall_s") if resume_step is not None else 0.0
+  per_chunk = tc.num_envs * tc.iterations_per_chunk
+  bar = tqdm(total=tc.total_env_steps, initial=int(ts.env_steps), unit="step", unit_scale=True,
              disable=not (progress and primary), dynamic_ncols=True, desc=cfg.name)
-  chunks, last, reached, latest_eval = 0, {}, None, (None, None)
-  steps0, grads0, t_prev = int(ts.env_steps), int(ts.grad_steps), time.perf_counter()
+
+  def on_chunk(row):
+    metrics_log.append(row)
+    if writer:
+      for k, v in row.items():
+        if k != "env_steps" and np.isfinite(v):
+          writer.add_scalar(f"train/{k}", v, row["env_steps"])
+      writer.flush()  # a kill keeps every row logged so far, as metrics.csv does
+    bar.update(per_chunk)
+    bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
+
+  def evaluate_and_report(ts, wall):
+    res, erow = evaluate(ts, wall)
+    if primary:
+      types = "".join(f", {k[8:]} {erow[k]:.2f}" for k in (*per_type, *per_handle))
+      bar.write(f"[{int(ts.env_steps):,} steps, {wall:.0f} s] grid success "
+                f"{erow['grid_success']:.2f}{types}")
+    return res, erow
+
   try:
-    out_of_time = lambda: tc.max_wall_s and time.perf_counter() - t_start > tc.max_wall_s
-    while (int(ts.env_steps) < tc.total_env_steps and (max_chunks is None or chunks < max_chunks)
-           and not out_of_time() and reached is None):
-      ts, stats = trainer.run_chunk(ts)
-      chunks += 1
-      now = time.perf_counter()
-      steps, grads = int(ts.env_steps), int(ts.grad_steps)
-      row = {"env_steps": steps, "grad_steps": grads, "wall_s": now - t0,
-             "env_steps_per_s": (steps - steps0) / (now - t_prev),
-             "grad_steps_per_s": (grads - grads0) / (now - t_prev), **_chunk_row(stats)}
-      steps0, grads0, t_prev = steps, grads, now
-      metrics_log.append(row)
-      if writer:
-        for k, v in row.items():
-          if k != "env_steps" and np.isfinite(v):
-            writer.add_scalar(f"train/{k}", v, steps)
-        writer.flush()  # a kill keeps every row logged so far, as metrics.csv does
-      last = row
-      bar.update(per_chunk)
-      bar.set_postfix(success=f"{row['success_rate']:.2f}", sps=f"{row['env_steps_per_s']:,.0f}")
-      if next_eval is not None and steps >= next_eval and evaluator is not None:
-        latest_eval = evaluate(ts, now - t0)
-        erow = latest_eval[1]
-        if primary:
-          types = "".join(f", {k[8:]} {erow[k]:.2f}" for k in (*per_type, *per_handle))
-          bar.write(f"[{steps:,} steps, {now - t0:.0f} s] grid success "
-                    f"{erow['grid_success']:.2f}{types}")
-        next_eval += tc.eval_every
-        # Every opening type must reach the target, not just their mean.
-        if tc.stop_at_success and erow["grid_success_min"] >= tc.stop_at_success:
-          reached = erow
-      if next_ckpt is not None and steps >= next_ckpt:
-        ckpt.save(steps, ts)
-        next_ckpt += tc.checkpoint_every
+    ts, outcome = loop.run(trainer.run_chunk, ts, loop.Schedule.of(tc, max_chunks),
+                           started=t_start, wall_offset=wall_offset, on_chunk=on_chunk,
+                           evaluate=evaluate_and_report if evaluator is not None else None,
+                           checkpoint=ckpt.save)
   finally:
     bar.close()
-  finished = (int(ts.env_steps) >= tc.total_env_steps or bool(out_of_time())
+  t0 = t_start - wall_offset
+  chunks, last, reached, latest_eval = (outcome.chunks, outcome.last, outcome.reached,
+                                        outcome.latest_eval)
+  finished = (int(ts.env_steps) >= tc.total_env_steps or outcome.out_of_time
               or reached is not None)
   result = {"env_steps": int(ts.env_steps), "grad_steps": int(ts.grad_steps),
             "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
