@@ -88,7 +88,9 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   still = jax.jit(jax.vmap(env.step))(s0, jnp.zeros((n, env.action_size)))
   assert float(still.metrics["grasp_force"].max()) < 3.0 and not still.done.any()
   # Evaluation grids keep the paper's start: the grasp posture.
-  grid = env.reset_to(jax.random.PRNGKey(0), 1.0, 0.0, jnp.asarray([1.0, 1.0]))
+  # (Jitted: run op by op, the door_any reset took about half this test's time.)
+  grid = jax.jit(lambda key: env.reset_to(key, 1.0, 0.0, jnp.asarray([1.0, 1.0])))(
+      jax.random.PRNGKey(0))
   np.testing.assert_allclose(np.asarray(grid.pipeline_state.qpos[ids.arm_qpos]),
                              kinematics.grasp_posture(rs.HANDLE_HEIGHT, -rs.GRASP_LATERAL_OFFSET)[0],
                              atol=1e-5)
