@@ -168,9 +168,10 @@ def _eval_handles(env) -> tuple:
 def _judged_at_contact(env):
   """The world the training's grid is judged in: the training world, its collisions judged
   at contact as every benchmark judges them. A training world may judge them early
-  (``collision_clearance``). Judged under its envelope, the shipped policy's last grid read
-  0.81; at contact, in MJX and on the C robot alike, 1.00 (``mjxdoor sim2sim``, 192 doors):
-  the stop rule waited on a stricter judge than any benchmark's."""
+  (``collision_clearance``). Judged under its envelope, the policy shipped before the
+  current one read 0.81 on its last grid; at contact, in MJX and on the C robot alike, 1.00
+  (``mjxdoor sim2sim``, 192 doors): the stop rule waited on a stricter judge than any
+  benchmark's."""
   if not env.config.collision_clearance:
     return env
   from envs.door_env import DoorEnv  # pylint: disable=import-outside-toplevel
@@ -327,12 +328,11 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
   finally:
     bar.close()
   t0 = t_start - wall_offset
-  chunks, last, reached, latest_eval = (outcome.chunks, outcome.last, outcome.reached,
-                                        outcome.latest_eval)
+  reached = outcome.reached
   finished = (int(ts.env_steps) >= tc.total_env_steps or outcome.out_of_time
               or reached is not None)
   result = {"env_steps": int(ts.env_steps), "grad_steps": int(ts.grad_steps),
-            "wall_s": time.perf_counter() - t0, "finished": finished, "last": last}
+            "wall_s": time.perf_counter() - t0, "finished": finished, "last": outcome.last}
   if reached is not None:
     result["target_reached"] = {"env_steps": reached["env_steps"], "wall_s": reached["wall_s"],
                                 "grid_success": reached["grid_success"]}
@@ -340,7 +340,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       (run_dir / "target_reached.json").write_text(json.dumps(result["target_reached"],
                                                               indent=1))
   if finished:
-    res, erow = latest_eval
+    res, erow = outcome.latest_eval
     if erow is None or erow["env_steps"] != int(ts.env_steps):  # not evaluated at this step yet
       res, erow = evaluate(ts, time.perf_counter() - t0)
     if res is not None:
@@ -355,7 +355,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
       if openings and hasattr(env, "reset_to"):  # a door environment: the robot's policy
         result["policy"] = str(export.write_run_policy(run_dir, ts.policy_params, ts.normalizer,
                                                        cfg, env.config, int(ts.env_steps)))
-  elif chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
+  elif outcome.chunks and (ckpt.latest_step() or 0) < int(ts.env_steps) and max_chunks is None:
     ckpt.save(int(ts.env_steps), ts)
   ckpt.close()
   if writer:
