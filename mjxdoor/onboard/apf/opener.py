@@ -15,11 +15,7 @@ from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.door_arc import DoorArc
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
-
-
-def _rot_z(a: float) -> np.ndarray:
-  c, s = np.cos(a), np.sin(a)
-  return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+from mjxdoor.onboard.apf.subtask import DONE, Step, rot_z
 
 
 WIDTH_FROM_ANGLE = 0.3
@@ -97,7 +93,7 @@ class DoorOpener:
     # Passive axes: hold the height, and the roll/pitch the leaf would give the hand.
     hold = controller.pose_twist(h.pos_door, h.rot_door,
                                  np.r_[h.pos_door[:2], self.start_z],
-                                 _rot_z(arc.rotation * angle) @ self.start_rot,
+                                 rot_z(arc.rotation * angle) @ self.start_rot,
                                  cfg.arm.pose_gain, cfg.arm.max_linear_speed,
                                  cfg.arm.max_angular_speed)
     twist[2:5] += hold[2:5]
@@ -123,7 +119,6 @@ class DoorOpener:
 
   def step(self, r: Readings):
     """The subtask interface: a ``Step`` that is done once the door is open."""
-    from mjxdoor.onboard.apf.subtask import DONE, Step
     cmd = self(r)
     return Step(cmd, DONE if self.opened else "running",
                 f"door at {np.degrees(self.angle):.0f}° (estimated)")

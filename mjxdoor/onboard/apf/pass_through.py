@@ -14,7 +14,7 @@ from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
 from mjxdoor.onboard.apf.staging import (Staging, lined_up, needs_squaring, needs_staging,
                                          short_of_doorway)
-from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, joint_move
+from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to, joint_move, rot_z
 from mjxdoor.onboard.spatial import wrap_angle
 
 Q_INIT = np.array(rs.HOME_QPOS)
@@ -23,7 +23,7 @@ GRIPPER_OPEN = 0.09
 RETREAT = 0.25
 """The hand backs off the released handle this far along its approach axis (m)..."""
 RETREAT_TIME = 1.0
-"""... in this long (s; 0.15 m/s). The base stands still meanwhile, and a closer swings the
+"""... in this long (s; 0.25 m/s, fed forward). The base stands still meanwhile, and a closer swings the
 released leaf back: 1.5 s of it let a 1.25 m door's 15 N·m closer bring the leaf's edge onto
 the base's rear corner as the base drove out of its sweep."""
 RETREAT_DONE = 0.8
@@ -142,9 +142,7 @@ class PassThrough:
   def _swung(self, by: float):
     """The hand's hold pose (door frame) with the leaf swung on by ``by`` (rad) about the
     estimated hinge."""
-    a = self.arc.rotation * by
-    c, s = np.cos(a), np.sin(a)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rz = rot_z(self.arc.rotation * by)
     pos = self.held_pos.copy()
     pos[:2] = self.hinge + rz[:2, :2] @ (self.held_pos[:2] - self.hinge)
     return pos, rz @ self.held_rot
