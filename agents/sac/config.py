@@ -36,6 +36,13 @@ class SACConfig:
   normalize_observations: bool = True
   grad_clip: float | None = None
   """Global gradient-norm clip, or None."""
+  temporal_smoothness: float = 0.0
+  """λ_T of CAPS: the actor loss also charges the distance between the deterministic actions
+  of consecutive states (0: plain SAC)."""
+  spatial_smoothness: float = 0.0
+  """λ_S of CAPS: ... and between a state's and a nearby state's (0: off)."""
+  spatial_noise: float = 0.05
+  """Standard deviation of that nearby state's offset, in normalised observation units."""
 
   def __post_init__(self):
     for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "reward_scale"):
@@ -51,6 +58,11 @@ class SACConfig:
       raise ValueError("hidden layer sizes must be >= 1")
     if self.log_std_min >= self.log_std_max:
       raise ValueError("sac.log_std_min must be below log_std_max")
+    for name in ("temporal_smoothness", "spatial_smoothness"):
+      if getattr(self, name) < 0:
+        raise ValueError(f"sac.{name} must be >= 0, got {getattr(self, name)}")
+    if self.spatial_noise <= 0:
+      raise ValueError(f"sac.spatial_noise must be > 0, got {self.spatial_noise}")
     if self.grad_clip is not None and self.grad_clip <= 0:
       raise ValueError("sac.grad_clip must be > 0 or None")
 
