@@ -51,6 +51,8 @@ def test_the_st4_window_is_cut_from_the_records(tmp_path):
   window = compare.st4_window(trace, [Record("ST3", 0.0, 0.6), Record("ST4", 0.6, 1.4, "done")])
   assert window["st4_peak_force_n"] == 7.0 and window["st4_mean_force_n"] == pytest.approx(5.5)
   assert window["st4_mean_joint_acc"] == pytest.approx(np.mean([2.0, 0.5, 0.5, 0.5]))
+  # Without the start from rest (2.0) and the last period: the arm moving.
+  assert window["st4_moving_joint_acc"] == pytest.approx(0.5)
   assert compare.st4_window(trace, [Record("ST3", 0.0, 0.8)]) is None
 
 

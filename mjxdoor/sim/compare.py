@@ -4,7 +4,7 @@ Every run is the whole task on the simulated robot: ST1–ST3 by APF, ST4 by APF
 RL policy, then the pass. The same doors (widths, dynamics drawn by seed) and the same start
 poses serve both controllers. What is compared is the **ST4 window** of each run, as in the
 paper's real-robot table: success, ST4 time, wrist force and torque (mean, peak), joint
-effort, joint acceleration (all joints, joint 7), the door's peak angular speed and how often
+effort, joint acceleration (all joints, joint 7; and between the arm's start and stop), the door's peak angular speed and how often
 the wrist guard stepped in. Writes ``compare.json`` (``runs`` and ``aggregates`` per
 controller), ``compare.md`` and ``compare.png`` (wrist force and joint acceleration over ST4
 on one door, the paper's Fig. 12).
@@ -29,7 +29,7 @@ GENERALIST = REPO_ROOT / "artifacts" / "door_any_handover_guard.npz"
 """The policy for doors without a specialist."""
 ST4_METRICS = ("st4_mean_force_n", "st4_peak_force_n", "st4_mean_torque_nm", "st4_peak_torque_nm",
                "st4_mean_joint_effort_nm", "st4_mean_joint_acc", "st4_mean_joint7_acc",
-               "st4_peak_door_speed", "st4_time_s", "guard_interventions")
+               "st4_moving_joint_acc", "st4_peak_door_speed", "st4_time_s", "guard_interventions")
 """Per-run numbers of the ST4 window, averaged in ``aggregates`` over the runs that reached ST4."""
 PAPER_METRIC = {"st4_mean_force_n": "mean_force", "st4_peak_force_n": "peak_force",
                 "st4_mean_torque_nm": "mean_torque", "st4_peak_torque_nm": "peak_torque",
@@ -88,6 +88,10 @@ def st4_window(trace: _Trace, records, qd_before=None) -> dict | None:
   before = trace.rows[idx[0] - 1][4] if idx[0] > 0 else rows[0][4]
   qd = np.stack([before] + [r[4] for r in rows])
   acc = np.abs(np.diff(qd, axis=0)) / dt
+  # Between the first period (the arm starting from rest) and the last (stopping at the open
+  # door): how smoothly the arm moves while it opens. A brisk opening pays its start and stop
+  # in two periods; a slow one spreads them thin (docs/FINDINGS.md).
+  moving = acc[1:-1] if len(acc) > 2 else acc
   force = np.array([r[1] for r in rows])
   torque = np.array([r[2] for r in rows])
   return {"st4_time_s": float(st4.duration_s), "st4_outcome": st4.outcome,
@@ -95,6 +99,7 @@ def st4_window(trace: _Trace, records, qd_before=None) -> dict | None:
           "st4_mean_torque_nm": float(torque.mean()), "st4_peak_torque_nm": float(torque.max()),
           "st4_mean_joint_effort_nm": float(np.mean([r[3] for r in rows])),
           "st4_mean_joint_acc": float(acc.mean()), "st4_mean_joint7_acc": float(acc[:, 6].mean()),
+          "st4_moving_joint_acc": float(moving.mean()),
           "st4_peak_door_speed": float(max(abs(r[6]) for r in rows)),
           "st4_series": {"t": [r[0] - st4.entered_s for r in rows], "force": force.tolist(),
                          "joint_acc": acc.mean(axis=1).tolist()}}
