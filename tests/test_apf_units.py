@@ -470,6 +470,19 @@ def test_a_policys_push_reads_the_door_angle_from_the_path_where_the_hands_turn_
     bumpy.observe_policy(SimpleNamespace(pos_door=off_arc, rot_door=rot(0.87 * theta)))
   assert follow.angle == pytest.approx(1.75, abs=0.01) and follow.history[-1] == follow.angle
   assert bumpy.angle == pytest.approx(0.87 * 1.75, abs=1e-6)  # the hand's turn, as before
+  # The pass swings the leaf on from the path's reading too: here it and the turn agree on
+  # 1.75 rad for the knob; a hand yawed ahead of a lever's leaf reads the turn high.
+  assert follow.pass_angle == pytest.approx(follow.angle)
+  assert bumpy.pass_angle == bumpy.angle
+  ahead = DoorOpener(APFConfig(), +1, +1)
+  ahead.begin(r, p0, np.eye(3))
+  for theta in np.linspace(0.02, 1.5, 60):
+    pos = np.r_[hinge + rot(theta)[:2, :2] @ (p0[:2] - hinge), 1.0]
+    ahead.observe_policy(SimpleNamespace(pos_door=pos, rot_door=rot(1.07 * theta)))
+  assert ahead.angle == pytest.approx(1.07 * 1.5, abs=1e-6)  # ST4 is done by the larger
+  assert ahead.pass_angle == pytest.approx(1.5, abs=0.01)
+  ahead.observe(SimpleNamespace(pos_door=pos, rot_door=rot(1.5)))  # APF's push: the turn
+  assert ahead.pass_angle == ahead.angle == pytest.approx(1.5)
 
 
 def test_looking_for_a_handle_the_base_sweeps_both_ways_about_its_start():

@@ -57,6 +57,7 @@ class DoorOpener:
     self.goal_x = None
     self.history: list[float] = []
     self.path = [self.arc.start_pos[:2].copy()]  # the grasp point's, door frame
+    self.path_angle: float | None = None
     self.pi.reset()
 
   def observe(self, h) -> float:
@@ -64,6 +65,7 @@ class DoorOpener:
     history the stall checks read; whoever moves the hand (this opener, or a policy)."""
     self.angle = self.arc.angle(h.rot_door)
     self.history.append(self.angle)
+    self.path_angle = None  # ``observe_policy`` reads it anew; APF's own push has none
     return self.angle
 
   def observe_policy(self, h) -> float:
@@ -75,9 +77,19 @@ class DoorOpener:
     self.observe(h)
     self.path.append(h.pos_door[:2].copy())
     fitted = self.arc.fit_path(self.path)
+    self.path_angle = None if fitted is None else fitted[1]
     if fitted is not None and fitted[1] > self.angle:
       self.angle = self.history[-1] = fitted[1]
     return self.angle
+
+  @property
+  def pass_angle(self) -> float:
+    """The door angle the pass swings the leaf on from (``PassThrough``'s ``angle``). After a
+    policy's push, the angle along the grasp point's fitted path where there is one: a
+    policy may also yaw the hand ahead of the leaf, and its turn then reads high (92° on a
+    1.25 m lever door standing at 86°; the path read 84°), so the pass let the leaf go 9°
+    short of ``WIDEN_ANGLE`` and the closer swung it back onto the base. Else the turn."""
+    return self.angle if self.path_angle is None else self.path_angle
 
   def __call__(self, r: Readings) -> controller.Command:
     cfg, arc = self.cfg, self.arc

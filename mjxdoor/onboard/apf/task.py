@@ -252,7 +252,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
     elif name == "ST4":
       current = PassThrough(cfg, r, getattr(opener, "retreat", None), result.psi_x,
                             result.psi_y, leaf=getattr(opener, "leaf", None),
-                            arc=getattr(opener, "arc", None), angle=getattr(opener, "angle", 0.0))
+                            arc=getattr(opener, "arc", None),
+                            angle=getattr(opener, "pass_angle", getattr(opener, "angle", 0.0)))
     elif name == "PASS":
       current = Drive(cfg, r, result.psi_x, result.psi_y, until=current.drive_until)
     elif name == "DRIVE":
