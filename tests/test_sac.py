@@ -99,8 +99,8 @@ def test_losses_match_a_hand_computed_batch():
   assert float(grad) < 0
 
 
-def test_caps_terms_charge_the_deterministic_actions_change_and_pull_it_smaller():
-  """λ_T·‖tanh μ(s) − tanh μ(s')‖ and λ_S·‖tanh μ(s) − tanh μ(s + ε)‖ on a linear policy."""
+def test_caps_term_charges_the_deterministic_actions_change_and_pulls_it_smaller():
+  """λ_T·‖tanh μ(s) − tanh μ(s')‖ on a linear policy."""
   policy_apply = lambda p, obs: (p * obs, jnp.full_like(obs, -1.0))
   q_apply = lambda p, obs, a: jnp.zeros((2, obs.shape[0]))
   obs, next_obs = jnp.asarray([[1.0], [-1.0]]), jnp.asarray([[2.0], [0.0]])
@@ -117,13 +117,6 @@ def test_caps_terms_charge_the_deterministic_actions_change_and_pull_it_smaller(
       temporal_smoothness=3.0)[0] - losses.actor_loss(
       p, None, 0.2, obs, key, policy_apply=policy_apply, q_apply=q_apply)[0])(w)
   assert float(grad) > 0
-  # The spatial term: a state and its noisy neighbour, noise 0.1 in normalised units.
-  loss_s, info_s = losses.actor_loss(w, None, 0.2, obs, key, policy_apply=policy_apply,
-                                     q_apply=q_apply, spatial_smoothness=2.0, spatial_noise=0.1)
-  near = obs + 0.1 * jax.random.normal(jax.random.fold_in(key, 1), obs.shape)
-  spatial = np.mean(np.abs(np.tanh(0.5 * np.asarray(obs)) - np.tanh(0.5 * np.asarray(near))))
-  assert float(info_s["spatial_change"]) == pytest.approx(spatial, rel=1e-3)
-  assert float(loss_s - base) == pytest.approx(2.0 * spatial, rel=1e-3)
   with pytest.raises(ValueError, match="temporal_smoothness"):
     SACConfig(temporal_smoothness=-1.0)
 

@@ -38,11 +38,8 @@ class SACConfig:
   """Global gradient-norm clip, or None."""
   temporal_smoothness: float = 0.0
   """λ_T of CAPS: the actor loss also charges the distance between the deterministic actions
-  of consecutive states (0: plain SAC)."""
-  spatial_smoothness: float = 0.0
-  """λ_S of CAPS: ... and between a state's and a nearby state's (0: off)."""
-  spatial_noise: float = 0.05
-  """Standard deviation of that nearby state's offset, in normalised observation units."""
+  of consecutive states (0: plain SAC). 2 halved the shipped policy's joint acceleration on
+  the C robot (docs/FINDINGS.md)."""
 
   def __post_init__(self):
     for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "reward_scale"):
@@ -58,11 +55,8 @@ class SACConfig:
       raise ValueError("hidden layer sizes must be >= 1")
     if self.log_std_min >= self.log_std_max:
       raise ValueError("sac.log_std_min must be below log_std_max")
-    for name in ("temporal_smoothness", "spatial_smoothness"):
-      if getattr(self, name) < 0:
-        raise ValueError(f"sac.{name} must be >= 0, got {getattr(self, name)}")
-    if self.spatial_noise <= 0:
-      raise ValueError(f"sac.spatial_noise must be > 0, got {self.spatial_noise}")
+    if self.temporal_smoothness < 0:
+      raise ValueError(f"sac.temporal_smoothness must be >= 0, got {self.temporal_smoothness}")
     if self.grad_clip is not None and self.grad_clip <= 0:
       raise ValueError("sac.grad_clip must be > 0 or None")
 

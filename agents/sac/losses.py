@@ -39,14 +39,12 @@ def critic_loss(q_params, target_q_params, policy_params, alpha, batch: Batch, k
 
 
 def actor_loss(policy_params, q_params, alpha, obs, key, *, policy_apply: Callable,
-               q_apply: Callable, next_obs=None, temporal_smoothness: float = 0.0,
-               spatial_smoothness: float = 0.0, spatial_noise: float = 0.05):
-  """mean(α·log π(a|s) − min_i Q_i(s, a)), a ~ π(s) reparameterised, plus CAPS's smoothness
-  terms (Mysore et al., 2021) on the deterministic action tanh(μ):
-  λ_T·‖tanh μ(s) − tanh μ(s')‖ (``temporal_smoothness``, ``next_obs`` needed) and
-  λ_S·‖tanh μ(s) − tanh μ(s + ε)‖, ε ~ N(0, ``spatial_noise``²) in normalised units
-  (``spatial_smoothness``). A penalty on the sampled actions' change mostly charges the
-  exploration noise, which α keeps up; these charge the mean the robot will run."""
+               q_apply: Callable, next_obs=None, temporal_smoothness: float = 0.0):
+  """mean(α·log π(a|s) − min_i Q_i(s, a)), a ~ π(s) reparameterised, plus CAPS's temporal
+  term (Mysore et al., 2021) on the deterministic action tanh(μ):
+  λ_T·‖tanh μ(s) − tanh μ(s')‖ (``temporal_smoothness``; ``next_obs`` needed). A penalty on
+  the sampled actions' change mostly charges the exploration noise, which α keeps up; this
+  charges the mean the robot will run."""
   mean, log_std = policy_apply(policy_params, obs)
   action, logp = sample_action(mean, log_std, key)
   q = jnp.min(q_apply(q_params, obs, action), axis=0)
@@ -56,11 +54,6 @@ def actor_loss(policy_params, q_params, alpha, obs, key, *, policy_apply: Callab
     next_mean, _ = policy_apply(policy_params, next_obs)
     info["temporal_change"] = jnp.mean(_distance(jnp.tanh(mean), jnp.tanh(next_mean)))
     loss = loss + temporal_smoothness * info["temporal_change"]
-  if spatial_smoothness > 0:
-    near = obs + spatial_noise * jax.random.normal(jax.random.fold_in(key, 1), obs.shape)
-    near_mean, _ = policy_apply(policy_params, near)
-    info["spatial_change"] = jnp.mean(_distance(jnp.tanh(mean), jnp.tanh(near_mean)))
-    loss = loss + spatial_smoothness * info["spatial_change"]
   return loss, info
 
 

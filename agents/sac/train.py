@@ -206,8 +206,7 @@ class Trainer:
     (_, a_info), p_grad = jax.value_and_grad(losses.actor_loss, has_aux=True)(
         ts.policy_params, q_params, alpha, batch.obs, k_actor, policy_apply=self.policy.apply,
         q_apply=self.q.apply, next_obs=batch.next_obs,
-        temporal_smoothness=sac.temporal_smoothness, spatial_smoothness=sac.spatial_smoothness,
-        spatial_noise=sac.spatial_noise)
+        temporal_smoothness=sac.temporal_smoothness)
     p_grad = jax.lax.pmean(p_grad, AXIS)
     p_upd, policy_opt_state = self.policy_opt.update(p_grad, ts.policy_opt_state,
                                                      ts.policy_params)
