@@ -4,8 +4,8 @@ Every run is the whole task on the simulated robot: ST1–ST3 by APF, ST4 by APF
 RL policy, then the pass. The same doors (widths, dynamics drawn by seed) and the same start
 poses serve both controllers. What is compared is the **ST4 window** of each run, as in the
 paper's real-robot table: success, ST4 time, wrist force and torque (mean, peak), joint
-effort, joint acceleration (all joints, joint 7; and between the arm's start and stop), the door's peak angular speed and how often
-the wrist guard stepped in. Writes ``compare.json`` (``runs`` and ``aggregates`` per
+effort, joint acceleration (all joints, joint 7; and between the arm's start and stop), the
+door's peak angular speed and how often the wrist guard stepped in. Writes ``compare.json`` (``runs`` and ``aggregates`` per
 controller), ``compare.md`` and ``compare.png`` (wrist force and joint acceleration over ST4
 on one door, the paper's Fig. 12).
 """

@@ -87,8 +87,8 @@ class DoorOpener:
     """The door angle the pass swings the leaf on from (``PassThrough``'s ``angle``). After a
     policy's push, the angle along the grasp point's fitted path where there is one: a
     policy may also yaw the hand ahead of the leaf, and its turn then reads high (92° on a
-    1.25 m lever door standing at 86°; the path read 84°), so the pass let the leaf go 9°
-    short of ``WIDEN_ANGLE`` and the closer swung it back onto the base. Else the turn."""
+    1.25 m lever door standing at 86°; the path read 84°), so the pass let the leaf go at
+    88°, 7° short of ``WIDEN_ANGLE``, and the closer swung it back onto the base. Else the turn."""
     return self.angle if self.path_angle is None else self.path_angle
 
   def __call__(self, r: Readings) -> controller.Command:
