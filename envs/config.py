@@ -8,12 +8,13 @@ from mjxdoor import door_model
 from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import layout
-from mjxdoor.onboard.apf.config import SafetyConfig
+from mjxdoor.onboard.apf.config import ArmConfig, SafetyConfig
 from mjxdoor.onboard.contract import PolicyContract
 from mjxdoor import scene
 from mjxdoor.scene import PhysicsConfig
 
 _SAFETY = SafetyConfig()
+_APF_ARM = ArmConfig()
 
 ANY_OPENING = "any"
 ANY_HANDLE = "any"
@@ -40,10 +41,13 @@ class RewardConfig:
   """w_pos, on the joint-position-near-limit penalty in [−1, 0]."""
   action: float = 0.05
   """w_act, on the action-magnitude penalty in [−1, 0]."""
-  smoothness: float = 0.0
-  """w_smo, on the action-change penalty in [−1, 0]: the mean squared change of the
-  actions (each in [−1, 1]) from the last period, over 4 (not in the paper: 0 reproduces
-  it). What the joint-acceleration comparison of the paper measures, as a cost."""
+  joint_acceleration: float = 0.0
+  """w_jacc, on the joint-acceleration penalty in [−1, 0]: the mean over the arm's joints of
+  (measured acceleration over the period / ``joint_acceleration_scale``)², each capped at 1
+  (not in the paper: 0 reproduces it). What the paper's comparison measures, as a cost."""
+  joint_acceleration_scale: float = _APF_ARM.joint_acceleration_limit
+  """Joint acceleration (rad/s²) at which a joint's penalty reaches 1: the rate APF ramps its
+  joint commands at (``APFConfig.arm.joint_acceleration_limit``), the gentle controller's bound."""
   interaction: float = 0.0
   """w_int, on the grasp-force penalty in [−interaction_cap, 0] (not in the paper: 0
   reproduces it)."""
@@ -75,9 +79,11 @@ class RewardConfig:
 
   def __post_init__(self):
     for f in ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
-              "smoothness", "interaction", "safety_stop"):
+              "joint_acceleration", "interaction", "safety_stop"):
       if getattr(self, f) < 0:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
+    if self.joint_acceleration_scale <= 0:
+      raise ValueError(f"joint_acceleration_scale={self.joint_acceleration_scale} rad/s² must be > 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
       raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
     if self.interaction_torque < 0:

@@ -226,7 +226,6 @@ class DoorEnv(Env):
         "relpose": relpose,
         "step": jnp.zeros((), jnp.int32),
         "sent": jnp.zeros(rs.ARM_DOF + 2),
-        "prev_action": jnp.zeros(layout.ACTION_SIZE),
         "prev_angle": angle,
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
         "success": jnp.zeros((), bool),
@@ -297,7 +296,8 @@ class DoorEnv(Env):
           collided=collided, effort=obs[layout.OBS_SLICES["joint_effort"]],
           effort_limit=self._effort_limit, joint_pos=obs[layout.OBS_SLICES["joint_pos"]][self._limited_idx],
           joint_limit=self._limits, action=action, grasp_force=grasp_force,
-          wrist_torque=wrist_torque, stopped=stopped, prev_action=info["prev_action"],
+          wrist_torque=wrist_torque, stopped=stopped,
+          joint_acc=(d.qvel[ids.arm_dof] - state.pipeline_state.qvel[ids.arm_dof]) / cfg.control_dt,
           open_angle=cfg.open_angle, cfg=cfg.reward)
       handed_over = jnp.zeros((), bool)
       if cfg.pull_handover_angle > 0:
@@ -321,7 +321,6 @@ class DoorEnv(Env):
         "rng": rng,
         "step": step,
         "sent": sent,
-        "prev_action": action,
         "prev_angle": angle,
         "prev_potential": potential,
         "success": (info["success"] | opened_now) & ~stopped,  # a stop is a fault: failed

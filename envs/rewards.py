@@ -2,12 +2,12 @@
 
 r = r_mss + r_ctl
   r_mss = w_opn·opening + w_pss·passing + w_obs·obstacle + w_col·collision
-  r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_smo·smoothness
+  r_ctl = w_eff·effort + w_pos·joint_limit + w_act·action + w_jacc·joint_acceleration
            + w_int·interaction + w_stop·safety_stop
 The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the force the grasp
 transmits beyond a budget, or the wrist torque beyond its own, in [−interaction_cap, 0]) is this project's addition to the paper's
-reward; its weight is 0 in the paper's setup. So are ``smoothness`` (the actions' change
-from the last period, in [−1, 0]) and ``safety_stop`` (−1 on the step the grasp
+reward; its weight is 0 in the paper's setup. So are ``joint_acceleration`` (the arm's
+measured joint acceleration over the period, in [−1, 0]) and ``safety_stop`` (−1 on the step the grasp
 force passes the environment's ``force_stop`` or the wrist torque its ``torque_stop``), which
 is 0 unless a stop is set.
 """
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from envs.config import RewardConfig
 
 TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
-         "smoothness", "interaction", "safety_stop")
+         "joint_acceleration", "interaction", "safety_stop")
 
 
 def pass_potential(base_pose, cfg: RewardConfig):
@@ -31,9 +31,10 @@ def pass_potential(base_pose, cfg: RewardConfig):
 
 def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, collided, effort,
           effort_limit, joint_pos, joint_limit, action, grasp_force, wrist_torque=0.0,
-          stopped=False, prev_action=None, open_angle=jnp.inf, cfg: RewardConfig):
+          stopped=False, joint_acc=None, open_angle=jnp.inf, cfg: RewardConfig):
   """Raw reward terms (unweighted), each named as in ``TERMS``. The door's opening counts up
-  to ``open_angle`` only: a door thrown on past it, into its stop, is not more open."""
+  to ``open_angle`` only: a door thrown on past it, into its stop, is not more open.
+  ``joint_acc`` is the arm's measured joint acceleration over the period (rad/s², (7,))."""
   # The paper writes r_obs = −min_i S_i, which would reward hugging walls; its intent (and
   # SPEC's) is a penalty that grows as the closest obstacle nears. We use the clearance
   # between the base footprint and each sector's return, zero beyond a safe distance.
@@ -53,9 +54,12 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       "effort": -jnp.mean(effort_ratio ** 2),
       "joint_limit": -jnp.mean(limit_ratio ** cfg.limit_power),
       "action": -jnp.mean(jnp.square(action)),
-      # Actions lie in [−1, 1], so a change lies in [−2, 2]: over 4, the term is in [−1, 0].
-      "smoothness": (jnp.zeros(()) if prev_action is None
-                     else -jnp.mean(jnp.square(action - prev_action)) / 4.0),
+      # What the paper's comparison measures, as a cost: the joints' velocity change over the
+      # period, measured, so that the start from rest and the stop at the open door (the hold)
+      # are paid for as well as the motion between. Quadratic: a start spread over several
+      # periods costs less than one jolt.
+      "joint_acceleration": (jnp.zeros(()) if joint_acc is None else -jnp.mean(
+          jnp.minimum(jnp.square(joint_acc / cfg.joint_acceleration_scale), 1.0))),
       # A hand that yanks the door loads the wrist and the door. Free within the force budget,
       # quadratic beyond it and capped high: a penalty that saturated at the budget would make
       # slamming the door open in a few steps the cheapest way, as it did.

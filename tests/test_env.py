@@ -303,6 +303,28 @@ def test_reward_terms_have_the_right_sign():
   assert rewards.total(t, cfg) < 0
 
 
+def test_the_joint_acceleration_term_charges_a_jolt_more_than_the_same_change_spread_out():
+  cfg = RewardConfig()
+  kw = dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
+            lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
+            effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
+            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), grasp_force=0.0, cfg=cfg)
+  def cost(acc):
+    return float(rewards.terms(**kw, joint_acc=jnp.asarray(acc, jnp.float32))["joint_acceleration"])
+  a = cfg.joint_acceleration_scale
+  assert rewards.terms(**kw)["joint_acceleration"] == 0  # no measurement, no charge
+  assert cost(jnp.zeros(7)) == 0
+  # One joint at the scale, the rest still: 1/7; its sign does not matter.
+  assert cost([a, 0, 0, 0, 0, 0, 0]) == pytest.approx(-1 / 7)
+  assert cost([-a, 0, 0, 0, 0, 0, 0]) == pytest.approx(-1 / 7)
+  # A start in one period costs twice what the same start over two periods does, summed.
+  jolt, spread = cost(jnp.full(7, 0.6 * a)), 2 * cost(jnp.full(7, 0.3 * a))
+  assert jolt == pytest.approx(2 * spread) and jolt < spread < 0
+  assert cost(jnp.full(7, 100 * a)) == -1  # capped: a blown-up world costs no more than −1
+  with pytest.raises(ValueError, match="joint_acceleration_scale"):
+    RewardConfig(joint_acceleration_scale=0.0)
+
+
 def test_passing_potential_rewards_progress_and_alignment():
   cfg = RewardConfig()
   far = rewards.pass_potential(jnp.asarray([-1.0, 0.0, 0.0]), cfg)
