@@ -483,6 +483,20 @@ def test_a_policys_push_reads_the_door_angle_from_the_path_where_the_hands_turn_
   assert ahead.pass_angle == pytest.approx(1.5, abs=0.01)
   ahead.observe(SimpleNamespace(pos_door=pos, rot_door=rot(1.5)))  # APF's push: the turn
   assert ahead.pass_angle == ahead.angle == pytest.approx(1.5)
+  # What the pass is handed: the hand still holds the handle, so nothing to back off along.
+  handoff = ahead.handoff()
+  assert handoff.angle == ahead.pass_angle and handoff.arc is ahead.arc
+  assert handoff.retreat_door is None and handoff.leaf is None
+
+
+def test_a_pull_door_hands_the_pass_its_leaf_and_the_way_out_only_once_pushed_from_inside():
+  from mjxdoor.onboard.apf.pull_then_push import PullThenPush
+  opener = PullThenPush(APFConfig(), -1, +1)
+  assert opener.handoff().retreat_door is None and opener.handoff().leaf is None
+  opener.retreat, opener.leaf = np.array([1.0, 0.0, 0.0]), (np.zeros(2), np.ones(2))
+  opener.angle = 1.6
+  h = opener.handoff()
+  assert h.retreat_door is opener.retreat and h.leaf is opener.leaf and h.angle == 1.6
 
 
 def test_looking_for_a_handle_the_base_sweeps_both_ways_about_its_start():

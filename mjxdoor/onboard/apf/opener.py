@@ -7,6 +7,8 @@ Force feedback and IK: ``controller.step``.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from mjxdoor import robot_spec as rs
@@ -27,6 +29,20 @@ STALL_ANGLE = 0.01
 """A door that turned less than this (rad) over STALL_PERIODS periods has stopped."""
 GOAL_SMOOTHING = 0.3
 """Per-period weight of a new base goal."""
+
+
+class PassHandoff(NamedTuple):
+  """What an opened door hands the pass (``PassThrough``'s keyword arguments)."""
+
+  retreat_door: np.ndarray | None
+  """For a hand that pushed the leaf from inside (holding nothing): the door-frame direction
+  (3,) to back off in. None while the hand holds the handle."""
+  leaf: tuple[np.ndarray, np.ndarray] | None
+  """A pull door's leaf standing open on the robot's side: its hinge and free edge (door frame)."""
+  arc: DoorArc | None
+  """The opened door's arc, as ST3-ST4 estimated it."""
+  angle: float
+  """The door angle (rad) the pass swings the leaf on from."""
 
 
 class DoorOpener:
@@ -90,6 +106,10 @@ class DoorOpener:
     1.25 m lever door standing at 86°; the path read 84°), so the pass let the leaf go at
     88°, 7° short of ``WIDEN_ANGLE``, and the closer swung it back onto the base. Else the turn."""
     return self.angle if self.path_angle is None else self.path_angle
+
+  def handoff(self) -> PassHandoff:
+    """The pass's start: the hand holds the handle of a door opened to ``pass_angle``."""
+    return PassHandoff(retreat_door=None, leaf=None, arc=self.arc, angle=self.pass_angle)
 
   def __call__(self, r: Readings) -> controller.Command:
     cfg, arc = self.cfg, self.arc

@@ -20,7 +20,7 @@ from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.force_feedback import ForcePI
-from mjxdoor.onboard.apf.opener import DoorOpener
+from mjxdoor.onboard.apf.opener import DoorOpener, PassHandoff
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to
 
@@ -57,6 +57,8 @@ class PullThenPush:
     self.a0 = np.array([1.0, 0.0])
     self.angle = 0.0
     self.history: list[float] = []
+    self.retreat: np.ndarray | None = None  # set once the push from inside is done
+    self.leaf: tuple[np.ndarray, np.ndarray] | None = None
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -70,6 +72,11 @@ class PullThenPush:
   @property
   def opened(self) -> bool:
     return self.phase == "done"
+
+  def handoff(self) -> PassHandoff:
+    """The pass's start: pushed from inside, the hand backs off along ``retreat`` (if it
+    pulled alone — a policy's pull — it still holds the handle), the leaf on the robot's side."""
+    return PassHandoff(retreat_door=self.retreat, leaf=self.leaf, arc=self.arc, angle=self.angle)
 
   def _u(self, angle):
     return _rot2(self.rotation * angle) @ self.u0

@@ -250,10 +250,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
-      current = PassThrough(cfg, r, getattr(opener, "retreat", None), result.psi_x,
-                            result.psi_y, leaf=getattr(opener, "leaf", None),
-                            arc=getattr(opener, "arc", None),
-                            angle=getattr(opener, "pass_angle", getattr(opener, "angle", 0.0)))
+      current = PassThrough(cfg, r, psi_x=result.psi_x, psi_y=result.psi_y,
+                            **opener.handoff()._asdict())
     elif name == "PASS":
       current = Drive(cfg, r, result.psi_x, result.psi_y, until=current.drive_until)
     elif name == "DRIVE":
