@@ -18,11 +18,13 @@ def test_device_put_replicated_is_restored_as_a_copy_per_device():
 
 def test_brax_sac_trains_on_the_door_and_its_curve_is_plotted_beside_ours(tmp_path):
   curve = compare_brax.run_brax_sac(
-      "door_push_ccw", 600, tmp_path / "brax", num_timesteps=64, num_evals=2,
+      "door_push_ccw", 600, tmp_path / "brax", num_timesteps=64, num_evals=1,
       env_overrides={"episode_steps": 3}, num_envs=2, batch_size=8, min_replay_size=16,
       max_replay_size=128, num_eval_envs=2, grad_updates_per_step=1)
-  # brax evaluates before training and at the end: it stepped our environment 64 times.
-  assert [c["env_steps"] for c in curve] == [0, 64]
+  # One evaluation, at the end: it stepped our environment 64 times. (brax traces its
+  # evaluation anew once the parameters have trained, so an evaluation before training as
+  # well would compile a second program: ~60 s on the 2-core machine, cold.)
+  assert [c["env_steps"] for c in curve] == [64]
   assert all(0.0 <= c["success"] <= 1.0 for c in curve)
   saved = json.loads((tmp_path / "brax" / "brax_sac_curve.json").read_text())
   assert saved["curve"] == curve and saved["settings"]["num_envs"] == 2
