@@ -416,18 +416,27 @@ def test_the_leaf_of_a_wide_closer_door_is_swung_on_before_the_hand_lets_go(
 
 def test_after_a_policys_push_the_leaf_is_swung_on_from_the_grasp_points_path(monkeypatch):
   """The shipped policy's ST4 on a 1.25 m door with a 15 N·m closer (real doors, seed 0), as
-  ``mjxdoor compare`` runs it. The policy yaws the hand ahead of the leaf, so the hand's turn
-  reads 92° with the leaf at 86°; swung on from that reading the leaf was let go at 88° and
-  came back onto the base as it drove out of the sweep. The grasp point's path reads 84°."""
+  ``mjxdoor compare`` runs it, then the pass. A policy may yaw the hand ahead of the leaf:
+  the policy shipped at 7921254 did here, its hand's turn reading 92° with the leaf at 86°,
+  and swung on from that reading the leaf was let go at 88° and came back onto the base
+  (docs/FINDINGS.md). The pass is handed the angle along the grasp point's path."""
   from mjxdoor import door_model
   from mjxdoor.onboard.apf.opener import DoorOpener
   door = door_model.of("real", 1.25, 0)
   assert door.closer_moment > 13.0
   cfg = APFConfig().with_changes({"guard.rl_guard_force": 0.0})  # the policy's own commands
-  run = lambda: run_full("push_ccw", "lever", 1.25, seed=0, cfg=cfg, masks="renderer",
-                         door=door, yaw=0.0, policy=Policy.load("artifacts/door_push_ccw.npz"))
-  passed = run()
+  seen = {}
+  handoff = DoorOpener.handoff
+
+  def spy(self):
+    seen.update(turn=self.angle, path=self.path_angle, handed=handoff(self).angle)
+    return handoff(self)
+
+  monkeypatch.setattr(DoorOpener, "handoff", spy)
+  passed = run_full("push_ccw", "lever", 1.25, seed=0, cfg=cfg, masks="renderer", door=door,
+                    yaw=0.0, policy=Policy.load("artifacts/door_push_ccw.npz"))
   assert passed.success and not passed.collided, passed.task.reason
-  monkeypatch.setattr(DoorOpener, "pass_angle", property(lambda self: self.angle))
-  caught = run()
-  assert not caught.success and caught.collided
+  # The policy pushed to its open angle; the pass swings on from the path's reading.
+  assert seen["turn"] >= Policy.load("artifacts/door_push_ccw.npz").contract.open_angle - 1e-6
+  assert seen["path"] is not None and seen["handed"] == seen["path"]
+  assert abs(seen["path"] - seen["turn"]) < 0.2

@@ -201,7 +201,12 @@ def test_the_shipped_schema_1_policies_load_and_act_as_before(name):
 def test_the_shipped_push_ccw_policy_carries_its_contract():
   policy = Policy.load("artifacts/door_push_ccw.npz")  # exported by training, schema 2
   assert policy.metadata["schema_version"] == SCHEMA_VERSION
-  assert policy.contract == PolicyContract(action_speed=0.2, open_angle=math.pi / 2)
+  assert policy.contract == PolicyContract(action_speed=0.15, open_angle=math.pi / 2)
+  # ... the contract the committed experiment trains to: the file is that experiment's.
+  import envs
+  from mjxdoor import experiment
+  cfg = experiment.load("paper_push_ccw")
+  assert policy.contract == envs.registry.config(cfg.env, **cfg.env_overrides).policy_contract()
 
 
 def test_a_garbled_schema_1_file_is_refused_by_name(tmp_path):
