@@ -259,12 +259,17 @@ def test_lidar_sees_the_wall_at_the_right_range(env, first):
   assert abs(ahead - expected) < 0.05 or abs(ahead - (-rs.WALL_THICKNESS / 2 - lidar_x)) < 0.05
 
 
+def _calm_step(cfg):
+  """``rewards.terms`` arguments of a step that opens a little and touches nothing."""
+  return dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
+              lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
+              effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
+              joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), grasp_force=0.0, cfg=cfg)
+
+
 def test_reward_terms_have_the_right_sign():
   cfg = RewardConfig()
-  kw = dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
-            lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
-            effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
-            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), grasp_force=0.0, cfg=cfg)
+  kw = _calm_step(cfg)
   t = rewards.terms(**kw)
   assert t["opening"] > 0 and t["passing"] > 0
   assert t["obstacle"] == 0 and t["collision"] == 0 and t["effort"] == 0
@@ -305,10 +310,7 @@ def test_reward_terms_have_the_right_sign():
 
 def test_the_joint_acceleration_term_charges_a_jolt_more_than_the_same_change_spread_out():
   cfg = RewardConfig()
-  kw = dict(angle=0.2, prev_angle=0.1, potential=-1.0, prev_potential=-1.2,
-            lidar=jnp.full(20, 3.0), footprint=jnp.full(20, 0.3), collided=False,
-            effort=jnp.zeros(7), effort_limit=jnp.full(7, 39.0), joint_pos=jnp.zeros(3),
-            joint_limit=jnp.full(3, 2.0), action=jnp.zeros(9), grasp_force=0.0, cfg=cfg)
+  kw = _calm_step(cfg)
   def cost(acc):
     return float(rewards.terms(**kw, joint_acc=jnp.asarray(acc, jnp.float32))["joint_acceleration"])
   a = cfg.joint_acceleration_scale
