@@ -14,7 +14,10 @@ from mjxdoor import scene
 from mjxdoor.scene import PhysicsConfig
 
 _SAFETY = SafetyConfig()
-_APF_ARM = ArmConfig()
+JOINT_ACCELERATION_SCALE = ArmConfig().joint_acceleration_limit
+"""Joint acceleration (rad/s²) at which a joint's ``joint_acceleration`` penalty reaches 1:
+the rate APF ramps its joint commands at (``APFConfig.arm.joint_acceleration_limit``), the
+gentle controller's bound."""
 
 ANY_OPENING = "any"
 ANY_HANDLE = "any"
@@ -43,11 +46,8 @@ class RewardConfig:
   """w_act, on the action-magnitude penalty in [−1, 0]."""
   joint_acceleration: float = 0.0
   """w_jacc, on the joint-acceleration penalty in [−1, 0]: the mean over the arm's joints of
-  (measured acceleration over the period / ``joint_acceleration_scale``)², each capped at 1
+  (measured acceleration over the period / ``JOINT_ACCELERATION_SCALE``)², each capped at 1
   (not in the paper: 0 reproduces it). What the paper's comparison measures, as a cost."""
-  joint_acceleration_scale: float = _APF_ARM.joint_acceleration_limit
-  """Joint acceleration (rad/s²) at which a joint's penalty reaches 1: the rate APF ramps its
-  joint commands at (``APFConfig.arm.joint_acceleration_limit``), the gentle controller's bound."""
   interaction: float = 0.0
   """w_int, on the grasp-force penalty in [−interaction_cap, 0] (not in the paper: 0
   reproduces it)."""
@@ -82,8 +82,6 @@ class RewardConfig:
               "joint_acceleration", "interaction", "safety_stop"):
       if getattr(self, f) < 0:
         raise ValueError(f"reward weight {f}={getattr(self, f)} must be >= 0")
-    if self.joint_acceleration_scale <= 0:
-      raise ValueError(f"joint_acceleration_scale={self.joint_acceleration_scale} rad/s² must be > 0")
     if self.obstacle_safe_distance <= 0 or self.pass_goal_distance <= 0:
       raise ValueError("obstacle_safe_distance and pass_goal_distance must be > 0")
     if self.interaction_torque < 0:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from envs.config import RewardConfig
+from envs.config import JOINT_ACCELERATION_SCALE, RewardConfig
 
 TERMS = ("opening", "passing", "obstacle", "collision", "effort", "joint_limit", "action",
          "joint_acceleration", "interaction", "safety_stop")
@@ -59,7 +59,7 @@ def terms(*, angle, prev_angle, potential, prev_potential, lidar, footprint, col
       # are paid for as well as the motion between. Quadratic: a start spread over several
       # periods costs less than one jolt.
       "joint_acceleration": (jnp.zeros(()) if joint_acc is None else -jnp.mean(
-          jnp.minimum(jnp.square(joint_acc / cfg.joint_acceleration_scale), 1.0))),
+          jnp.minimum(jnp.square(joint_acc / JOINT_ACCELERATION_SCALE), 1.0))),
       # A hand that yanks the door loads the wrist and the door. Free within the force budget,
       # quadratic beyond it and capped high: a penalty that saturated at the budget would make
       # slamming the door open in a few steps the cheapest way, as it did.

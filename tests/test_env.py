@@ -7,7 +7,7 @@ import pytest
 
 import envs
 from envs import rewards
-from envs.config import RewardConfig
+from envs.config import JOINT_ACCELERATION_SCALE, RewardConfig
 from envs.wrappers import VmapAutoReset
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.layout import OBS_SIZE, OBS_SLICES
@@ -313,7 +313,7 @@ def test_the_joint_acceleration_term_charges_a_jolt_more_than_the_same_change_sp
   kw = _calm_step(cfg)
   def cost(acc):
     return float(rewards.terms(**kw, joint_acc=jnp.asarray(acc, jnp.float32))["joint_acceleration"])
-  a = cfg.joint_acceleration_scale
+  a = JOINT_ACCELERATION_SCALE  # APF's own ramp
   assert rewards.terms(**kw)["joint_acceleration"] == 0  # no measurement, no charge
   assert cost(jnp.zeros(7)) == 0
   # One joint at the scale, the rest still: 1/7; its sign does not matter.
@@ -323,8 +323,8 @@ def test_the_joint_acceleration_term_charges_a_jolt_more_than_the_same_change_sp
   jolt, spread = cost(jnp.full(7, 0.6 * a)), 2 * cost(jnp.full(7, 0.3 * a))
   assert jolt == pytest.approx(2 * spread) and jolt < spread < 0
   assert cost(jnp.full(7, 100 * a)) == -1  # capped: a blown-up world costs no more than −1
-  with pytest.raises(ValueError, match="joint_acceleration_scale"):
-    RewardConfig(joint_acceleration_scale=0.0)
+  with pytest.raises(ValueError, match="joint_acceleration"):
+    RewardConfig(joint_acceleration=-1.0)
 
 
 def test_passing_potential_rewards_progress_and_alignment():
