@@ -14,6 +14,7 @@ from agents.normalizer import RunningStats
 from agents.sac.config import SACConfig
 from agents.sac.networks import Policy
 from envs import scripted
+from mjxdoor import program_cache
 
 
 def collect(env, worlds: int, key, steps: int | None = None):
@@ -35,7 +36,7 @@ def collect(env, worlds: int, key, steps: int | None = None):
     _, (obs, act, alive, success) = jax.lax.scan(body, state, None, length=steps)
     return obs, act, alive, success[-1]
 
-  obs, act, alive, success = jax.jit(jax.vmap(episode))(jax.random.split(key, worlds))
+  obs, act, alive, success = program_cache.jit(jax.vmap(episode))(jax.random.split(key, worlds))
   keep = np.asarray(alive).reshape(-1)
   return (np.asarray(obs).reshape(-1, obs.shape[-1])[keep],
           np.asarray(act).reshape(-1, act.shape[-1])[keep], float(np.mean(success)))

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxdoor import paper_results
+from mjxdoor import paper_results, program_cache
 from mjxdoor.onboard import layout
 
 PAPER_WIDTHS = paper_results.WIDTHS  # the paper's grid, defined once (mjxdoor/paper_results.py)
@@ -136,7 +136,7 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
                 "episode_peak_torque": peaks[:, 1].reshape(n_cells, episodes)}
     return out
 
-  return jax.jit(evaluate)
+  return program_cache.jit(evaluate)
 
 
 def episode_handles(n_cells: int, episodes: int, n_handles: int) -> np.ndarray:

@@ -1,7 +1,8 @@
 """The persistent JAX compilation cache, on by default for the commands that compile.
 
 A second run of the same experiment, benchmark or throughput measurement loads its XLA
-programs from disk instead of compiling them again (tracing, in Python, still runs). The
+programs from disk instead of compiling them again; ``mjxdoor.program_cache`` keeps the traced
+programs beside them (in ``programs/``), so it does not trace them again either. The
 directory is ``$JAX_COMPILATION_CACHE_DIR`` if set, else ``DEFAULT_DIR``; set the variable to
 ``off`` (or empty) to compile afresh.
 """

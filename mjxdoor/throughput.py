@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 import envs
 from envs.wrappers import VmapAutoReset
+from mjxdoor import program_cache
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,9 +58,9 @@ def measure(env_name: str = "door_push_ccw", num_envs: int = 64, steps: int = 10
     return state, key
 
   key = jax.random.PRNGKey(seed)
-  state = jax.jit(batched.reset)(jax.random.split(key, num_envs))
+  state = program_cache.jit(batched.reset)(jax.random.split(key, num_envs))
   t0 = time.perf_counter()
-  compiled = jax.jit(run_chunk).lower(state, key).compile()
+  compiled = program_cache.jit(run_chunk).lower(state, key).compile()
   compile_s = time.perf_counter() - t0
   state, key = compiled(state, key)  # warm-up chunk, not timed
   jax.block_until_ready(state.obs)

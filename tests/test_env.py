@@ -11,6 +11,7 @@ from envs.config import JOINT_ACCELERATION_SCALE, RewardConfig
 from envs.wrappers import VmapAutoReset
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.layout import OBS_SIZE, OBS_SLICES
+from mjxdoor import program_cache
 
 N = 4
 
@@ -22,7 +23,7 @@ def env():
 
 @pytest.fixture(scope="module")
 def fns(env):
-  return jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  return program_cache.jit(jax.vmap(env.reset)), program_cache.jit(jax.vmap(env.step))
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +62,7 @@ def ajar_any():
   pushes the ajar leaf back against the hand (``tests/test_door_model.py`` has the closer)."""
   env = envs.make("door_any", initial_angle_range=(0.1, 0.25), pull_handover_angle=HANDOVER,
                   open_angle=1.75, door_dynamics="fixed")
-  reset, step = jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+  reset, step = program_cache.jit(jax.vmap(env.reset)), program_cache.jit(jax.vmap(env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(5), 32))
   return env, s0, step(s0, jnp.zeros((32, 9))), step(s0, jnp.full((32, 9), 0.3))
 
@@ -181,8 +182,8 @@ def test_the_time_limit_truncates_and_auto_reset_redraws_the_door():
   batched wrapper starts the next one on a freshly drawn door."""
   env = envs.make("door_push_ccw", episode_steps=2)
   batched = VmapAutoReset(env)
-  s = jax.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(5), N))
-  step = jax.jit(batched.step)
+  s = program_cache.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(5), N))
+  step = program_cache.jit(batched.step)
   widths = [np.asarray(s.info["width"])]
   for episode in range(2):
     s = step(s, jnp.zeros((N, 9)))
@@ -226,7 +227,7 @@ def test_observation_slices_move_only_with_their_quantity(env, first):
   info, ids = s.info, env._ids
   m = env._world_model(info["width"], info["psi"], info["relpose"])
   key = jax.random.PRNGKey(9)
-  fwd = jax.jit(mjx.forward)
+  fwd = program_cache.jit(mjx.forward)
   d = fwd(m, s.pipeline_state)
   base = _obs(env, m, d, key)
   # Turning joint 3 moves the arm (q, hand pose, its gravity load), not the base or LiDAR.
@@ -439,7 +440,7 @@ def test_weld_rows_carry_the_grasp_force_mujoco_c_computes(env, pushed):
   assert (d.efc_type[rows] == mujoco.mjtConstraint.mjCNSTR_EQUALITY).all()
   c_force = np.linalg.norm(d.efc_force[rows])
   mjx_force = np.linalg.norm(np.asarray(
-      jax.jit(mjx.forward)(world, ps)._impl.efc_force[rows]))  # pylint: disable=protected-access
+      program_cache.jit(mjx.forward)(world, ps)._impl.efc_force[rows]))  # pylint: disable=protected-access
   assert c_force > 5.0  # pushing the door loads the grasp
   assert mjx_force == pytest.approx(c_force, rel=0.05)
 
@@ -452,7 +453,7 @@ def test_wrist_torque_is_what_mujoco_c_torque_sensor_reads(env, pushed):
   ps = one.pipeline_state
   d, _, torque = _c_wrist_reading(m, ps)
   c_torque = d.site_xmat[m.site("ft").id].reshape(3, 3) @ torque
-  _, mjx_torque = env._grasp_wrench(jax.jit(mjx.forward)(world, ps))  # pylint: disable=protected-access
+  _, mjx_torque = env._grasp_wrench(program_cache.jit(mjx.forward)(world, ps))  # pylint: disable=protected-access
   assert np.linalg.norm(c_torque) > 2.0  # pushing the door loads the wrist
   np.testing.assert_allclose(np.asarray(mjx_torque), c_torque,
                              atol=0.05 * np.linalg.norm(c_torque))
@@ -485,7 +486,7 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   ramp = cfg.guard.rl_guard_acceleration * cfg.control_dt
   want_qd = limit_acceleration(np.zeros(7), want_qd, ramp)
   info = {"guard_integral": jnp.zeros(6), "arm_sent": jnp.zeros(7)}
-  got, memory = jax.jit(lambda ps, c: guarded._guarded(world, ps, c, info))(  # pylint: disable=protected-access
+  got, memory = program_cache.jit(lambda ps, c: guarded._guarded(world, ps, c, info))(  # pylint: disable=protected-access
       ps, jnp.asarray(cmd, jnp.float32))
   np.testing.assert_allclose(np.asarray(got[:7]), want_qd, rtol=0.05,
                              atol=0.05 * np.abs(want_qd).max())
@@ -504,7 +505,7 @@ def test_the_observed_wrench_is_what_the_robot_reads_from_its_sensor(pushed):
   one, _, m = _first_world_in_c(wenv, pushed[1])
   ps, psi = one.pipeline_state, one.info["psi"]
   ids = wenv._ids  # pylint: disable=protected-access
-  obs = jax.jit(wenv._with_extras)(one.obs[:53], ps, psi)  # pylint: disable=protected-access
+  obs = program_cache.jit(wenv._with_extras)(one.obs[:53], ps, psi)  # pylint: disable=protected-access
   np.testing.assert_array_equal(np.asarray(obs[:53]), np.asarray(one.obs[:53]))
   np.testing.assert_array_equal(np.asarray(obs[59:]), np.asarray(psi))
   d, force, torque = _c_wrist_reading(m, ps)
@@ -525,7 +526,7 @@ def test_torque_stop_ends_the_episode_unopened(pushed):
   budget = 0.4 * limit
   stop_env = envs.make("door_push_ccw", torque_stop=limit,
                        **{"reward.interaction_torque": budget})
-  reset, step = jax.jit(jax.vmap(stop_env.reset)), jax.jit(jax.vmap(stop_env.step))
+  reset, step = program_cache.jit(jax.vmap(stop_env.reset)), program_cache.jit(jax.vmap(stop_env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))
   assert not step(s0, jnp.zeros((N, 9))).done.any()
   x = s0
@@ -560,7 +561,7 @@ def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_as
         return s, jnp.stack([s.metrics["success"], s.metrics["collision"], s.metrics["opened"]])
       s0 = env.reset_to(key, 0.9, 0.0, jnp.asarray([1.0, 1.0]), angle=0.2)
       return jax.lax.scan(body, s0, None, length=6)[1]  # (the base ramps up at 2.5 m/s²)
-    success, collision, opened = np.asarray(jax.jit(roll)(jax.random.PRNGKey(0))).T
+    success, collision, opened = np.asarray(program_cache.jit(roll)(jax.random.PRNGKey(0))).T
     first_hit = int(np.argmax(collision))
     assert first_hit > 0 and collision[first_hit] == 1 and success[first_hit - 1] == 1  # opened, then struck
     assert success[first_hit] == (0.0 if revokes else 1.0)
@@ -575,7 +576,7 @@ def test_mixed_handles_draw_every_type_and_match_their_own_models():
   within 20 %) under the same push and twist."""
   mixed = envs.make("door_push_ccw", handle="any")
   assert [h.value for h in mixed.config.handles] == ["lever", "knob", "bar"]
-  drawn = jax.jit(jax.vmap(mixed.reset))(jax.random.split(jax.random.PRNGKey(3), 12))
+  drawn = program_cache.jit(jax.vmap(mixed.reset))(jax.random.split(jax.random.PRNGKey(3), 12))
   assert set(np.asarray(drawn.info["handle"]).tolist()) == {0, 1, 2}
   act = jnp.zeros(9).at[7].set(0.5).at[5].set(0.6).at[0].set(0.3)
 
@@ -588,9 +589,9 @@ def test_mixed_handles_draw_every_type_and_match_their_own_models():
                            s.metrics["door_angle"]])
     return jax.lax.scan(body, s, None, length=4)[1]
 
-  in_mixed = jax.jit(lambda h: rollout(mixed, handle=h))
+  in_mixed = program_cache.jit(lambda h: rollout(mixed, handle=h))
   for index, name, rtol in ((1, "knob", 0.01), (2, "bar", 0.2)):
-    own = np.asarray(jax.jit(lambda: rollout(envs.make("door_push_ccw", handle=name)))())
+    own = np.asarray(program_cache.jit(lambda: rollout(envs.make("door_push_ccw", handle=name)))())
     got = np.asarray(in_mixed(index))
     np.testing.assert_allclose(got[:, :2], own[:, :2], rtol=rtol, err_msg=name)
     np.testing.assert_allclose(got[:, 2], own[:, 2], atol=0.01, err_msg=name)
@@ -632,7 +633,7 @@ def test_force_stop_ends_the_episode_unopened(pushed):
   # A stop between the force of standing still and that of driving into the door.
   limit = 0.5 * (float(rest.metrics["grasp_force"].max()) + float(s.metrics["grasp_force"].min()))
   stop_env = envs.make("door_push_ccw", force_stop=limit)
-  reset, step = jax.jit(jax.vmap(stop_env.reset)), jax.jit(jax.vmap(stop_env.step))
+  reset, step = program_cache.jit(jax.vmap(stop_env.reset)), program_cache.jit(jax.vmap(stop_env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))  # the ``pushed`` fixture's worlds
   still = step(s0, jnp.zeros((N, 9)))
   assert not still.done.any() and not still.metrics["force_stop"].any()

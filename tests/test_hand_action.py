@@ -15,6 +15,7 @@ from mjxdoor.onboard.apf import arm_model, rl_guard, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.readings import Readings, hand_state
 from mjxdoor.onboard.apf.task import limit_acceleration
+from mjxdoor import program_cache
 
 CFG = APFConfig()
 P = wg.GuardParams.of(CFG)
@@ -135,7 +136,7 @@ def hand_env():
 
 def test_the_environment_turns_hand_actions_into_the_robots_joint_velocities(hand_env):
   env = hand_env
-  st = jax.jit(env.reset)(jax.random.PRNGKey(3))
+  st = program_cache.jit(env.reset)(jax.random.PRNGKey(3))
   d = st.pipeline_state
   m = env._world_model(st.info["width"], st.info["psi"], st.info["relpose"], st.info["handle"])  # pylint: disable=protected-access
   q = np.asarray(d.qpos[env._ids.arm_qpos], float)  # pylint: disable=protected-access
@@ -154,8 +155,8 @@ def test_following_the_leafs_arc_in_hand_space_pulls_a_door_open_gently(hand_env
   pulls the door open at the commanded rate with the wrist torque low, whatever the arm's
   posture (in joint space the same motion is a changing mix of seven joint speeds)."""
   env = hand_env
-  st = jax.jit(lambda k: env.reset_to(k, 1.0, 0.0, env._psi_table[0]))(jax.random.PRNGKey(0))  # pylint: disable=protected-access
-  step = jax.jit(env.step)
+  st = program_cache.jit(lambda k: env.reset_to(k, 1.0, 0.0, env._psi_table[0]))(jax.random.PRNGKey(0))  # pylint: disable=protected-access
+  step = program_cache.jit(env.step)
   psi = np.asarray(st.info["psi"])
   hinge = np.asarray(scene.door_layout(1.0, psi[0], psi[1])["hinge"], float)
   rate, periods = 0.25, 6

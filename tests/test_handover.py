@@ -10,6 +10,7 @@ import envs
 from mjxdoor import kinematics, robot_spec as rs, scene
 from mjxdoor.onboard import postures
 from mjxdoor.sim import handover
+from mjxdoor import program_cache
 
 SHIPPED = postures.resolve("artifacts/handover_postures.npz")
 
@@ -65,7 +66,7 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   rec = postures.load(SHIPPED)
   names = [o.value for o in env.config.openings]
   n = 16
-  s0 = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
+  s0 = program_cache.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2), n))
   ids = env._ids  # pylint: disable=protected-access
   q = np.asarray(s0.pipeline_state.qpos[:, ids.arm_qpos])
   psi, handle = np.asarray(s0.info["psi"]), np.asarray(s0.info["handle"])
@@ -85,11 +86,11 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
       np.testing.assert_allclose(q[i], side_grasp, atol=1e-5)
   assert 3 <= recorded <= n - 3
   # Standing still, the weld holds the hand where the recorded posture put it: no pull.
-  still = jax.jit(jax.vmap(env.step))(s0, jnp.zeros((n, env.action_size)))
+  still = program_cache.jit(jax.vmap(env.step))(s0, jnp.zeros((n, env.action_size)))
   assert float(still.metrics["grasp_force"].max()) < 3.0 and not still.done.any()
   # Evaluation grids keep the paper's start: the grasp posture.
   # (Jitted: run op by op, the door_any reset took about half this test's time.)
-  grid = jax.jit(lambda key: env.reset_to(key, 1.0, 0.0, jnp.asarray([1.0, 1.0])))(
+  grid = program_cache.jit(lambda key: env.reset_to(key, 1.0, 0.0, jnp.asarray([1.0, 1.0])))(
       jax.random.PRNGKey(0))
   np.testing.assert_allclose(np.asarray(grid.pipeline_state.qpos[ids.arm_qpos]),
                              kinematics.grasp_posture(rs.HANDLE_HEIGHT, -rs.GRASP_LATERAL_OFFSET)[0],

@@ -30,6 +30,7 @@ import pytest
 from mujoco import mjx
 
 import envs
+from mjxdoor import program_cache
 
 N_STEPS = 50
 """Physics steps compared: 0.5 s at the 0.01 s timestep, 2.5 control periods of the env."""
@@ -165,14 +166,14 @@ def parity():
   # mjx.step; tests/test_door_model.py has it): heavier, more damped and stiffer than the
   # model's own, so that the per-world door fields must reach the C model.
   door = jnp.asarray([15.0, 0.0, 0.0, 3.0, 1.5, 2.0])
-  state = jax.jit(env.reset_to)(jax.random.PRNGKey(0), 1.0, 0.1, jnp.array([1.0, 1.0]), door=door)
+  state = program_cache.jit(env.reset_to)(jax.random.PRNGKey(0), 1.0, 0.1, jnp.array([1.0, 1.0]), door=door)
   info = state.info
   m = env._world_model(info["width"], info["psi"], info["relpose"], info["handle"],  # pylint: disable=protected-access
                        info["door"])
   d = state.pipeline_state
   yaw0 = float(info["yaw0"])
   ctrls = control_sequence(env, yaw0)
-  rollout = jax.jit(_mjx_rollout)
+  rollout = program_cache.jit(_mjx_rollout)
   mjx_traj = tuple(np.asarray(x) for x in rollout(m, d, jnp.asarray(ctrls, jnp.float32)))
   mj = c_model(env, m)
   qpos0, qvel0 = np.asarray(d.qpos), np.asarray(d.qvel)

@@ -16,6 +16,7 @@ from mjxdoor import experiment, export
 from mjxdoor.onboard import (Policy, PolicyContract, PolicyFileError, build_observation, layout,
                              npzfile)
 from mjxdoor.onboard.policy import SCHEMA_VERSION
+from mjxdoor import program_cache
 
 BLOCKED = ("jax", "jaxlib", "flax", "brax", "mujoco", "optax", "orbax")
 
@@ -151,8 +152,8 @@ def test_non_finite_readings_are_refused_by_name(exported):
 
 def test_observation_builder_equals_the_environment_on_the_same_states():
   env = envs.make("door_push_ccw", lidar_noise_std=0.0)
-  s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), 3))
-  s = jax.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (3, 9), minval=-1, maxval=1))
+  s = program_cache.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), 3))
+  s = program_cache.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (3, 9), minval=-1, maxval=1))
   ids = env._ids
   for i in range(3):
     w = jax.tree.map(lambda x: x[i], s)

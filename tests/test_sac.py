@@ -55,7 +55,7 @@ def test_probe_two_step_discount():
 
 def test_trainer_compiles_once():
   trainer, _, _ = _train(ProbeEnv("constant"), chunks=3)
-  assert trainer.trace_count == 1  # one program: random warm-up and learning alike
+  assert trainer.chunk_programs == 1  # one program: random warm-up and learning alike
 
 
 def test_alpha_moves_toward_the_target_entropy():

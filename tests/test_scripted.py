@@ -5,6 +5,7 @@ import numpy as np
 
 import envs
 from envs import scripted
+from mjxdoor import program_cache
 
 WIDTHS = (0.75, 1.0, 1.25)
 
@@ -13,7 +14,7 @@ def test_scripted_opener_opens_push_ccw_doors():
   env = envs.make("door_push_ccw")
   policy = scripted.make_policy(env)
   n = len(WIDTHS)
-  run = jax.jit(jax.vmap(lambda k, w, y, p: scripted.rollout(env, policy, k, w, y, p, 80)))
+  run = program_cache.jit(jax.vmap(lambda k, w, y, p: scripted.rollout(env, policy, k, w, y, p, 80)))
   states = run(jax.random.split(jax.random.PRNGKey(0), n), jnp.asarray(WIDTHS), jnp.zeros(n),
                jnp.tile(jnp.asarray([1.0, 1.0]), (n, 1)))
   success = np.asarray(states.metrics["success"])[:, -1]

@@ -199,6 +199,20 @@ def _format_grids(res, openings, tc) -> str:
                       for o, r in zip(openings, split_by_opening(res, len(openings))))
 
 
+def evaluation_policy(trainer):
+  """``act((policy_params, normaliser), obs) -> tanh(μ)``: the deterministic policy the grid
+  evaluator runs. It closes over the network and the normalisation switch alone, the values
+  its program is kept on disk under (``mjxdoor.program_cache``)."""
+  policy, normalize = trainer.policy, trainer.sac.normalize_observations
+
+  def act(params, obs):
+    policy_params, stats = params
+    mean, _ = policy.apply(policy_params, stats.normalize(obs) if normalize else obs)
+    return jnp.tanh(mean)
+
+  return act
+
+
 def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
           progress: bool = True, max_chunks: int | None = None,
           from_checkpoint: int | None = None) -> dict:
@@ -256,12 +270,7 @@ def train(cfg: exp.ExperimentConfig | None, run_dir, resume: bool = False,
                      resume_step, primary)
   writer = _tensorboard(run_dir) if primary else None
 
-  def act(params, obs):
-    policy_params, stats = params
-    mean, _ = trainer.policy.apply(policy_params, trainer._norm(stats, obs))  # pylint: disable=protected-access
-    return jnp.tanh(mean)
-
-  evaluator = _grid_evaluator(env, act, tc)
+  evaluator = _grid_evaluator(env, evaluation_policy(trainer), tc)
   if (tc.compile_eval_early and evaluator is not None and max_chunks is None
       and jax.process_count() == 1):
     # Compile the evaluator beside the training chunk rather than at the first evaluation

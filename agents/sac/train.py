@@ -27,6 +27,7 @@ from agents.sac import losses
 from agents.sac.config import SACConfig, TrainConfig
 from agents.sac.networks import Policy, QEnsemble, sample_action
 from envs.wrappers import VmapAutoReset
+from mjxdoor import program_cache
 
 AXIS = "data"
 
@@ -84,8 +85,16 @@ class Trainer:
     self.local_envs = train.num_envs // n_dev
     self.local_batch = sac.batch_size // n_dev
     self.local_capacity = train.replay_capacity // n_dev
-    self.trace_count = 0  # incremented at trace time: tests prove one compile per run
     self._chunk = None
+
+  def __program_key__(self):
+    """What this trainer's programs depend on (``mjxdoor.program_cache``): the environment,
+    SAC's config, the batch layout and the devices. Not the run's schedule (evaluation,
+    checkpoints, stopping, the seed), which acts between chunks: a run that changes only
+    those loads the programs of the last one."""
+    c = self.cfg
+    return (self.env, self.sac, c.num_envs, c.updates_per_batch, c.replay_capacity,
+            c.min_replay, c.iterations_per_chunk, self.devices)
 
   # ------------------------------------------------------------------ state and sharding
   def learner_state(self, rng) -> TrainState:
@@ -106,7 +115,7 @@ class Trainer:
 
   def init(self, rng) -> TrainState:
     k_env, k_run = jax.random.split(jax.random.fold_in(rng, 1))
-    env_state = jax.jit(self.batched_env.reset)(jax.random.split(k_env, self.cfg.num_envs))
+    env_state = program_cache.jit(self.batched_env.reset)(jax.random.split(k_env, self.cfg.num_envs))
     buffer = ReplayBuffer.create(self.cfg.replay_capacity, self.env.observation_size,
                                  self.env.action_size)
     state = self.learner_state(rng).replace(
@@ -248,11 +257,10 @@ class Trainer:
     specs = self.specs(ts)
 
     def run(ts):
-      self.trace_count += 1
       return jax.lax.scan(body, ts, None, length=length)
 
     mapped = _shard_map(run, self.mesh, in_specs=(specs,), out_specs=(specs, P()))
-    return jax.jit(mapped, donate_argnums=0)
+    return program_cache.jit(mapped, donate_argnums=0)
 
   def run_chunk(self, ts: TrainState) -> tuple[TrainState, dict]:
     """``iterations_per_chunk`` collect-and-update iterations; per-iteration stats stacked.
@@ -263,6 +271,11 @@ class Trainer:
     if self._chunk is None:
       self._chunk = self._compile(self._iteration, ts, self.cfg.iterations_per_chunk)
     return self._chunk(ts)
+
+  @property
+  def chunk_programs(self) -> int:
+    """How many training-chunk programs this trainer has compiled (one per run)."""
+    return 0 if self._chunk is None else self._chunk.programs
 
   def _norm(self, stats: RunningStats, obs):
     return stats.normalize(obs) if self.sac.normalize_observations else obs
