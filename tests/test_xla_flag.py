@@ -1,4 +1,5 @@
-"""The CPU XLA flag MJX needs is set by the project itself, and deep chains stay fast."""
+"""What importing the package sets: the CPU XLA flag MJX needs (deep chains stay fast) and,
+without a display, offscreen rendering."""
 import os
 import subprocess
 import sys
@@ -39,6 +40,16 @@ def test_user_choice_is_respected():
   out = subprocess.run([sys.executable, "-c", "import os, mjxdoor; print(os.environ['XLA_FLAGS'])"],
                        env=env, capture_output=True, text=True, check=True)
   assert out.stdout.strip() == "--xla_cpu_use_fusion_emitters=true"
+
+
+def test_without_a_display_mujoco_renders_offscreen_unless_told_otherwise():
+  code = "import os, mjxdoor; print(os.environ.get('MUJOCO_GL', '<unset>'))"
+  base = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+  cases = [({}, "egl"), ({"DISPLAY": ":0"}, "<unset>"), ({"MUJOCO_GL": "osmesa"}, "osmesa")]
+  for extra, expected in cases:
+    out = subprocess.run([sys.executable, "-c", code], env={**base, **extra},
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == expected, extra
 
 
 def test_deep_chain_kinematics_is_fast_on_cpu():
