@@ -437,14 +437,3 @@ def jit(fn: Callable, donate_argnums: int | Sequence[int] = ()) -> Program:
   """``jax.jit(fn)``, its traced programs kept on disk (this module's docstring says how)."""
   return Program(fn, donate_argnums)
 
-
-def clear() -> int:
-  """Remove every kept program; returns how many."""
-  folder = directory()
-  if folder is None or not folder.exists():
-    return 0
-  files = list(folder.glob(f"*{SUFFIX}"))
-  for path in files:
-    path.unlink(missing_ok=True)
-  return len(files)
-
