@@ -46,12 +46,12 @@ def draw_opening(key, n: int, weights=()):
 
 
 def _start_posture_tables(config: DoorEnvConfig):
-  """``config.start_postures`` as tables over (opening, handle) in the order of
+  """``config.doors.start_postures`` as tables over (opening, handle) in the order of
   ``config.openings`` × ``config.handles``: joint angles (…, K, 7), grasp points in the base
   frame (…, K, 3), the door widths they were recorded at (…, K) and the count of recorded
   postures per pair (rows past it repeat)."""
   from mjxdoor.onboard import postures
-  path = postures.resolve(config.start_postures)
+  path = postures.resolve(config.doors.start_postures)
   rec = postures.load(path)
   rows = []
   for o in config.openings:
@@ -59,7 +59,7 @@ def _start_posture_tables(config: DoorEnvConfig):
       match = np.nonzero((rec["opening"] == postures.OPENINGS.index(o.value))
                          & (rec["handle"] == postures.HANDLES.index(h.value)))[0]
       if not len(match):
-        raise ValueError(f"start_postures {path}: no hand-over posture of a {o.value} door "
+        raise ValueError(f"doors.start_postures {path}: no hand-over posture of a {o.value} door "
                          f"with a {h.value} handle")
       rows.append(match)
   k = max(len(r) for r in rows)
@@ -83,10 +83,10 @@ class DoorEnv(Env):
     # its type's grasp point and joint (a bar's is locked at zero: a bar has none).
     first = config.openings[0]
     scene_cfg = scene.SceneConfig(
-        width=float(np.mean(config.width_range)), opening=first,
+        width=float(np.mean(config.doors.width_range)), opening=first,
         handle=HandleType.LEVER if self._mixed_handles else self._handles[0],
         latched=False, grasped=True, finger_joints=False, physics=config.physics,
-        clearance=config.collision_clearance)
+        clearance=config.episode.collision_clearance)
     mj_model = scene.load_model(scene_cfg)
     # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
@@ -99,7 +99,7 @@ class DoorEnv(Env):
     self._grasp_qpos_table = jnp.asarray(np.stack([p[0] for p in postures]), jnp.float32)
     self._ee_in_base_table = jnp.asarray(np.stack([p[1] for p in postures]), jnp.float32)
     self._psi_table = jnp.asarray([[o.psi_x, o.psi_y] for o in config.openings], jnp.float32)
-    self._start_postures = _start_posture_tables(config) if config.start_postures else None
+    self._start_postures = _start_posture_tables(config) if config.doors.start_postures else None
     ranges = {HandleType.LEVER: (0.0, rs.LEVER_RANGE), HandleType.KNOB: (-rs.KNOB_RANGE, rs.KNOB_RANGE),
               HandleType.BAR: (0.0, 0.0)}
     self._handle_range_table = jnp.asarray([ranges[h] for h in self._handles], jnp.float32)
@@ -109,7 +109,7 @@ class DoorEnv(Env):
       self._handle_damping_table = jnp.asarray(
           [BAR_LOCK_DAMPING if h is HandleType.BAR else own for h in self._handles], jnp.float32)
       self._handle_body_tables = self._handle_body_fields(scene_cfg)
-    self._beam_angles = lidar.beam_angles(config.lidar_rays_per_sector)
+    self._beam_angles = lidar.beam_angles(config.observation.lidar_rays_per_sector)
     self._footprint = jnp.asarray(
         lidar.sector_min(lidar.footprint_ranges(self._beam_angles)[None],
                          self._beam_angles)[0])
@@ -117,14 +117,14 @@ class DoorEnv(Env):
     self._limited_idx = jnp.asarray([rs.GEN3_JOINTS.index(j) for j in limited])
     self._limits = jnp.asarray([j.limit for j in limited])
     self._effort_limit = jnp.asarray([j.max_torque for j in rs.GEN3_JOINTS])
-    self._action_scale = (jnp.asarray(layout.action_scale(config.action_space))
-                          * config.action_speed)
-    self._hand_actions = config.action_space == layout.HAND_ACTIONS
+    self._action_scale = (jnp.asarray(layout.action_scale(config.action.space))
+                          * config.action.speed)
+    self._hand_actions = config.action.space == layout.HAND_ACTIONS
     self._data0 = mjx.make_data(self._mjx_model)
     # The guard acts once per control period, as on the robot: its integral, IK horizon and
     # command ramp run on this environment's period. Hand-space actions use its IK numbers.
     ik_params = wrist_guard.GuardParams.of(APFConfig(control_dt=config.control_dt))
-    self._guard = ik_params if config.wrist_guard else None
+    self._guard = ik_params if config.action.wrist_guard else None
     self._ik = ik_params
 
   # ------------------------------------------------------------------ brax Env API
@@ -134,7 +134,8 @@ class DoorEnv(Env):
 
   @property
   def observation_size(self) -> int:
-    return layout.observation_size(self._cfg.observe_door_signs, self._cfg.observe_wrench)
+    return layout.observation_size(self._cfg.observation.door_signs,
+                                   self._cfg.observation.wrench)
 
   @property
   def action_size(self) -> int:
@@ -153,28 +154,28 @@ class DoorEnv(Env):
     return self._mjx_model
 
   def reset(self, rng: jax.Array) -> State:
-    cfg = self._cfg
+    draws = self._cfg.doors
     rng, k_w, k_y, k_o, k_a, k_obs = jax.random.split(rng, 6)
-    width = jax.random.uniform(k_w, (), minval=cfg.width_range[0], maxval=cfg.width_range[1])
+    width = jax.random.uniform(k_w, (), minval=draws.width_range[0], maxval=draws.width_range[1])
     door = self.draw_door(jax.random.fold_in(k_w, 1154), width)
-    yaw = jax.random.uniform(k_y, (), minval=cfg.yaw_range[0], maxval=cfg.yaw_range[1])
+    yaw = jax.random.uniform(k_y, (), minval=draws.yaw_range[0], maxval=draws.yaw_range[1])
     k_o, k_h = jax.random.split(k_o)
-    psi = self._psi_table[draw_opening(k_o, self._psi_table.shape[0], cfg.opening_weights)]
+    psi = self._psi_table[draw_opening(k_o, self._psi_table.shape[0], draws.opening_weights)]
     handle = jax.random.randint(k_h, (), 0, len(self._handles))
-    lo, hi = cfg.initial_angle_range
+    lo, hi = draws.initial_angle_range
     angle = jax.random.uniform(k_a, (), minval=lo, maxval=hi)
     posture = -1
     if self._start_postures is not None:  # (splitting only then keeps other runs' streams)
       k_p, k_s = jax.random.split(k_h)
-      posture = jnp.where(jax.random.uniform(k_s) < cfg.start_postures_share,
+      posture = jnp.where(jax.random.uniform(k_s) < draws.start_postures_share,
                           jax.random.randint(k_p, (), 0, 1 << 30), -1)
     return self.reset_to(rng, width, yaw, psi, k_obs, angle=angle, handle=handle,
                          posture=posture, door=door)
 
   def draw_door(self, key, width) -> jax.Array:
     """The dynamics of one world's door (``door_model.FIELDS``, (6,)) for
-    ``config.door_dynamics``: drawn from ``key`` for real doors, today's for fixed ones."""
-    if self._cfg.door_dynamics == "fixed":
+    ``config.doors.dynamics``: drawn from ``key`` for real doors, today's for fixed ones."""
+    if self._cfg.doors.dynamics == "fixed":
       return jnp.asarray(door_model.FIXED.as_tuple(), jnp.float32)
     u = jax.random.uniform(key, (door_model.UNIFORMS,))
     return jnp.stack(door_model.from_uniform(u, width, xp=jnp)).astype(jnp.float32)
@@ -183,7 +184,7 @@ class DoorEnv(Env):
                posture=-1, door=None) -> State:
     """Reset to a given door ``width`` (m), base ``yaw`` (rad), signs ``psi`` = (ψx, ψy),
     door ``angle`` (rad, 0: closed) and ``handle`` (an index into ``config.handles``).
-    ``posture`` ≥ 0 picks (modulo their count) one of ``config.start_postures`` recorded for
+    ``posture`` ≥ 0 picks (modulo their count) one of ``config.doors.start_postures`` recorded for
     this opening and handle type; −1: the grasp posture. ``door``: its dynamics
     (``door_model.FIELDS``); None draws one from ``rng`` (``draw_door``)."""
     with jax.named_scope("reset"):
@@ -284,10 +285,10 @@ class DoorEnv(Env):
     potential = rewards.pass_potential(d.qpos[ids.base_qpos], cfg.reward)
     # The robot's safety monitor would have stopped it here: the episode ends, unopened.
     stopped = jnp.zeros((), bool)
-    if cfg.force_stop > 0:
-      stopped = stopped | (grasp_force > cfg.force_stop)
-    if cfg.torque_stop > 0:
-      stopped = stopped | (wrist_torque > cfg.torque_stop)
+    if cfg.episode.force_stop > 0:
+      stopped = stopped | (grasp_force > cfg.episode.force_stop)
+    if cfg.episode.torque_stop > 0:
+      stopped = stopped | (wrist_torque > cfg.episode.torque_stop)
     stopped = stopped & finite
     with jax.named_scope("reward"):
       terms = rewards.terms(
@@ -298,22 +299,23 @@ class DoorEnv(Env):
           joint_limit=self._limits, action=action, grasp_force=grasp_force,
           wrist_torque=wrist_torque, stopped=stopped,
           joint_acc=(d.qvel[ids.arm_dof] - state.pipeline_state.qvel[ids.arm_dof]) / cfg.control_dt,
-          open_angle=cfg.open_angle, cfg=cfg.reward)
+          open_angle=cfg.episode.open_angle, cfg=cfg.reward)
       handed_over = jnp.zeros((), bool)
-      if cfg.pull_handover_angle > 0:
-        handed_over = ((info["psi"][0] < 0) & (angle >= cfg.pull_handover_angle)
+      if cfg.episode.pull_handover_angle > 0:
+        handed_over = ((info["psi"][0] < 0) & (angle >= cfg.episode.pull_handover_angle)
                        & ~collided & ~stopped & finite & ~holding)
-        terms["opening"] = terms["opening"] + jnp.where(handed_over, cfg.open_angle - angle, 0.0)
+        terms["opening"] = terms["opening"] + jnp.where(handed_over,
+                                                        cfg.episode.open_angle - angle, 0.0)
       reward = rewards.total(terms, cfg.reward)
     step = info["step"] + 1
     clear = rs.clear_width(info["width"], angle, xp=jnp)
-    opened_now = (((clear >= cfg.success_width) | handed_over) & ~collided & ~stopped
+    opened_now = (((clear >= cfg.episode.success_width) | handed_over) & ~collided & ~stopped
                   & ~info["success"])
     # Reaching the open angle starts the hold; it ends the episode ``hold_steps`` later.
-    reached = ~holding & ((angle >= cfg.open_angle) | handed_over)
+    reached = ~holding & ((angle >= cfg.episode.open_angle) | handed_over)
     hold = jnp.where(holding, info["hold"] + 1, reached.astype(jnp.int32))
     terminated = (hold > cfg.hold_steps) | collided | stopped | ~finite
-    truncated = (step >= cfg.episode_steps) & ~terminated
+    truncated = (step >= cfg.episode.steps) & ~terminated
     reward = jnp.where(finite, reward, 0.0)
     obs = jnp.where(finite, obs, 0.0)
     new_info = {
@@ -330,7 +332,8 @@ class DoorEnv(Env):
         "nonfinite": (~finite).astype(jnp.float32),
         **guard_info,
     }
-    if cfg.collision_revokes_success:  # (a Python branch: other runs trace the same program)
+    # (a Python branch: other runs trace the same program)
+    if cfg.episode.collision_revokes_success:
       revoked = info["success"] & collided
       new_info["success"] = new_info["success"] & ~revoked
     # Keep keys that wrappers put in (brax's own training adds some); ours overwrite.
@@ -555,7 +558,7 @@ class DoorEnv(Env):
     ee_pos = rb.T @ (d.site_xpos[ids.ee_site] - d.xpos[ids.base_body])
     ee_rpy = spatial.mat_to_rpy(rb.T @ d.site_xmat[ids.ee_site], jnp)
     clean = self._lidar(m, d)
-    noise = self._cfg.lidar_noise_std * jax.random.normal(key, clean.shape)
+    noise = self._cfg.observation.lidar_noise_std * jax.random.normal(key, clean.shape)
     noisy = jnp.clip(clean + noise, 0.0, rs.LIDAR_MAX_RANGE)
     base = d.qpos[ids.base_qpos]
     base_pose = base.at[2].set(spatial.wrap_angle(base[2], jnp))
@@ -571,9 +574,9 @@ class DoorEnv(Env):
     (``layout.observation_fields``): the wrist's wrench at the end of the period, then the
     door's (ψx, ψy)."""
     extras = {}
-    if self._cfg.observe_wrench:
+    if self._cfg.observation.wrench:
       extras[layout.WRENCH_FIELD] = self._hand_wrench(d, *self._grasp_wrench(d))
-    if self._cfg.observe_door_signs:
+    if self._cfg.observation.door_signs:
       extras[layout.DOOR_SIGNS_FIELD] = psi
     return jnp.concatenate([obs, *layout.in_order(extras)]) if extras else obs
 

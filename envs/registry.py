@@ -2,13 +2,15 @@
 
 Open to extension: ``register(name, factory_of_config)`` adds an environment defined
 elsewhere. Overrides are validated (unknown keys, out-of-range values) before any model is
-built or anything compiles.
+built or anything compiles. They name a knob in its group (``episode={"steps": 3}``,
+``**{"action.speed": 0.5}``); the flat names of before the groups (``episode_steps=3``,
+``envs.config.LEGACY_KEYS``) are still read.
 """
 from __future__ import annotations
 
 from typing import Any, Callable
 
-from envs.config import ANY_OPENING, DoorEnvConfig
+from envs.config import ANY_OPENING, DoorEnvConfig, nest_legacy_keys
 from mjxdoor.overrides import apply as apply_overrides
 
 _REGISTRY: dict[str, Callable[[], DoorEnvConfig]] = {
@@ -59,13 +61,14 @@ def register(name: str, default_config: Callable[[], DoorEnvConfig]) -> None:
 
 def config(name: str, **overrides: Any) -> DoorEnvConfig | None:
   """The validated config of ``name`` with ``overrides`` (nested keys as ``reward.opening``, or
-  tables: ``mjxdoor.overrides``); None for a custom environment, whose factory validates
-  its own overrides."""
+  tables: ``mjxdoor.overrides``; a flat name of before the groups, as ``action_speed``, read
+  as its group's knob: ``envs.config.nest_legacy_keys``); None for a custom environment,
+  whose factory validates its own overrides."""
   if name in _CUSTOM:
     return None
   if name not in _REGISTRY:
     raise ValueError(f"unknown environment {name!r}; registered: {all_names()}")
-  return apply_overrides(_REGISTRY[name](), overrides)
+  return apply_overrides(_REGISTRY[name](), nest_legacy_keys(overrides))
 
 
 def make(name: str, **overrides: Any):

@@ -8,8 +8,8 @@ The control terms and the obstacle term lie in [−1, 0]. ``interaction`` (the f
 transmits beyond a budget, or the wrist torque beyond its own, in [−interaction_cap, 0]) is this project's addition to the paper's
 reward; its weight is 0 in the paper's setup. So are ``joint_acceleration`` (the arm's
 measured joint acceleration over the period, in [−1, 0]) and ``safety_stop`` (−1 on the step the grasp
-force passes the environment's ``force_stop`` or the wrist torque its ``torque_stop``), which
-is 0 unless a stop is set.
+force passes the environment's ``episode.force_stop`` or the wrist torque its
+``episode.torque_stop``), which is 0 unless a stop is set.
 """
 from __future__ import annotations
 

@@ -4,8 +4,8 @@ On the robot an RL ST4's commands pass through the guard: above the soft force/t
 limits the command is scaled down and the hand complies with the wrench beyond them (APF's
 PI counter velocity through damped-least-squares IK), the base is held to APF's hold speeds,
 and the joint commands are ramped. A policy trained without it meets on the robot a
-controller it never saw; trained with it (``DoorEnvConfig.wrist_guard``), it learns on top
-of the compliance it will have there. On pull doors that compliance is what turns the hand
+controller it never saw; trained with it (``DoorEnvConfig.action.wrist_guard``), it learns on
+top of the compliance it will have there. On pull doors that compliance is what turns the hand
 with the leaf, the motion whose absence stopped every pull episode at the torque limit.
 
 Every number comes from ``APFConfig`` (its defaults: the guard the robot runs) and

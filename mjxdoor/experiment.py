@@ -4,13 +4,17 @@
 [experiment]
 name = "paper_push_ccw"
 env = "door_push_ccw"
-[env]        # overrides of envs.config.DoorEnvConfig (nested tables for reward, physics)
+[env]        # overrides of envs.config.DoorEnvConfig's own knobs (opening, handle, control_dt)
+[env.doors]  # its groups, as nested tables: doors, observation, action, episode, reward, physics
 [sac]        # agents.sac.config.SACConfig
 [train]      # agents.sac.config.TrainConfig
 ```
 Command-line ``--set section.key=value`` overrides take TOML values (``train.num_envs=64``,
-``env.width_range=[0.8, 1.2]``). Unknown sections or keys and ill-typed values are errors
-(``mjxdoor.overrides``, as for every config).
+``env.doors.width_range=[0.8, 1.2]``). Unknown sections or keys and ill-typed values are errors
+(``mjxdoor.overrides``, as for every config). A door environment's knobs under their flat
+names of before the groups (``[env] action_speed = 0.5``: ``envs.config.LEGACY_KEYS``) are
+still read, and held in their groups from then on (a run directory's ``config.toml`` is
+written in the nested form).
 """
 from __future__ import annotations
 
@@ -72,7 +76,10 @@ def load(experiment: str | dict, sets: list[str] = ()) -> ExperimentConfig:
                          sac=overrides.build(SACConfig, data.get("sac", {}), "sac"),
                          train=overrides.build(TrainConfig, data.get("train", {}), "train"))
   import envs  # validate the environment name and overrides without building anything
+  from envs.config import nest_legacy_keys
   env_cfg = envs.registry.config(cfg.env, **cfg.env_overrides)
+  if env_cfg is not None:  # a door environment: its overrides kept as its groups name them
+    cfg = dataclasses.replace(cfg, env_overrides=nest_legacy_keys(cfg.env_overrides))
   cfg.train.check_against(env_cfg)
   return cfg
 

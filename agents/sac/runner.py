@@ -31,6 +31,7 @@ from agents.checkpoint import Checkpointer, first_line, quiet_orbax, saved_leave
 from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.sac import loop
 from agents.sac.train import Trainer
+from envs.config import nest_legacy_keys
 from mjxdoor import distributed
 from mjxdoor import experiment as exp
 from mjxdoor import export
@@ -98,18 +99,21 @@ the state's leaves in field order, so these are the first leaves saved)."""
 
 def grown_inputs(env, run_dir) -> int:
   """How many inputs this run's observation adds to that of the run in ``run_dir`` (its
-  ``config.toml``): the wrist wrench (``env.observe_wrench``) is the one input a warm start
-  can grow into; dropping it or changing anything else is refused by ``warm_start``."""
+  ``config.toml``): the wrist wrench (``env.observation.wrench``) is the one input a warm
+  start can grow into; dropping it or changing anything else is refused by ``warm_start``.
+  The old run's ``[env]`` may name it either way: ``[env.observation] wrench``, or
+  ``observe_wrench`` as runs written before the groups did (``envs.config.LEGACY_KEYS``)."""
   path = pathlib.Path(run_dir) / "config.toml"
   try:
     old = tomllib.loads(path.read_text(encoding="utf-8")).get("env", {})
   except (OSError, tomllib.TOMLDecodeError) as e:
     raise ValueError(f"train.init_from {run_dir}: cannot read its config.toml ({e})") from e
-  now = bool(getattr(getattr(env, "config", None), "observe_wrench", False))  # door envs only
-  before = bool(old.get("observe_wrench", False))
+  observation = getattr(getattr(env, "config", None), "observation", None)  # door envs only
+  now = bool(getattr(observation, "wrench", False))
+  before = bool(nest_legacy_keys(old).get("observation", {}).get("wrench", False))
   if before and not now:
     raise ValueError(f"train.init_from {run_dir} observes the wrist wrench; this run does "
-                     "not (set env.observe_wrench = true)")
+                     "not (set env.observation.wrench = true)")
   return layout.WRENCH_SIZE if now and not before else 0
 
 
