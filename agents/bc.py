@@ -21,7 +21,7 @@ def collect(env, worlds: int, key, steps: int | None = None):
   """Scripted episodes on freshly drawn doors: observations, actions, and a mask of the
   steps before each episode ended."""
   policy = scripted.make_policy(env)
-  steps = steps or env.config.episode_steps
+  steps = steps or env.config.episode.steps
 
   def episode(k):
     state = env.reset(k)

@@ -36,7 +36,7 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   that draws its handle type (``handle="any"``) runs episode ``e`` of every cell with handle
   ``e mod (number of types)``: with as many episodes as types, every cell meets each once;
   ``handle_success_rate`` (cells, types) is then each type's success. ``start_postures``
-  (an environment built with ``start_postures``): world ``i`` starts in that file's posture
+  (an environment built with ``doors.start_postures``): world ``i`` starts in that file's posture
   ``i`` of its opening and handle type (cycling), as an RL ST4 takes over from APF's ST3;
   otherwise every world starts in the grasp posture (the paper's start). ``initial_angle``
   (rad, a ``DoorEnv`` only): every door starts that far open, the hand on the handle of the
@@ -62,18 +62,19 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
   psi_all = jnp.repeat(jnp.asarray(cell_psi), episodes, axis=0)
   n_handles = len(getattr(env.config, "handles", ())) or 1
   handle = jnp.asarray(episode_handles(n_cells, episodes, n_handles))
-  if start_postures and not getattr(env.config, "start_postures", ""):
-    raise ValueError("start_postures: the environment has no start_postures file")
+  if start_postures and not getattr(getattr(env.config, "doors", None), "start_postures", ""):
+    raise ValueError("start_postures: the environment has no doors.start_postures file")
   posture = jnp.arange(w.shape[0]) if start_postures else jnp.full(w.shape[0], -1)
   if doors is not None:
     doors = jnp.asarray(doors, jnp.float32)
     if doors.ndim != 2 or doors.shape[0] != w.shape[0]:
       raise ValueError(f"doors: need one row per episode ({w.shape[0]} = cells × episodes), "
                        f"got shape {tuple(doors.shape)}")
-  steps = env.config.episode_steps
-  if initial_angle and not 0.0 < initial_angle < getattr(env.config, "open_angle", 0.0):
+  steps = env.config.episode.steps
+  open_angle = env.config.episode.open_angle
+  if initial_angle and not 0.0 < initial_angle < open_angle:
     raise ValueError(f"initial_angle {initial_angle} rad must lie in [0, the environment's "
-                     f"open_angle {getattr(env.config, 'open_angle', None)})")
+                     f"episode.open_angle {open_angle})")
 
   qd_sl, eff_sl = layout.OBS_SLICES["joint_vel"], layout.OBS_SLICES["joint_effort"]
   dt = env.config.control_dt

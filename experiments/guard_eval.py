@@ -8,7 +8,7 @@ postures, every opening type of the env, one episode per handle type per cell, w
 of the paper unless given; the door closed, or ``--initial-angle`` open as ST3 hands it
 over), all in one batched MJX program per policy and guard setting, with
 the same random key, so the rows compare like with like. ``--guard on`` builds the
-environment with ``env.wrist_guard``: the commands pass through the robot's guard, as they do
+environment with ``env.action.wrist_guard``: the commands pass through the robot's guard, as they do
 in the onboard pipeline, whatever the policy was trained with.
 """
 from __future__ import annotations
@@ -32,20 +32,20 @@ def evaluate(exp: str, policy_path: str, guard: bool, seed: int = 0, widths=PAPE
              yaws=PAPER_YAWS, initial_angle: float = 0.0) -> dict:
   policy = Policy.load(policy_path)
   contract = policy.contract
-  told = {"wrist_guard": guard, "observe_wrench": contract.observe_wrench,
-          "observe_door_signs": contract.observe_door_signs}  # what the policy's inputs need
+  told = {"action.wrist_guard": guard, "observation.wrench": contract.observe_wrench,
+          "observation.door_signs": contract.observe_door_signs}  # what the policy's inputs need
   overrides = [f"env.{k}={str(v).lower()}" for k, v in told.items()]
-  overrides.append(f'env.action_space="{contract.action_space}"')
+  overrides.append(f'env.action.space="{contract.action_space}"')
   cfg = experiment.load(exp, overrides)
   env = cfg.make_env()
-  if abs(contract.action_speed - env.config.action_speed) > 1e-6:
-    raise ValueError(f"{policy_path} was trained at action_speed {contract.action_speed:g}, the "
-                     f"experiment's environment runs {env.config.action_speed}")
+  if abs(contract.action_speed - env.config.action.speed) > 1e-6:
+    raise ValueError(f"{policy_path} was trained at action speed {contract.action_speed:g}, the "
+                     f"experiment's environment runs {env.config.action.speed}")
   openings = env.config.openings
   start = time.perf_counter()
   run = make_grid_evaluator(env, jax_act(policy), widths, yaws, episodes=len(env.config.handles),
                             psis=[(o.psi_x, o.psi_y) for o in openings],
-                            start_postures=bool(env.config.start_postures),
+                            start_postures=bool(env.config.doors.start_postures),
                             initial_angle=initial_angle)
   r = jax.tree.map(np.asarray, run(None, jax.random.PRNGKey(seed)))
   per_type = r["success_rate"].reshape(len(openings), -1).mean(1)

@@ -70,7 +70,7 @@ def run_brax_sac(env_name: str, budget_s: float, out_dir, num_timesteps: int = 2
 
   try:
     sac.train(environment=env, num_timesteps=num_timesteps,
-              episode_length=env.config.episode_steps, num_evals=num_evals,
+              episode_length=env.config.episode.steps, num_evals=num_evals,
               progress_fn=progress, seed=0, **settings)
   except _Budget:
     pass

@@ -146,7 +146,7 @@ def build(cls, values: Mapping[str, Any], section: str):
 
 def apply(cfg, changes: Mapping[str, Any], path: str = ""):
   """``cfg`` (a frozen dataclass) with ``changes`` made, each by name: a field
-  (``"episode_steps"``), a dotted name into a nested group (``"reward.opening"``), or a group
+  (``"control_dt"``), a dotted name into a nested group (``"reward.opening"``), or a group
   with a table of its own changes (``{"reward": {"opening": 3.0}}``); a group may also be given
   whole. Unknown keys raise ValueError listing those there are; values are checked by
   ``check``, then by the dataclasses' own ``__post_init__``. ``path``: ``cfg``'s own dotted

@@ -36,7 +36,7 @@ def load(name: str, sets=()) -> tuple[experiment.ExperimentConfig, bconfig.Bench
   base = bconfig.BenchmarkConfig(
       controllers=DEFAULT_CONTROLLERS, widths=cfg.train.eval_widths, yaws=cfg.train.eval_yaws,
       episodes=cfg.train.eval_episodes, openings=tuple(o.value for o in env_cfg.openings),
-      handle=env_cfg.handle, steps=env_cfg.episode_steps, seed=cfg.train.seed)
+      handle=env_cfg.handle, steps=env_cfg.episode.steps, seed=cfg.train.seed)
   table = {**bconfig.read_table(name), **bench_sets}
   if "policy" in table:
     raise ValueError("[benchmark] policy: `mjxdoor run` benchmarks the policy it trains")

@@ -87,7 +87,7 @@ class TrainConfig:
   eval_yaws: tuple[float, ...] = paper_results.YAWS
   """Initial base yaws (rad) of the evaluation grid."""
   eval_from_start_postures: bool = False
-  """Start every evaluation episode where ``env.start_postures`` records APF's ST3 handing
+  """Start every evaluation episode where ``env.doors.start_postures`` records APF's ST3 handing
   over (each world another recorded posture of its opening and handle type), not in the
   paper's grasp posture: the success that matters for a policy meant to be the onboard ST4."""
   eval_initial_angle: float = 0.0
@@ -108,7 +108,7 @@ class TrainConfig:
   α and observation normaliser (a fine-tune: environments, replay buffer and step counts
   start afresh, so the environment may differ, e.g. stops or handle types added); the
   network sizes and the observation must be the same, except that this run may add the
-  wrist wrench (``env.observe_wrench``): its inputs start with zero weights, so the
+  wrist wrench (``env.observation.wrench``): its inputs start with zero weights, so the
   fine-tune begins as the saved policy. Empty: a fresh start."""
   seed: int = 0
 
@@ -130,6 +130,7 @@ class TrainConfig:
 
   def check_against(self, env_config) -> None:
     """What this training config asks of the environment's config."""
-    if self.eval_from_start_postures and not getattr(env_config, "start_postures", ""):
-      raise ValueError("train.eval_from_start_postures needs env.start_postures (a file of "
-                       "hand-over postures, `python -m mjxdoor.sim.handover`)")
+    doors = getattr(env_config, "doors", None)  # None: not a door environment
+    if self.eval_from_start_postures and not getattr(doors, "start_postures", ""):
+      raise ValueError("train.eval_from_start_postures needs env.doors.start_postures (a file "
+                       "of hand-over postures, `python -m mjxdoor.sim.handover`)")

@@ -172,14 +172,15 @@ def _eval_handles(env) -> tuple:
 def _judged_at_contact(env):
   """The world the training's grid is judged in: the training world, its collisions judged
   at contact as every benchmark judges them. A training world may judge them early
-  (``collision_clearance``). Judged under its envelope, the policy shipped before the
+  (``episode.collision_clearance``). Judged under its envelope, the policy shipped before the
   current one read 0.81 on its last grid; at contact, in MJX and on the C robot alike, 1.00
   (``mjxdoor sim2sim``, 192 doors): the stop rule waited on a stricter judge than any
   benchmark's."""
-  if not env.config.collision_clearance:
+  if not env.config.episode.collision_clearance:
     return env
   from envs.door_env import DoorEnv  # pylint: disable=import-outside-toplevel
-  return DoorEnv(dataclasses.replace(env.config, collision_clearance=0.0))
+  return DoorEnv(dataclasses.replace(
+      env.config, episode=dataclasses.replace(env.config.episode, collision_clearance=0.0)))
 
 
 def _grid_evaluator(env, act, tc):

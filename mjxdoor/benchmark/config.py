@@ -46,7 +46,7 @@ class BenchmarkConfig:
   """Control steps (0.2 s) per episode at most."""
   hold_time: float = rs.HOLD_TIME
   """Seconds the robot holds the door, its commands ended, after the open angle; a stop or
-  collision then fails the episode (``DoorEnvConfig.hold_time``). 0: judged at the open
+  collision then fails the episode (``DoorEnvConfig.episode.hold_time``). 0: judged at the open
   angle, as before the hold."""
   seed: int = 0
   policy: str | None = None
@@ -104,9 +104,10 @@ def validate(cfg: BenchmarkConfig) -> None:
   import envs.registry
   try:
     envs.registry.config(f"door_{cfg.openings[0]}", handle=cfg.handle,
-                         width_range=(min(cfg.widths), max(cfg.widths)),
-                         yaw_range=(min(cfg.yaws), max(cfg.yaws)), episode_steps=cfg.steps,
-                         door_dynamics=cfg.door_dynamics, hold_time=cfg.hold_time)
+                         doors={"width_range": (min(cfg.widths), max(cfg.widths)),
+                                "yaw_range": (min(cfg.yaws), max(cfg.yaws)),
+                                "dynamics": cfg.door_dynamics},
+                         episode={"steps": cfg.steps, "hold_time": cfg.hold_time})
   except ValueError as e:
     raise ValueError(f"grid widths {list(cfg.widths)} / yaws {list(cfg.yaws)} not supported: "
                      f"{e}") from None

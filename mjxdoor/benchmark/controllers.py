@@ -91,9 +91,10 @@ def mjx_episodes(cfg: BenchmarkConfig, opening: str, policy) -> list[list[dict]]
   from agents.evaluate import make_grid_evaluator
   from mjxdoor.sim.run_policy import EpisodeResult
   from mjxdoor.benchmark.sim2sim import jax_act, policy_env_settings
-  env = envs.make(f"door_{opening}", episode_steps=cfg.steps, handle=cfg.handle,
-                  start_postures=cfg.start_postures, door_dynamics=cfg.door_dynamics,
-                  hold_time=cfg.hold_time, **policy_env_settings(policy))
+  env = envs.make(f"door_{opening}", handle=cfg.handle, **{
+      "episode.steps": cfg.steps, "episode.hold_time": cfg.hold_time,
+      "doors.start_postures": cfg.start_postures, "doors.dynamics": cfg.door_dynamics,
+      **policy_env_settings(policy)})
   evaluate = make_grid_evaluator(env, jax_act(policy), cfg.widths, cfg.yaws, cfg.episodes,
                                  per_episode=True, start_postures=bool(cfg.start_postures))
   r = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(cfg.seed)))

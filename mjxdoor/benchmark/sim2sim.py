@@ -30,7 +30,7 @@ def jax_act(policy: Policy):
 def policy_env_settings(policy: Policy) -> dict:
   """The environment settings an exported policy's file implies for an MJX evaluation of
   it: what it observes, how fast its actions command, whether the wrist guard is in, where
-  its pull episodes were handed over."""
+  its pull episodes were handed over (dotted keys: ``PolicyContract.env_settings``)."""
   return policy.contract.env_settings()
 
 
@@ -46,11 +46,11 @@ def measure(policy_path, widths=PAPER_WIDTHS, yaws=PAPER_YAWS, episodes: int = 4
   import envs
   from agents.evaluate import make_grid_evaluator
   policy = Policy.load(policy_path)
-  overrides = {"episode_steps": episode_steps, **policy_env_settings(policy),
-               "collision_revokes_success": collision_revokes_success,
-               "door_dynamics": door_dynamics}
+  overrides = {"episode.steps": episode_steps, **policy_env_settings(policy),
+               "episode.collision_revokes_success": collision_revokes_success,
+               "doors.dynamics": door_dynamics}
   if lidar_rays_per_sector:
-    overrides["lidar_rays_per_sector"] = lidar_rays_per_sector
+    overrides["observation.lidar_rays_per_sector"] = lidar_rays_per_sector
   env = envs.make(f"door_{opening}", **overrides)
   doors = [door_model.of(door_dynamics, w, seed + e).as_tuple()
            for w in widths for _ in yaws for e in range(episodes)]

@@ -43,7 +43,10 @@ def _number(value) -> bool:
 @dataclass(frozen=True)
 class PolicyContract:
   """What a policy reads beyond the 53 readings, what its 9 actions command, and where its
-  training episodes ended. The field names are ``DoorEnvConfig``'s, whose values they carry."""
+  training episodes ended. The field names are the flat ones ``DoorEnvConfig`` had before its
+  knobs were grouped (``envs.config.LEGACY_KEYS``: ``observe_wrench`` is now
+  ``observation.wrench``): they are the exported file's format, so they stay; ``env_settings``
+  names each knob as the environment's groups do."""
 
   observe_wrench: bool = False
   """The policy reads the wrist's wrench after the 53 readings (``layout.WRENCH_FIELD``):
@@ -103,10 +106,13 @@ class PolicyContract:
   def env_settings(self) -> dict:
     """The ``DoorEnvConfig`` settings an MJX evaluation of this policy must share with its
     training: its inputs, its actions' space and speed, the wrist guard and the pull hand-over
-    (the open angle stays the evaluation's own)."""
-    return {"observe_door_signs": self.observe_door_signs, "observe_wrench": self.observe_wrench,
-            "action_speed": self.action_speed, "action_space": self.action_space,
-            "wrist_guard": self.wrist_guard, "pull_handover_angle": self.pull_handover_angle}
+    (the open angle stays the evaluation's own). Dotted keys, as ``envs.make`` takes them
+    (``"action.speed"``), so they merge with an evaluation's other overrides."""
+    return {"observation.door_signs": self.observe_door_signs,
+            "observation.wrench": self.observe_wrench,
+            "action.speed": self.action_speed, "action.space": self.action_space,
+            "action.wrist_guard": self.wrist_guard,
+            "episode.pull_handover_angle": self.pull_handover_angle}
 
   def to_dict(self) -> dict:
     """The record a policy file carries (JSON types only)."""

@@ -1,4 +1,4 @@
-"""Hand-space actions (``env.action_space = "hand"``) as joint velocities — numpy, or jax
+"""Hand-space actions (``env.action.space = "hand"``) as joint velocities — numpy, or jax
 through ``xp``.
 
 A hand-space policy's first six actions are the hand's twist in the door frame (m/s and

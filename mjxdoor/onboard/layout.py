@@ -35,7 +35,7 @@ WRENCH_FIELD = "wrist_wrench"
 """Optional inputs after the 53 readings: the external wrench on the hand as the wrist's F/T
 sensor gives it — force (N) then torque (N·m) about the grasp point, in the base frame
 (``apf.readings.hand_state(r).wrench`` on the robot). A policy trained under the force and
-torque stops (``env.observe_wrench``) then sees what it is stopped for; the joint efforts
+torque stops (``env.observation.wrench``) then sees what it is stopped for; the joint efforts
 carry it only mixed with gravity and the arm's own dynamics."""
 WRENCH_SIZE = 6
 WRENCH_TYPICAL_SCALE = (25.0, 25.0, 25.0, 5.0, 5.0, 5.0)
@@ -45,7 +45,7 @@ its own."""
 
 DOOR_SIGNS_FIELD = "door_signs"
 """Optional last two inputs: the door's ψx, ψy ∈ {−1, +1} (SPEC §1), known once ST3 has
-found the opening type. A policy trained with ``env.observe_door_signs`` takes them
+found the opening type. A policy trained with ``env.observation.door_signs`` takes them
 (recorded in its file); the default policy infers the type."""
 DOOR_SIGNS_SIZE = 2
 OBS_SIZE_WITH_SIGNS = OBS_SIZE + DOOR_SIGNS_SIZE

@@ -74,6 +74,7 @@ def _contract_from_legacy_metadata(meta: dict) -> PolicyContract:
                         f"velocity limits {top.tolist()} times one factor in (0, 1], got "
                         f"{scale.tolist()}")
   env = meta.get("env", {})
+  # Schema 1 predates the environment's grouped knobs: its env.config holds the flat names.
   trained = env.get("config", {}) if isinstance(env, dict) else None
   if not isinstance(trained, dict):
     raise ContractError(f"metadata env must be a table with a config table, got {env!r}")

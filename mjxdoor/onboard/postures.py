@@ -1,6 +1,6 @@
 """The hand-over postures file: what APF's ST1–ST3 hand over to an RL ST4, recorded per door
 by ``mjxdoor.sim.handover`` and read by the training environment (``DoorEnvConfig.
-start_postures``). Numpy alone, like the rest of ``mjxdoor.onboard``.
+doors.start_postures``). Numpy alone, like the rest of ``mjxdoor.onboard``.
 
 The file (``npzfile`` style, checksummed): ``q`` (N, 7) rad, ``opening`` / ``handle`` (N,)
 indices into ``OPENINGS`` / ``HANDLES``, ``width`` (N,) m, ``seed`` (N,), ``door_angle`` (N,)

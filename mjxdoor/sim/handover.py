@@ -7,7 +7,7 @@ training episode starts in (joint 1 near 0 rad rather than Â±0.63, the hand 0.6â
 of the base rather than 0.69 m). Each run here is the full-sequence scene
 (``full_scene.make_robot``) driven by ``run_task(..., stop_before="ST4")``; what it keeps
 per door is the arm's joint angles and the door's angle at the hand-over. ``DoorEnvConfig.
-start_postures`` names such a file: every episode then starts in a recorded posture of its
+doors.start_postures`` names such a file: every episode then starts in a recorded posture of its
 own opening and handle type (``envs.door_env``), the hand welded where it holds the handle.
 
 The file's format lives with the onboard spec: ``mjxdoor.onboard.postures``.

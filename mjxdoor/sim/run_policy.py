@@ -45,7 +45,7 @@ def run_episode(policy: Policy, width: float, yaw: float, opening: str = "push_c
   False: only one before the door counts open), and so does the safety ``monitor`` stopping
   the robot at its hard wrist force or torque limit (None: no monitor, to study a policy
   trained before it); at ``open_angle`` the policy's commands end and the robot holds the
-  door ``hold_time`` more, within ``steps`` (``DoorEnvConfig.hold_time``). ``steps`` of the
+  door ``hold_time`` more, within ``steps`` (``DoorEnvConfig.episode.hold_time``). ``steps`` of the
   result: the periods the robot ran."""
   robot = SimRobot.st4(width, yaw, opening, handle, seed=seed, door=door)
   log = InteractionLog(robot, video)

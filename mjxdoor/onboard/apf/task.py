@@ -123,7 +123,7 @@ def _policy_pulls(opener) -> bool:
 
 def check_policy_fits(policy, cfg: APFConfig) -> None:
   """Refuse a policy whose training never covered the pull this configuration would ask of
-  it: one trained to hand pull doors over (its environment's ``pull_handover_angle``) pulls
+  it: one trained to hand pull doors over (its environment's ``episode.pull_handover_angle``) pulls
   only that far, so APF must take over (``guard.rl_pull_handover``) no later than there."""
   handover = policy.contract.pull_handover_angle
   if not handover:
