@@ -19,7 +19,7 @@ def test_device_put_replicated_is_restored_as_a_copy_per_device():
 def test_brax_sac_trains_on_the_door_and_its_curve_is_plotted_beside_ours(tmp_path):
   curve = compare_brax.run_brax_sac(
       "door_push_ccw", 600, tmp_path / "brax", num_timesteps=64, num_evals=1,
-      env_overrides={"episode_steps": 3}, num_envs=2, batch_size=8, min_replay_size=16,
+      env_overrides={"episode.steps": 3}, num_envs=2, batch_size=8, min_replay_size=16,
       max_replay_size=128, num_eval_envs=2, grad_updates_per_step=1)
   # One evaluation, at the end: it stepped our environment 64 times. (brax traces its
   # evaluation anew once the parameters have trained, so an evaluation before training as
@@ -50,7 +50,7 @@ def test_the_budget_stops_brax_at_the_evaluation_that_passes_it_and_keeps_the_cu
   clock = iter(float(t) for t in range(0, 1000, 7))  # 7 s between readings
   monkeypatch.setattr(compare_brax.time, "perf_counter", lambda: next(clock))
   curve = compare_brax.run_brax_sac("door_push_ccw", 20.0, tmp_path, num_timesteps=100,
-                                    env_overrides={"episode_steps": 3})
+                                    env_overrides={"episode.steps": 3})
   # Readings at 7, 14, 21 s after the start: the third passes 20 s, and training ends there.
   assert calls == [0, 10, 20] and [c["wall_s"] for c in curve] == [7.0, 14.0, 21.0]
   assert json.loads((tmp_path / "brax_sac_curve.json").read_text())["curve"] == curve

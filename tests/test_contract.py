@@ -11,7 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from envs.config import DoorEnvConfig
+from envs.config import ActionConfig, DoorEnvConfig, EpisodeConfig, ObservationConfig
+from mjxdoor import overrides
 from mjxdoor.onboard import ContractError, Policy, PolicyContract, PolicyFileError, layout, npzfile
 from mjxdoor.onboard.policy import LEGACY_SCHEMA_VERSION, SCHEMA_VERSION
 
@@ -84,9 +85,9 @@ def test_a_contract_round_trips_through_its_record_and_json(contract):
 
 
 def test_the_environments_flags_make_its_contract():
-  cfg = DoorEnvConfig(opening="any", observe_wrench=True, observe_door_signs=True,
-                      action_space="hand", action_speed=0.4, open_angle=1.75,
-                      pull_handover_angle=1.0, wrist_guard=True)
+  cfg = DoorEnvConfig(opening="any", observation=ObservationConfig(wrench=True, door_signs=True),
+                      action=ActionConfig(space="hand", speed=0.4, wrist_guard=True),
+                      episode=EpisodeConfig(open_angle=1.75, pull_handover_angle=1.0))
   assert cfg.policy_contract() == HAND_GUARDED
   c = DoorEnvConfig().policy_contract()
   assert c == PolicyContract(open_angle=math.pi / 2) and c.observation_size == layout.OBS_SIZE
@@ -94,7 +95,10 @@ def test_the_environments_flags_make_its_contract():
                                                                     layout.DOOR_SIGNS_FIELD]
   # An evaluation built from a policy's contract trains the same contract (its own open angle).
   settings = HAND_GUARDED.env_settings()
-  assert DoorEnvConfig(open_angle=1.75, **settings).policy_contract() == HAND_GUARDED
+  assert settings["action.speed"] == 0.4 and settings["observation.wrench"] is True
+  evaluated = overrides.apply(DoorEnvConfig(opening="any"),
+                              {**settings, "episode.open_angle": 1.75})
+  assert evaluated.policy_contract() == HAND_GUARDED
 
 
 def _without(table_path, key):

@@ -79,7 +79,7 @@ def test_bad_door_inputs_are_named():
     dm.of("oak", 0.9, 0)
   import envs.registry
   with pytest.raises(ValueError, match="unknown door dynamics 'oak'"):
-    envs.registry.config("door_push_ccw", door_dynamics="oak")
+    envs.registry.config("door_push_ccw", **{"doors.dynamics": "oak"})
   with pytest.raises(ValueError, match="door must be a door_model.DoorDynamics"):
     scene.SceneConfig(door=(12.0, 0.0))
 

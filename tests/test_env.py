@@ -60,8 +60,8 @@ def ajar_any():
   with pulls handed over past ``HANDOVER``: its reset, its step, and 32 worlds reset, left
   standing still for a step, and pushed by a constant action for one. Fixed doors: no closer
   pushes the ajar leaf back against the hand (``tests/test_door_model.py`` has the closer)."""
-  env = envs.make("door_any", initial_angle_range=(0.1, 0.25), pull_handover_angle=HANDOVER,
-                  open_angle=1.75, door_dynamics="fixed")
+  env = envs.make("door_any", doors={"initial_angle_range": (0.1, 0.25), "dynamics": "fixed"},
+                  episode={"pull_handover_angle": HANDOVER, "open_angle": 1.75})
   reset, step = program_cache.jit(jax.vmap(env.reset)), program_cache.jit(jax.vmap(env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(5), 32))
   return env, s0, step(s0, jnp.zeros((32, 9))), step(s0, jnp.full((32, 9), 0.3))
@@ -89,14 +89,14 @@ def test_an_ajar_start_puts_the_hand_on_the_handle_of_the_turned_leaf(ajar_any):
   assert not still.metrics["collision"].any() and not np.asarray(still.done)[~handed].any()
   np.testing.assert_allclose(np.asarray(still.metrics["door_angle"]), angle, atol=2e-3)
   assert float(np.abs(np.asarray(still.metrics["reward/opening"])[~handed]).max()) < 2e-3
-  with pytest.raises(ValueError, match="initial_angle_range"):
-    envs.make("door_pull_ccw", initial_angle_range=(0.2, 0.1))
+  with pytest.raises(ValueError, match="doors.initial_angle_range"):
+    envs.make("door_pull_ccw", **{"doors.initial_angle_range": (0.2, 0.1)})
 
 
 def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not(ajar_any):
-  """``pull_handover_angle``: a pull door past it ends the episode a success, its opening term
-  credited with the rest of the way to ``open_angle``; a push door past it goes on, and so
-  does a pull short of it."""
+  """``episode.pull_handover_angle``: a pull door past it ends the episode a success, its
+  opening term credited with the rest of the way to ``open_angle``; a push door past it goes
+  on, and so does a pull short of it."""
   _, s0, s, _ = ajar_any
   pull = np.asarray(s0.info["psi"][:, 0]) < 0
   angle = np.asarray(s.metrics["door_angle"])
@@ -170,17 +170,17 @@ def test_width_yaw_drawn_per_reset_cover_ranges(env, fns):
   infos = [reset(k).info for k in keys]
   w = np.concatenate([np.asarray(i["width"]) for i in infos])
   y = np.concatenate([np.asarray(i["yaw0"]) for i in infos])
-  lo, hi = env.config.width_range
+  lo, hi = env.config.doors.width_range
   assert w.min() >= lo and w.max() <= hi and w.min() < lo + 0.02 and w.max() > hi - 0.02
-  ylo, yhi = env.config.yaw_range
+  ylo, yhi = env.config.doors.yaw_range
   assert y.min() >= ylo and y.max() <= yhi and y.min() < ylo + 0.01 and y.max() > yhi - 0.01
   assert len(np.unique(w)) == len(w)
 
 
 def test_the_time_limit_truncates_and_auto_reset_redraws_the_door():
-  """At ``episode_steps`` an episode ends as a truncation, not a termination, and the
+  """At ``episode.steps`` an episode ends as a truncation, not a termination, and the
   batched wrapper starts the next one on a freshly drawn door."""
-  env = envs.make("door_push_ccw", episode_steps=2)
+  env = envs.make("door_push_ccw", episode={"steps": 2})
   batched = VmapAutoReset(env)
   s = program_cache.jit(batched.reset)(jax.random.split(jax.random.PRNGKey(5), N))
   step = program_cache.jit(batched.step)
@@ -347,20 +347,28 @@ def test_nonfinite_world_is_reset_not_spread(env, fns, first):
 
 
 @pytest.mark.parametrize("overrides, match", [
-    ({"width_range": (-1.0, 1.0)}, "width_range"),
-    ({"width_range": (1.4, 0.8)}, "width_range"),
-    ({"yaw_range": (-4.0, 0.0)}, "yaw"),
+    ({"doors.width_range": (-1.0, 1.0)}, "doors.width_range"),
+    ({"doors": {"width_range": (1.4, 0.8)}}, "doors.width_range"),
+    ({"doors.yaw_range": (-4.0, 0.0)}, "yaw"),
     ({"colour": "red"}, r"unknown key\(s\) \['colour'\]"),
     ({"reward.opening": -1.0}, "reward weight"),
     ({"reward.bogus": 1.0}, r"unknown key\(s\) \['reward.bogus'\]"),
     ({"control_dt": 0.015}, "control_dt"),
     ({"opening": "sideways"}, "unknown opening"),
-    ({"wrist_guard": "yes"}, "wrist_guard must be True or False"),
-    ({"observe_door_signs": 1}, "observe_door_signs must be True or False"),
-    ({"action_speed": "fast"}, "action_speed must be a number"),
+    ({"action.wrist_guard": "yes"}, r"action\.wrist_guard must be True or False"),
+    ({"observation.door_signs": 1}, r"observation\.door_signs must be True or False"),
+    ({"action.speed": "fast"}, r"action\.speed must be a number"),
+    ({"action.speed": 1.5}, r"action\.speed 1.5 must lie in \(0, 1\]"),
+    ({"action": {"space": "cartesian"}}, r"unknown action\.space 'cartesian'"),
+    ({"episode.steps": 0}, r"episode\.steps 0 must be >= 1"),
+    ({"observation.lidar_rays_per_sector": 0}, "lidar_rays_per_sector must be >= 1"),
     ({"reward.interaction": "a"}, "interaction must be a number"),
-    ({"pull_handover_angle": 2.0}, "pull_handover_angle"),
-    ({"pull_handover_angle": -0.1}, "pull_handover_angle"),
+    ({"episode.pull_handover_angle": 2.0}, "pull_handover_angle"),
+    ({"episode.pull_handover_angle": -0.1}, "pull_handover_angle"),
+    ({"episode.success_width": 0.8}, r"success_width 0.8 must lie in \(0, min width 0.75\)"),
+    ({"episode.hold_time": 0.3}, "whole number of control periods"),
+    ({"doors.dynamics": "oak"}, "unknown door dynamics 'oak'"),
+    ({"action.sped": 1.0}, r"unknown key\(s\) \['action.sped'\]: action has space, speed"),
 ])
 def test_bad_overrides_raise_before_compiling(overrides, match):
   with pytest.raises(ValueError, match=match):
@@ -471,7 +479,7 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
   from mjxdoor.onboard.apf.rl_guard import PolicyGuard
   from mjxdoor.onboard.apf.task import limit_acceleration
   cfg = APFConfig().with_changes({"guard.rl_guard_force": 2.0, "guard.rl_guard_torque": 0.3})
-  guarded = envs.make("door_push_ccw", wrist_guard=True)
+  guarded = envs.make("door_push_ccw", action={"wrist_guard": True})
   guarded._guard = wrist_guard.GuardParams.of(cfg)  # pylint: disable=protected-access
   one, world, m = _first_world_in_c(env, pushed[1])
   ps = one.pipeline_state
@@ -496,11 +504,11 @@ def test_env_wrist_guard_is_the_robots_guard_on_the_same_state(env, pushed):
 
 
 def test_the_observed_wrench_is_what_the_robot_reads_from_its_sensor(pushed):
-  """``env.observe_wrench`` appends the hand's external wrench after the 53 readings (and
+  """``env.observation.wrench`` appends the hand's external wrench after the 53 readings (and
   before the door signs); on a pushed door it equals what the robot derives from MuJoCo C's
   F/T sensor for the same state (``apf.readings.hand_state``), the input its policy gets."""
   from mjxdoor.onboard.apf.readings import Readings, hand_state
-  wenv = envs.make("door_push_ccw", observe_wrench=True, observe_door_signs=True)
+  wenv = envs.make("door_push_ccw", observation={"wrench": True, "door_signs": True})
   assert wenv.observation_size == 53 + 6 + 2
   one, _, m = _first_world_in_c(wenv, pushed[1])
   ps, psi = one.pipeline_state, one.info["psi"]
@@ -524,8 +532,8 @@ def test_torque_stop_ends_the_episode_unopened(pushed):
   limit = 0.5 * (float(rest.metrics["wrist_torque"].max()) + float(s.metrics["wrist_torque"].min()))
   # The same environment gives the interaction penalty a torque budget well below the stop.
   budget = 0.4 * limit
-  stop_env = envs.make("door_push_ccw", torque_stop=limit,
-                       **{"reward.interaction_torque": budget})
+  stop_env = envs.make("door_push_ccw", **{"episode.torque_stop": limit,
+                                            "reward.interaction_torque": budget})
   reset, step = program_cache.jit(jax.vmap(stop_env.reset)), program_cache.jit(jax.vmap(stop_env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))
   assert not step(s0, jnp.zeros((N, 9))).done.any()
@@ -541,19 +549,21 @@ def test_torque_stop_ends_the_episode_unopened(pushed):
   expected = -np.minimum(np.maximum(load - 1.0, 0.0) ** 2, rc.interaction_cap)
   assert (expected < 0).all()  # past the stop, the torque is beyond its budget
   np.testing.assert_allclose(np.asarray(x.metrics["reward/interaction"]), expected, rtol=1e-5)
-  with pytest.raises(ValueError, match="torque_stop"):
-    envs.make("door_push_ccw", torque_stop=-1.0)
+  with pytest.raises(ValueError, match="episode.torque_stop"):
+    envs.make("door_push_ccw", **{"episode.torque_stop": -1.0})
 
 
 def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_asked():
-  """``collision_revokes_success``: the base driven on at full speed opens the ajar door (a
-  success by a tiny ``success_width``) and then strikes it; the paper's criterion keeps that
-  success, the pipeline's takes it back, and the ``opened`` metric still sums to it."""
+  """``episode.collision_revokes_success``: the base driven on at full speed opens the ajar
+  door (a success by a tiny ``success_width``) and then strikes it; the paper's criterion keeps
+  that success, the pipeline's takes it back, and the ``opened`` metric still sums to it."""
   act = jnp.zeros(9).at[7].set(1.0)
   for revokes in (False, True):
-    env = envs.make("door_push_ccw", success_width=0.05, initial_angle_range=(0.2, 0.2),
-                    collision_revokes_success=revokes, door_dynamics="fixed",
-                    force_stop=0.0, torque_stop=0.0)  # (full speed passes the monitor's 90 N)
+    env = envs.make("door_push_ccw",
+                    doors={"initial_angle_range": (0.2, 0.2), "dynamics": "fixed"},
+                    episode={"success_width": 0.05, "collision_revokes_success": revokes,
+                             # (full speed passes the monitor's 90 N)
+                             "force_stop": 0.0, "torque_stop": 0.0})
 
     def roll(key, env=env):
       def body(s, _):
@@ -567,7 +577,7 @@ def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_as
     assert success[first_hit] == (0.0 if revokes else 1.0)
     assert opened[:first_hit + 1].sum() == success[first_hit]
   with pytest.raises(ValueError, match="collision_revokes_success"):
-    envs.make("door_push_ccw", collision_revokes_success="yes")
+    envs.make("door_push_ccw", **{"episode.collision_revokes_success": "yes"})
 
 
 def test_mixed_handles_draw_every_type_and_match_their_own_models():
@@ -632,7 +642,7 @@ def test_force_stop_ends_the_episode_unopened(pushed):
   rest, s = pushed
   # A stop between the force of standing still and that of driving into the door.
   limit = 0.5 * (float(rest.metrics["grasp_force"].max()) + float(s.metrics["grasp_force"].min()))
-  stop_env = envs.make("door_push_ccw", force_stop=limit)
+  stop_env = envs.make("door_push_ccw", episode={"force_stop": limit})
   reset, step = program_cache.jit(jax.vmap(stop_env.reset)), program_cache.jit(jax.vmap(stop_env.step))
   s0 = reset(jax.random.split(jax.random.PRNGKey(2), N))  # the ``pushed`` fixture's worlds
   still = step(s0, jnp.zeros((N, 9)))
@@ -675,12 +685,12 @@ def test_the_opened_door_is_held_still_before_the_episode_ends(fns, env):
     assert (np.abs(np.asarray(s.info["sent"])) <= before + 1e-6).all()  # never towards the ask
   np.testing.assert_allclose(np.asarray(s.info["sent"]), 0.0, atol=1e-6)
   with pytest.raises(ValueError, match="hold_time"):
-    envs.make("door_push_ccw", hold_time=0.3)
+    envs.make("door_push_ccw", episode={"hold_time": 0.3})
 
 
 def test_force_stop_must_not_be_negative():
-  with pytest.raises(ValueError, match="force_stop"):
-    envs.make("door_push_ccw", force_stop=-1.0)
+  with pytest.raises(ValueError, match="episode.force_stop"):
+    envs.make("door_push_ccw", episode={"force_stop": -1.0})
 
 
 def test_opening_weights_set_how_often_each_type_is_drawn():
@@ -693,10 +703,10 @@ def test_opening_weights_set_how_often_each_type_is_drawn():
   assert set(np.unique(np.asarray(never))) == {0, 3}
   uniform = np.bincount(np.asarray(jax.vmap(lambda k: draw_opening(k, 4))(keys)), minlength=4)
   np.testing.assert_allclose(uniform / len(keys), 0.25, atol=0.015)
-  cfg = envs.registry.config("door_any", opening_weights=[1, 1, 2, 2])
-  assert cfg.opening_weights == (1, 1, 2, 2)
+  cfg = envs.registry.config("door_any", **{"doors.opening_weights": [1, 1, 2, 2]})
+  assert cfg.doors.opening_weights == (1, 1, 2, 2)
   for bad in ([1, 1, 2], [1, -1, 1, 1], [0, 0, 0, 0]):
-    with pytest.raises(ValueError, match="opening_weights"):
-      envs.registry.config("door_any", opening_weights=bad)
-  with pytest.raises(ValueError, match="opening_weights"):
-    envs.registry.config("door_pull_cw", opening_weights=[1, 1])
+    with pytest.raises(ValueError, match="doors.opening_weights"):
+      envs.registry.config("door_any", **{"doors.opening_weights": bad})
+  with pytest.raises(ValueError, match="doors.opening_weights"):
+    envs.registry.config("door_pull_cw", **{"doors.opening_weights": [1, 1]})

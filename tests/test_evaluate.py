@@ -10,7 +10,7 @@ from agents.replay import ReplayBuffer, Transition, check_fits
 
 
 def test_grid_evaluator_runs_every_cell_deterministically():
-  env = envs.make("door_push_ccw", episode_steps=3)
+  env = envs.make("door_push_ccw", episode={"steps": 3})
   widths, yaws = (0.8, 1.2), (-0.2, 0.25)
   act = lambda params, obs: jnp.tanh(params * obs[..., :9])  # a fixed, deterministic policy
   evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=2)
@@ -31,7 +31,7 @@ def test_grid_evaluator_opens_the_doors_it_is_given():
   Driving into two doors of a cell alike but for a strong closer, the closer's opens less;
   a wrong number of rows is refused by name."""
   from mjxdoor import door_model
-  env = envs.make("door_push_ccw", episode_steps=3, force_stop=0.0, torque_stop=0.0)
+  env = envs.make("door_push_ccw", episode={"steps": 3, "force_stop": 0.0, "torque_stop": 0.0})
   drive = lambda params, obs: jnp.zeros(obs.shape[:-1] + (9,)).at[..., 7].set(0.8)
   closer = door_model.DoorDynamics(closer_moment=30.0, closer_damping=20.0)
   doors = [door_model.FIXED.as_tuple(), closer.as_tuple()]
@@ -50,8 +50,8 @@ def test_grid_evaluator_can_start_every_door_ajar():
   that holds still succeeds on the first step there (from a closed door it cannot); an
   angle outside [0, open_angle) is refused by name."""
   from mjxdoor import robot_spec as rs
-  env = envs.make("door_pull_ccw", episode_steps=2)
-  assert rs.clear_width(1.25, 1.2) >= env.config.success_width > rs.clear_width(1.25, 0.0)
+  env = envs.make("door_pull_ccw", episode={"steps": 2})
+  assert rs.clear_width(1.25, 1.2) >= env.config.episode.success_width > rs.clear_width(1.25, 0.0)
   still = lambda params, obs: jnp.zeros(obs.shape[:-1] + (9,))
   r = jax.tree.map(np.asarray, make_grid_evaluator(
       env, still, (1.25,), (0.0,), episodes=1, initial_angle=1.2)(None, jax.random.PRNGKey(0)))
@@ -82,7 +82,7 @@ def test_replay_that_cannot_fit_is_refused_before_training():
 
 
 def test_grid_evaluator_repeats_the_grid_for_each_opening_type():
-  env = envs.make("door_any", episode_steps=2)
+  env = envs.make("door_any", episode={"steps": 2})
   openings = env.config.openings
   assert len(openings) == 4
   widths, yaws = (0.8, 1.2), (0.1,)
@@ -103,8 +103,9 @@ def test_grid_evaluator_meets_every_handle_type_in_every_cell():
   is read from its own episodes."""
   # A plain door, the monitor off and a later touch forgiven: full speed into the door passes
   # the monitor's 90 N and strikes the leaf once open (tests/test_env.py has both).
-  env = envs.make("door_push_ccw", handle="any", episode_steps=8, force_stop=0.0, torque_stop=0.0,
-                  door_dynamics="fixed", collision_revokes_success=False)
+  env = envs.make("door_push_ccw", handle="any", doors={"dynamics": "fixed"},
+                  episode={"steps": 8, "force_stop": 0.0, "torque_stop": 0.0,
+                           "collision_revokes_success": False})
   push = lambda params, obs: jnp.zeros(obs.shape[:-1] + (env.action_size,)).at[..., 7].set(1.0)
   evaluate = make_grid_evaluator(env, push, (0.8, 1.2), (0.0,), episodes=3, per_episode=True)
   res = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(0)))

@@ -116,7 +116,7 @@ def test_one_door_width_range_for_every_command(capsys):
   from mjxdoor.benchmark import config as bconfig
   for bad in (lo - 0.05, hi + 0.05):
     for make in (lambda w: scene.SceneConfig(width=w),
-                 lambda w: registry.config("door_push_ccw", width_range=(w, w)),
+                 lambda w: registry.config("door_push_ccw", doors={"width_range": (w, w)}),
                  lambda w: bconfig.from_dict({"widths": [w]})):
       with pytest.raises(ValueError, match=f"outside the supported {lo}–{hi} m"):
         make(bad)

@@ -1,4 +1,4 @@
-"""Hand-space actions (``env.action_space = "hand"``): the robot's numpy mapping, its jax twin
+"""Hand-space actions (``env.action.space = "hand"``): the robot's numpy mapping, its jax twin
 in training, the guard around it, and what it does to a door."""
 
 import jax
@@ -86,8 +86,8 @@ def test_bad_hand_commands_are_refused_by_name():
     hand_action.joint_command(np.full(7, np.nan), q, 0.0, 0.0, 0.0)
   with pytest.raises(ValueError, match="hand command must be 7 finite"):
     hand_action.joint_command(np.zeros(9), q, 0.0, 0.0, 0.0)
-  with pytest.raises(ValueError, match="unknown action_space 'cartesian'"):
-    envs.make("door_push_ccw", action_space="cartesian")
+  with pytest.raises(ValueError, match=r"unknown action\.space 'cartesian'"):
+    envs.make("door_push_ccw", action={"space": "cartesian"})
 
 
 def _jax_joint_command(jac, q, ee, yaw, hand, base):
@@ -131,7 +131,7 @@ def test_the_guard_around_a_hand_space_policy_matches_the_robots():
 
 @pytest.fixture(scope="module")
 def hand_env():
-  return envs.make("door_pull_ccw", action_space="hand")
+  return envs.make("door_pull_ccw", action={"space": "hand"})
 
 
 def test_the_environment_turns_hand_actions_into_the_robots_joint_velocities(hand_env):

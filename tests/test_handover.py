@@ -54,15 +54,16 @@ def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
   one_type = {k: v[rec["opening"] == 0] for k, v in rec.items()}
   partial = postures.write(tmp_path / "push_ccw_only.npz", one_type, {})
   with pytest.raises(ValueError, match="no hand-over posture of a push_cw door"):
-    envs.make("door_any", start_postures=str(partial))
-  with pytest.raises(ValueError, match="start_postures_share"):
-    envs.make("door_any", start_postures=str(SHIPPED), start_postures_share=1.5)
+    envs.make("door_any", doors={"start_postures": str(partial)})
+  with pytest.raises(ValueError, match="doors.start_postures_share"):
+    envs.make("door_any", doors={"start_postures": str(SHIPPED), "start_postures_share": 1.5})
 
 
 def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   # Fixed doors: no closer pushes an ajar leaf back against the hand standing still.
-  env = envs.make("door_any", handle="any", start_postures=str(SHIPPED),
-                  start_postures_share=0.5, initial_angle_range=(0.0, 0.2), door_dynamics="fixed")
+  env = envs.make("door_any", handle="any",
+                  doors={"start_postures": str(SHIPPED), "start_postures_share": 0.5,
+                         "initial_angle_range": (0.0, 0.2), "dynamics": "fixed"})
   rec = postures.load(SHIPPED)
   names = [o.value for o in env.config.openings]
   n = 16
@@ -107,12 +108,12 @@ def test_training_can_evaluate_from_the_hand_over_postures(monkeypatch):
   assert runner._grid_evaluator(cfg.make_env(), None, cfg.train) == "evaluator"  # pylint: disable=protected-access
   assert seen["start_postures"] is True and len(seen["psis"]) == 4
   # Without a postures file there is nothing to start from: refused when the file loads.
-  with pytest.raises(ValueError, match="eval_from_start_postures needs env.start_postures"):
+  with pytest.raises(ValueError, match="eval_from_start_postures needs env.doors.start_postures"):
     exp.load("door_any_signs", ["train.eval_from_start_postures=true"])
 
 
 def test_training_judges_its_grid_at_contact_whatever_its_envelope(monkeypatch):
-  """A training world may judge collisions early (``collision_clearance``); its grid is
+  """A training world may judge collisions early (``episode.collision_clearance``); its grid is
   judged as every benchmark judges, at contact, in an environment otherwise the same."""
   from agents.sac import runner
   from mjxdoor import experiment as exp
@@ -120,10 +121,11 @@ def test_training_judges_its_grid_at_contact_whatever_its_envelope(monkeypatch):
   monkeypatch.setattr(runner, "make_grid_evaluator", lambda env, *a, **kw: seen.update(env=env))
   cfg = exp.load("paper_push_ccw")
   env = cfg.make_env()
-  assert env.config.collision_clearance == pytest.approx(0.015)
+  assert env.config.episode.collision_clearance == pytest.approx(0.015)
   runner._grid_evaluator(env, None, cfg.train)  # pylint: disable=protected-access
   judged = seen["env"]
-  assert judged.config == dataclasses.replace(env.config, collision_clearance=0.0)
+  assert judged.config == dataclasses.replace(
+      env.config, episode=dataclasses.replace(env.config.episode, collision_clearance=0.0))
   names = [judged.mj_model.geom(i).name for i in range(judged.mj_model.ngeom)]
   assert not any(n.endswith(scene.ENVELOPE_SUFFIX) for n in names)
   unchanged = envs.make("door_push_ccw")  # no envelope: the training world itself

@@ -151,7 +151,7 @@ def test_non_finite_readings_are_refused_by_name(exported):
 
 
 def test_observation_builder_equals_the_environment_on_the_same_states():
-  env = envs.make("door_push_ccw", lidar_noise_std=0.0)
+  env = envs.make("door_push_ccw", observation={"lidar_noise_std": 0.0})
   s = program_cache.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), 3))
   s = program_cache.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (3, 9), minval=-1, maxval=1))
   ids = env._ids
@@ -191,7 +191,7 @@ def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
   run = tmp_path / "run"
   run.mkdir()
   cfg = experiment.load("smoke_cpu", ["train.num_envs=4", "train.replay_capacity=64",
-                                      "train.min_replay=0", "env.observe_door_signs=true"])
+                                      "train.min_replay=0", "env.observation.door_signs=true"])
   (run / "config.toml").write_text(experiment.dumps(cfg))
   env = cfg.make_env()
   assert env.observation_size == layout.OBS_SIZE_WITH_SIGNS
@@ -216,13 +216,13 @@ def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
 
 
 def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path):
-  """A run with ``env.observe_wrench`` warm-started from one without it starts as that run's
+  """A run with ``env.observation.wrench`` warm-started from one without it starts as that run's
   networks (the new inputs' first-layer weights are zero, their normaliser at the typical
   wrench scale); exported, the policy needs the wrench, refuses a non-finite one by name, and
   acts as the flax policy on the same 61 inputs."""
   from agents.checkpoint import saved_leaves
   base = ["train.num_envs=4", "train.replay_capacity=64", "train.min_replay=0",
-          "env.observe_door_signs=true"]
+          "env.observation.door_signs=true"]
   old_cfg = experiment.load("smoke_cpu", base)
   old_run = tmp_path / "old"
   old_run.mkdir()
@@ -236,7 +236,7 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   ckpt.save(1, old_ts)
   ckpt.close()
 
-  cfg = experiment.load("smoke_cpu", base + ["env.observe_wrench=true"])
+  cfg = experiment.load("smoke_cpu", base + ["env.observation.wrench=true"])
   run = tmp_path / "new"
   run.mkdir()
   (run / "config.toml").write_text(experiment.dumps(cfg))
@@ -247,7 +247,7 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   with pytest.raises(ValueError, match="does not fit"):
     runner.warm_start(fresh, old_run, *saved_leaves(old_run / "checkpoints"))
   assert runner.grown_inputs(env, old_run) == 6
-  with pytest.raises(ValueError, match="observe_wrench"):
+  with pytest.raises(ValueError, match=r"env\.observation\.wrench"):
     runner.grown_inputs(old_env, run)
   ts = runner.warm_start(fresh, old_run, *saved_leaves(old_run / "checkpoints"), grown=6)
   obs = np.asarray(fresh.env_state.obs)
@@ -378,16 +378,16 @@ def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_
                                   hold_time=0.0)
   assert alone.success and alone.final_angle > 1.2
   assert handed.success and 0.5 <= handed.final_angle < 0.9 and handed.steps < alone.steps
-  assert sim2sim.policy_env_settings(handing)["pull_handover_angle"] == 0.5
-  assert sim2sim.policy_env_settings(Policy.load(shipped))["pull_handover_angle"] == 0.0
+  assert sim2sim.policy_env_settings(handing)["episode.pull_handover_angle"] == 0.5
+  assert sim2sim.policy_env_settings(Policy.load(shipped))["episode.pull_handover_angle"] == 0.0
 
 
 def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path):
-  """``env.action_speed`` scales what an action of ±1 commands, in training and, through
+  """``env.action.speed`` scales what an action of ±1 commands, in training and, through
   the file's ``scale_to_physical``, on the robot; a file that asks for more than the
   robot's velocity limits is refused by name."""
-  from envs.config import DoorEnvConfig
-  env = experiment.load("smoke_cpu", ["env.action_speed=0.4"]).make_env()
+  from envs.config import ActionConfig, DoorEnvConfig
+  env = experiment.load("smoke_cpu", ["env.action.speed=0.4"]).make_env()
   np.testing.assert_allclose(np.asarray(env._action_scale), 0.4 * np.asarray(layout.ACTION_SCALE),  # pylint: disable=protected-access
                              rtol=1e-6)
   record = env.config.policy_contract().to_dict()["action"]["scale_to_physical"]
@@ -416,8 +416,8 @@ def test_a_policy_trained_slower_commands_the_robot_as_slowly(exported, tmp_path
     Policy.load(_rewrite(path, tmp_path / "uneven.npz", uneven))
   with pytest.raises(PolicyFileError, match="action_speed"):
     Policy.load(_rewrite(path, tmp_path / "fast.npz", scaled(1.5)))
-  with pytest.raises(ValueError, match="action_speed"):
-    DoorEnvConfig(action_speed=0.0)
+  with pytest.raises(ValueError, match=r"action\.speed 0.0 must lie in \(0, 1\]"):
+    DoorEnvConfig(action=ActionConfig(speed=0.0))
 
 
 def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(exported, tmp_path,
@@ -462,7 +462,7 @@ def test_a_policy_trained_behind_the_wrist_guard_runs_behind_it_on_the_c_robot(e
 
 def test_a_hand_space_policy_file_says_so_and_the_robot_turns_it_into_joint_velocities(
     exported, tmp_path, monkeypatch):
-  """``env.action_space = "hand"``: the file records the space, its fields and its scale;
+  """``env.action.space = "hand"``: the file records the space, its fields and its scale;
   the C robot's runner sends the IK's joint velocities for the hand's twist (with the base's
   motion made up for); a file of an unknown space, or whose scale is not the hand's limits,
   is refused by name."""

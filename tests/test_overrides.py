@@ -80,7 +80,8 @@ def test_a_table_builds_its_dataclass_with_bad_keys_and_values_named():
 
 def test_set_values_parse_as_toml_and_land_in_their_tables():
   assert overrides.parse_set("train.num_envs=64") == ("train.num_envs", 64)
-  assert overrides.parse_set("env.width_range = [0.8, 1.2]") == ("env.width_range", [0.8, 1.2])
+  assert overrides.parse_set("env.doors.width_range = [0.8, 1.2]") == ("env.doors.width_range",
+                                                                        [0.8, 1.2])
   assert overrides.parse_set("train.init_from=runs/x") == ("train.init_from", "runs/x")
   with pytest.raises(ValueError, match="key=value"):
     overrides.parse_set("train.num_envs")

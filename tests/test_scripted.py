@@ -22,6 +22,6 @@ def test_scripted_opener_opens_push_ccw_doors():
   clear = np.asarray(states.metrics["clear_width"]).max(axis=1)
   assert collided.tolist() == [0.0] * n, f"collisions: {collided}"
   assert success.tolist() == [1.0] * n, f"clear widths reached: {clear}"
-  assert np.all(clear >= env.config.success_width)
+  assert np.all(clear >= env.config.episode.success_width)
   times = np.asarray(states.metrics["time_to_open"])[:, -1]
   assert np.all((times > 0) & (times <= 16.0)), times

@@ -19,7 +19,8 @@ STATE_TOL = 2e-3  # float32 MJX vs float64 C kinematics of the same start
 
 @pytest.mark.parametrize("width, yaw", [(0.8, -0.25), (1.3, 0.2)])
 def test_robot_observation_matches_the_environment_at_the_start(width, yaw):
-  env = envs.make("door_push_ccw", lidar_noise_std=0.0, lidar_rays_per_sector=18)
+  env = envs.make("door_push_ccw",
+                  observation={"lidar_noise_std": 0.0, "lidar_rays_per_sector": 18})
   state = program_cache.jit(env.reset_to)(jax.random.PRNGKey(0), width, yaw, jnp.asarray([1.0, 1.0]))
   robot = SimRobot.st4(width, yaw, "push_ccw", lidar_noise_std=0.0)
   sim_obs = run_policy.observe(robot)

@@ -197,7 +197,7 @@ def test_two_devices_learn_like_one():
     (["train.num_envz=4"], "unknown key"),
     (["sac.batch_size=12.5"], "integer"),
     (["sac.tau=2.0"], "tau"),
-    (["env.width_range=[1.5, 0.8]"], "width_range"),
+    (["env.doors.width_range=[1.5, 0.8]"], "doors.width_range"),
     (["experiment.env=door_sliding"], "unknown environment"),
 ])
 def test_bad_experiment_values_are_rejected(sets, match):
