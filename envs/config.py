@@ -306,8 +306,9 @@ LEGACY_KEYS: dict[str, str] = {
     "torque_stop": "episode.torque_stop",
 }
 """Each flat key of ``DoorEnvConfig`` before its knobs were grouped (issue 32) → its dotted
-name now. Run directories' ``config.toml``, experiment files and exported policies' metadata
-written before then hold the flat names; ``nest_legacy_keys`` reads them."""
+name now. Run directories' ``config.toml`` and experiment files written before then hold the
+flat names, which ``nest_legacy_keys`` reads where overrides enter; so does the ``env.config``
+record of policies exported then (a record for people: the robot reads the contract)."""
 
 
 def nest_legacy_keys(changes: Mapping[str, Any]) -> dict[str, Any]:
@@ -344,8 +345,9 @@ class DoorEnvConfig:
   **{"action.speed": 0.5})``, ``action={"speed": 0.5}``, ``--set env.action.speed=0.5``, a
   TOML ``[env.action]`` table). Each group checks its own knobs; the rules between groups are
   checked here. The flat names of before (``action_speed``, ``episode_steps``, …:
-  ``LEGACY_KEYS``) are still read where overrides enter (``envs.registry.config``), so old
-  experiment files and run directories load unchanged.
+  ``LEGACY_KEYS``) are still read where overrides enter (``envs.registry.config``, and
+  ``mjxdoor.experiment.load``, which keeps them nested from then on), so old experiment files
+  and run directories load unchanged; a knob given both ways is refused.
   """
 
   opening: str = OpeningType.PUSH_CCW.value
@@ -356,9 +358,15 @@ class DoorEnvConfig:
   control_dt: float = 0.2
   """Control period (s); a whole number of physics steps."""
   doors: DoorDrawConfig = field(default_factory=DoorDrawConfig)
+  """What every reset draws: width, yaw, the door's angle and dynamics, the opening type's
+  weights, the start postures."""
   observation: ObservationConfig = field(default_factory=ObservationConfig)
+  """The LiDAR's sampling and noise, and the optional inputs (door signs, wrist wrench)."""
   action: ActionConfig = field(default_factory=ActionConfig)
+  """The actions' space and speed, and the wrist guard."""
   episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+  """How an episode ends and is judged: length, open angle and width, hold, pull hand-over,
+  collisions, the safety stops."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
