@@ -113,12 +113,19 @@ def test_pull_doors_end_handed_over_at_the_handover_angle_and_push_doors_do_not(
 
 
 @pytest.mark.parametrize("name", [n for n in envs.names() if n not in ("door_push_ccw", "door_any")])
-def test_every_single_type_env_builds_and_traces_to_the_robots_sizes(name):
+def test_every_single_type_env_builds_to_the_robots_sizes(name):
   """The single-type environments are ``door_any`` with one opening (whose physics the test
-  above steps): each builds, and its reset and step trace to the robot's sizes (traced only,
-  not compiled: compiling each costs a minute on the CPU)."""
+  above steps, every type in one program): each builds its own type's model, of the robot's
+  sizes. One of them, Pull-CW (both signs unlike Push-CCW's), is traced through its reset and
+  step as well (traced only, not compiled: compiling costs a minute on the CPU; tracing
+  each type costs 20 s and the types share every line of both)."""
   env = envs.make(name)
   assert [o.value for o in env.config.openings] == [name.removeprefix("door_")]
+  default = envs.make("door_push_ccw").mj_model
+  assert (env.mj_model.nq, env.mj_model.nv, env.mj_model.nu) == (default.nq, default.nv, default.nu)
+  assert env.observation_size == OBS_SIZE and env.action_size == 9
+  if name != "door_pull_cw":
+    return
   s0 = jax.eval_shape(jax.vmap(env.reset), jax.random.split(jax.random.PRNGKey(3), 2))
   s1 = jax.eval_shape(jax.vmap(env.step), s0, jax.ShapeDtypeStruct((2, 9), jnp.float32))
   assert s1.obs.shape == (2, OBS_SIZE) and s1.reward.shape == s1.done.shape == (2,)
@@ -580,14 +587,13 @@ def test_a_collision_after_the_door_counts_open_revokes_the_success_only_when_as
     envs.make("door_push_ccw", **{"episode.collision_revokes_success": "yes"})
 
 
-def test_mixed_handles_draw_every_type_and_match_their_own_models():
+def test_mixed_handles_match_their_own_models():
   """``handle="any"``: one model for all three types, each world behaving as its own type's
   model does (lever and knob exactly; the bar, whose joint is locked rather than absent,
   within 20 %) under the same push and twist."""
   mixed = envs.make("door_push_ccw", handle="any")
   assert [h.value for h in mixed.config.handles] == ["lever", "knob", "bar"]
-  drawn = program_cache.jit(jax.vmap(mixed.reset))(jax.random.split(jax.random.PRNGKey(3), 12))
-  assert set(np.asarray(drawn.info["handle"]).tolist()) == {0, 1, 2}
+  # (That resets draw every type is checked on the hand-over starts, tests/test_handover.py.)
   act = jnp.zeros(9).at[7].set(0.5).at[5].set(0.6).at[0].set(0.3)
 
   def rollout(env, **kw):

@@ -9,20 +9,30 @@ from agents.evaluate import format_grid, make_grid_evaluator, split_by_opening
 from agents.replay import ReplayBuffer, Transition, check_fits
 
 
-def test_grid_evaluator_runs_every_cell_deterministically():
-  env = envs.make("door_push_ccw", episode={"steps": 3})
+def test_grid_evaluator_runs_every_cell_of_every_opening_type_deterministically():
+  """The width × yaw grid, cell by cell (width-major), repeated for each opening type the
+  environment draws (``psis``); the same key gives the same records. (One program for all
+  of it: each grid evaluator compiles its own.)"""
+  env = envs.make("door_any", episode={"steps": 2})
+  openings = env.config.openings
+  assert len(openings) == 4
   widths, yaws = (0.8, 1.2), (-0.2, 0.25)
   act = lambda params, obs: jnp.tanh(params * obs[..., :9])  # a fixed, deterministic policy
-  evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=2)
+  psis = [(o.psi_x, o.psi_y) for o in openings]
+  evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=2, psis=psis)
   a = jax.tree.map(np.asarray, evaluate(jnp.float32(0.0), jax.random.PRNGKey(0)))
   b = jax.tree.map(np.asarray, evaluate(jnp.float32(0.0), jax.random.PRNGKey(0)))
-  np.testing.assert_allclose(a["width"], [0.8, 0.8, 1.2, 1.2])
-  np.testing.assert_allclose(a["yaw"], [-0.2, 0.25, -0.2, 0.25])
-  assert a["success_rate"].shape == (4,) and np.all(a["success_rate"] == 0)  # 0.6 s: no door opens
-  assert np.all(np.isnan(a["mean_time_s"]))
   for k in a:
     np.testing.assert_array_equal(a[k], b[k])
-  table = format_grid(a, widths, yaws)
+  assert a["success_rate"].shape == (16,) and np.all(a["success_rate"] == 0)  # 0.4 s: no door opens
+  assert np.all(np.isnan(a["mean_time_s"]))
+  np.testing.assert_allclose(a["width"], [0.8, 0.8, 1.2, 1.2] * 4)
+  np.testing.assert_allclose(a["yaw"], [-0.2, 0.25, -0.2, 0.25] * 4)
+  np.testing.assert_allclose(np.stack([a["psi_x"], a["psi_y"]], 1), np.repeat(psis, 4, 0))
+  grids = split_by_opening(a, 4)
+  assert [tuple(g["psi_x"]) for g in grids] == [(o.psi_x,) * 4 for o in openings]
+  np.testing.assert_allclose(grids[2]["width"], [0.8, 0.8, 1.2, 1.2])
+  table = format_grid(grids[0], widths, yaws)
   assert len(table.splitlines()) == 2 + len(yaws) + 1 and "0.8 m" in table and "+0.25" in table
 
 
@@ -79,23 +89,6 @@ def test_replay_that_cannot_fit_is_refused_before_training():
   with pytest.raises(ValueError, match="replay buffer of"):
     check_fits(10**12, 53, 9, jax.devices())
   check_fits(1000, 53, 9, jax.devices())
-
-
-def test_grid_evaluator_repeats_the_grid_for_each_opening_type():
-  env = envs.make("door_any", episode={"steps": 2})
-  openings = env.config.openings
-  assert len(openings) == 4
-  widths, yaws = (0.8, 1.2), (0.1,)
-  act = lambda params, obs: jnp.zeros(obs.shape[:-1] + (env.action_size,))
-  psis = [(o.psi_x, o.psi_y) for o in openings]
-  evaluate = make_grid_evaluator(env, act, widths, yaws, episodes=1, psis=psis)
-  res = jax.tree.map(np.asarray, evaluate(None, jax.random.PRNGKey(0)))
-  assert res["success_rate"].shape == (8,)
-  np.testing.assert_allclose(res["width"], [0.8, 1.2] * 4)
-  np.testing.assert_allclose(np.stack([res["psi_x"], res["psi_y"]], 1), np.repeat(psis, 2, 0))
-  grids = split_by_opening(res, 4)
-  assert [tuple(g["psi_x"]) for g in grids] == [(o.psi_x,) * 2 for o in openings]
-  np.testing.assert_allclose(grids[2]["width"], [0.8, 1.2])
 
 
 def test_grid_evaluator_meets_every_handle_type_in_every_cell():

@@ -59,7 +59,7 @@ def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
     envs.make("door_any", doors={"start_postures": str(SHIPPED), "start_postures_share": 1.5})
 
 
-def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
+def test_training_episodes_start_in_recorded_postures_of_their_own_door_and_handle_type():
   # Fixed doors: no closer pushes an ajar leaf back against the hand standing still.
   env = envs.make("door_any", handle="any",
                   doors={"start_postures": str(SHIPPED), "start_postures_share": 0.5,
@@ -71,6 +71,7 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_type():
   ids = env._ids  # pylint: disable=protected-access
   q = np.asarray(s0.pipeline_state.qpos[:, ids.arm_qpos])
   psi, handle = np.asarray(s0.info["psi"]), np.asarray(s0.info["handle"])
+  assert set(handle.tolist()) == {0, 1, 2}  # ``handle="any"``: every type drawn
   recorded = 0
   for i in range(n):
     opening = next(k for k, o in enumerate(env.config.openings)

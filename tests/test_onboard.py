@@ -312,14 +312,15 @@ def test_a_policy_knows_where_its_training_episodes_ended(exported, tmp_path):
   people); a contract that does not record it has no such angle."""
   path, _, _ = exported
   cfg = experiment.load("smoke_cpu")
-  assert Policy.load(path).contract.open_angle == pytest.approx(cfg.make_env().config.open_angle)
+  trained = cfg.make_env().config.episode.open_angle
+  assert Policy.load(path).contract.open_angle == pytest.approx(trained)
 
   def drop_env(arrays):
     meta = json.loads(str(arrays["metadata"]))
     meta["env"] = {}
     arrays["metadata"] = np.asarray(json.dumps(meta))
   bare = _rewrite(path, tmp_path / "bare.npz", drop_env)
-  assert Policy.load(bare).contract.open_angle == pytest.approx(cfg.make_env().config.open_angle)
+  assert Policy.load(bare).contract.open_angle == pytest.approx(trained)
 
   def no_angle(arrays):
     meta = json.loads(str(arrays["metadata"]))
