@@ -13,10 +13,12 @@ from agents.checkpoint import Checkpointer
 from agents.sac import runner
 from agents.sac.train import Trainer
 from mjxdoor import experiment, export
+from mjxdoor import robot_spec as rs
 from mjxdoor.onboard import (Policy, PolicyContract, PolicyFileError, build_observation, layout,
                              npzfile)
 from mjxdoor.onboard.policy import SCHEMA_VERSION
 from mjxdoor import program_cache
+from tests.test_pipeline import TINY_TRAIN  # the trainer of `mjxdoor run`'s test: one program
 
 BLOCKED = ("jax", "jaxlib", "flax", "brax", "mujoco", "optax", "orbax")
 
@@ -45,8 +47,7 @@ def test_onboard_imports_with_numpy_alone():
 def exported(tmp_path_factory):
   """A door-env run directory with one checkpoint (no training step needed), exported."""
   run = tmp_path_factory.mktemp("run")
-  cfg = experiment.load("smoke_cpu", ["train.num_envs=4", "train.replay_capacity=64",
-                                      "train.min_replay=0"])
+  cfg = experiment.load("smoke_cpu", TINY_TRAIN)
   (run / "config.toml").write_text(experiment.dumps(cfg))
   trainer = Trainer(cfg.make_env(), cfg.sac, cfg.train)
   ts = trainer.init(jax.random.PRNGKey(0))
@@ -151,11 +152,17 @@ def test_non_finite_readings_are_refused_by_name(exported):
 
 
 def test_observation_builder_equals_the_environment_on_the_same_states():
-  env = envs.make("door_push_ccw", observation={"lidar_noise_std": 0.0})
-  s = program_cache.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), 3))
-  s = program_cache.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (3, 9), minval=-1, maxval=1))
+  """The robot's observation builder, given each world's readings, gives the environment's
+  observation; the LiDAR's noise is the environment's own draw for that step. (The shipped
+  environment and the worlds of tests/test_env.py: their programs are compiled once.)"""
+  env = envs.make("door_push_ccw")
+  n = 4
+  s = program_cache.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), n))
+  before = s.info["rng"]
+  s = program_cache.jit(jax.vmap(env.step))(s, jax.random.uniform(jax.random.PRNGKey(5), (n, 9), minval=-1, maxval=1))
   ids = env._ids
-  for i in range(3):
+  lidar = layout.OBS_SLICES["lidar"]
+  for i in range(n):
     w = jax.tree.map(lambda x: x[i], s)
     d, info = w.pipeline_state, w.info
     m = env._world_model(info["width"], info["psi"], info["relpose"])
@@ -168,6 +175,12 @@ def test_observation_builder_equals_the_environment_on_the_same_states():
         ee_rot_base=rb.T @ np.asarray(d.site_xmat[ids.ee_site]),
         lidar_ranges=np.where(beams < 0, np.inf, beams), lidar_angles=env._beam_angles,
         base_pose_door=np.asarray(d.qpos[ids.base_qpos]), base_vel_door=np.asarray(d.qvel[ids.base_dof]))
+    # The step's noise: its key is split from the world's key before the step.
+    key = jax.random.split(before[i])[1]
+    noise = env.config.observation.lidar_noise_std * np.asarray(
+        jax.random.normal(key, obs[lidar].shape))
+    assert np.abs(noise).max() > 0.01  # the noise is there, and reproduced below
+    obs[lidar] = np.clip(obs[lidar] + noise, 0.0, rs.LIDAR_MAX_RANGE)
     np.testing.assert_allclose(obs, np.asarray(w.obs), atol=2e-5)
 
 
@@ -190,8 +203,7 @@ def test_jax_twin_of_the_exported_policy_matches_numpy(exported):
 def test_a_policy_told_the_door_signs_exports_and_needs_them(tmp_path):
   run = tmp_path / "run"
   run.mkdir()
-  cfg = experiment.load("smoke_cpu", ["train.num_envs=4", "train.replay_capacity=64",
-                                      "train.min_replay=0", "env.observation.door_signs=true"])
+  cfg = experiment.load("smoke_cpu", TINY_TRAIN + ["env.observation.door_signs=true"])
   (run / "config.toml").write_text(experiment.dumps(cfg))
   env = cfg.make_env()
   assert env.observation_size == layout.OBS_SIZE_WITH_SIGNS
@@ -221,8 +233,7 @@ def test_a_policy_that_observes_the_wrench_grows_from_one_that_did_not(tmp_path)
   wrench scale); exported, the policy needs the wrench, refuses a non-finite one by name, and
   acts as the flax policy on the same 61 inputs."""
   from agents.checkpoint import saved_leaves
-  base = ["train.num_envs=4", "train.replay_capacity=64", "train.min_replay=0",
-          "env.observation.door_signs=true"]
+  base = TINY_TRAIN + ["env.observation.door_signs=true"]
   old_cfg = experiment.load("smoke_cpu", base)
   old_run = tmp_path / "old"
   old_run.mkdir()
