@@ -62,3 +62,42 @@ def test_compare_refuses_a_bad_policy_file_before_any_run(tmp_path, capsys):
   assert cli.main(["compare", "--policy", str(bad), "--out", str(tmp_path / "o"), "--quiet"]) == 2
   assert "not an .npz policy file" in capsys.readouterr().err
   assert not (tmp_path / "o").exists()
+
+
+def test_several_door_types_and_handles_are_planned_and_judged_per_type():
+  """``--door all --handle all``: every type × handle × start for both controllers, each
+  type's RL runs with its own default policy; aggregates and APF/RL ratios per type too."""
+  runs = compare.plan(["push_ccw", "pull_cw"], ["lever", "bar"], [0.9], 2)
+  assert len(runs) == 2 * 2 * 2 * 2
+  assert {(r.door, r.handle) for r in runs} == {("push_ccw", "lever"), ("push_ccw", "bar"),
+                                                ("pull_cw", "lever"), ("pull_cw", "bar")}
+  rl = {r.door: r.policy for r in runs if r.controller == "rl"}
+  assert rl == {"push_ccw": str(compare.default_policy("push_ccw")),
+                "pull_cw": str(compare.default_policy("pull_cw"))}
+  assert all(r.policy is None for r in runs if r.controller == "apf")
+
+  def row(run, force, acc, success=True):
+    st4 = {m: 1.0 for m in compare.ST4_METRICS} | {"st4_peak_force_n": force,
+                                                     "st4_mean_joint_acc": acc}
+    return {"controller": run.controller, "door": run.door, "handle": run.handle,
+            "width": run.width, "seed": run.seed, "yaw": None, "start_yaw": 0.0,
+            "success": success, "st4_success": success, "st4": st4, "state": "DONE",
+            "door_force_at_handle_n": 10.0}
+  # APF pushes twice the RL's peak on push doors, the same on pulls; RL fails one pull.
+  rows = [row(r, 20.0 if r.controller == "apf" and r.door == "push_ccw" else 10.0, 1.0,
+              success=not (r.controller == "rl" and r.door == "pull_cw" and r.seed == 0
+                           and r.handle == "bar"))
+          for r in runs]
+  agg = compare.aggregates(rows)
+  assert agg["rl"]["success_rate"] == pytest.approx(7 / 8)
+  assert agg["by_door"]["pull_cw"]["rl"]["success_rate"] == pytest.approx(3 / 4)
+  assert agg["by_door"]["push_ccw"]["rl"]["success_rate"] == 1.0
+  rat = compare.ratios(agg)
+  assert rat["by_door"]["push_ccw"]["st4_peak_force_n"] == pytest.approx(2.0)
+  assert rat["by_door"]["pull_cw"]["st4_peak_force_n"] == pytest.approx(1.0)
+  assert rat["st4_peak_force_n"] == pytest.approx(15.0 / 10.0)
+  md = compare.markdown({"meta": {"door": ["push_ccw", "pull_cw"], "handle": ["lever", "bar"],
+                                  "door_dynamics": "real"},
+                         "aggregates": agg, "ratios": rat, "runs": rows})
+  assert "push_ccw, pull_cw" in md and "| opening type |" in md
+  assert "| pull_cw | 4 | 1 | 0.75 | 1 |" in md

@@ -143,15 +143,22 @@ def _start_yaw(seed: int) -> float:
   return start_pose(seed)[2]
 
 
-def plan(door: str, handle: str, widths, seeds: int, policy=None, yaws=None,
+def plan(door, handle, widths, seeds: int, policy=None, yaws=None,
          door_dynamics: str = "real", guard: bool = False, masks: str = "renderer") -> list[Run]:
-  """Both controllers on every width × start (seeds, or the ``yaws`` × seeds of ``--grid``)."""
-  policy = str(policy or default_policy(door))
+  """Both controllers on every opening type × handle × width × start (seeds, or the
+  ``yaws`` × seeds of ``--grid``). ``door`` and ``handle``: one name or several; each door
+  type's RL runs use ``policy`` or, without one, its default policy."""
+  doors = [door] if isinstance(door, str) else list(door)
+  handles = [handle] if isinstance(handle, str) else list(handle)
   starts = [(s, None) for s in range(seeds)] if yaws is None else [
       (s, y) for y in yaws for s in range(seeds)]
-  return [Run(c, door, handle, float(w), s, y, policy if c == "rl" else None, door_dynamics,
-              guard, masks)
-          for w in widths for s, y in starts for c in CONTROLLERS]
+  runs = []
+  for d in doors:
+    rl_policy = str(policy or default_policy(d))
+    runs += [Run(c, d, h, float(w), s, y, rl_policy if c == "rl" else None, door_dynamics,
+                 guard, masks)
+             for h in handles for w in widths for s, y in starts for c in CONTROLLERS]
+  return runs
 
 
 def run_all(runs: list[Run], workers: int = 2, progress: bool = True) -> list[dict]:
@@ -168,13 +175,15 @@ def run_all(runs: list[Run], workers: int = 2, progress: bool = True) -> list[di
         rows.append(future.result())
         bar.update(1)
   bar.close()
-  key = lambda r: (r["width"], r["yaw"] if r["yaw"] is not None else -9, r["seed"],
+  key = lambda r: (r["door"], r["handle"], r["width"],
+                   r["yaw"] if r["yaw"] is not None else -9, r["seed"],
                    CONTROLLERS.index(r["controller"]))
   return sorted(rows, key=key)
 
 
 def aggregates(rows: list[dict]) -> dict:
-  """Per controller: success rates and the ST4 numbers' means over runs that reached ST4."""
+  """Per controller: success rates and the ST4 numbers' means over runs that reached ST4;
+  with several opening types, the same per type under ``by_door``."""
   out = {}
   for c in CONTROLLERS:
     mine = [r for r in rows if r["controller"] == c]
@@ -190,22 +199,30 @@ def aggregates(rows: list[dict]) -> dict:
     agg["st4_max_peak_force_n"] = max((s["st4_peak_force_n"] for s in st4), default=None)
     out[c] = agg
   out["door_force_at_handle_n"] = float(np.mean([r["door_force_at_handle_n"] for r in rows]))
+  doors = sorted({r["door"] for r in rows})
+  if len(doors) > 1:
+    out["by_door"] = {d: aggregates([r for r in rows if r["door"] == d]) for d in doors}
   return out
 
 
 def ratios(agg: dict) -> dict:
-  """APF / RL for each ST4 number both controllers have (the paper's way round)."""
+  """APF / RL for each ST4 number both controllers have (the paper's way round); with
+  several opening types, the same per type under ``by_door``."""
   a, b = agg.get("apf"), agg.get("rl")
   if not a or not b:
     return {}
-  return {m: a[m] / b[m] for m in ST4_METRICS
-          if a.get(m) and b.get(m) and m not in ("guard_interventions",)}
+  out = {m: a[m] / b[m] for m in ST4_METRICS
+         if a.get(m) and b.get(m) and m not in ("guard_interventions",)}
+  if "by_door" in agg:
+    out["by_door"] = {d: ratios(sub) for d, sub in agg["by_door"].items()}
+  return out
 
 
 def markdown(result: dict) -> str:
   agg, rat = result["aggregates"], result["ratios"]
-  lines = [f"# APF vs RL in the whole task ({result['meta']['door']}, {result['meta']['handle']}, "
-           f"{result['meta']['door_dynamics']} doors)", "",
+  names = lambda v: v if isinstance(v, str) else ", ".join(v)
+  lines = [f"# APF vs RL in the whole task ({names(result['meta']['door'])}, "
+           f"{names(result['meta']['handle'])}, {result['meta']['door_dynamics']} doors)", "",
            f"Door force at the handle to open (closer and friction), mean: "
            f"{agg['door_force_at_handle_n']:.1f} N", "",
            "| | APF | RL | APF/RL | paper APF | paper RL | paper APF/RL |", "|---|---|---|---|---|---|---|"]
@@ -217,13 +234,26 @@ def markdown(result: dict) -> str:
     lines.append(f"| {m} | {fmt(apf)} | {fmt(rl)} | {fmt(rat.get(m))} | {fmt(paper[0])} | "
                  f"{fmt(paper[1])} | {fmt(pr)} |")
   lines += ["", "The paper's numbers are its real robot on one 0.9 m Push-CCW lever door; ours "
-                "are the simulated robot's ST4 windows.", "",
-            "| controller | width | yaw | seed | success | ST4 | ST4 s | peak N | mean N | acc | state |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+                "are the simulated robot's ST4 windows.", ""]
+  if "by_door" in agg:
+    lines += ["| opening type | runs | APF success | RL success | APF/RL peak N | "
+              "APF/RL mean N | APF/RL joint acc |", "|---|---|---|---|---|---|---|"]
+    for d, sub in agg["by_door"].items():
+      r = rat.get("by_door", {}).get(d, {})
+      lines.append(f"| {d} | {sub.get('rl', sub.get('apf', {})).get('runs', 0)} | "
+                   f"{fmt(sub.get('apf', {}).get('success_rate'))} | "
+                   f"{fmt(sub.get('rl', {}).get('success_rate'))} | "
+                   f"{fmt(r.get('st4_peak_force_n'))} | {fmt(r.get('st4_mean_force_n'))} | "
+                   f"{fmt(r.get('st4_mean_joint_acc'))} |")
+    lines.append("")
+  lines += [
+            "| controller | door | handle | width | yaw | seed | success | ST4 | ST4 s | peak N | "
+            "mean N | acc | state |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
   for r in result["runs"]:
     s = r.get("st4") or {}
     yaw = r.get("start_yaw")
-    lines.append(f"| {r['controller']} | {r['width']:g} | {fmt(yaw)} | {r['seed']} | "
+    lines.append(f"| {r['controller']} | {r['door']} | {r['handle']} | {r['width']:g} | "
+                 f"{fmt(yaw)} | {r['seed']} | "
                  f"{'yes' if r['success'] else 'no'} | {s.get('st4_outcome', '–')} | "
                  f"{fmt(s.get('st4_time_s'))} | {fmt(s.get('st4_peak_force_n'))} | "
                  f"{fmt(s.get('st4_mean_force_n'))} | {fmt(s.get('st4_mean_joint_acc'))} | "
@@ -267,7 +297,10 @@ def compare(runs: list[Run], out_dir=None, workers: int = 2, progress: bool = Tr
   rows = run_all(runs, workers, progress)
   agg = aggregates(rows)
   first = runs[0]
-  result = {"meta": {"door": first.door, "handle": first.handle,
+  doors = list(dict.fromkeys(r.door for r in runs))
+  handles = list(dict.fromkeys(r.handle for r in runs))
+  one = lambda v: v[0] if len(v) == 1 else v  # one name as before; several as a list
+  result = {"meta": {"door": one(doors), "handle": one(handles),
                      "door_dynamics": first.door_dynamics, "policy": first.policy or next(
                          (r.policy for r in runs if r.policy), None),
                      "guard": first.guard, "commit": provenance.commit(), "command": command,
@@ -288,8 +321,10 @@ def add_parser(subparsers):
   from mjxdoor.sim.apf_cli import HANDLES, OPENINGS, door_width
   p = subparsers.add_parser("compare", help="APF against the RL policy in ST4 of the whole "
                                             "task, on the same doors (compare.json/md/png)")
-  p.add_argument("--door", default="push_ccw", choices=OPENINGS, help="opening type")
-  p.add_argument("--handle", default="lever", choices=HANDLES)
+  p.add_argument("--door", nargs="+", default=["push_ccw"], choices=[*OPENINGS, "all"],
+                 help="opening type(s), or all four")
+  p.add_argument("--handle", nargs="+", default=["lever"], choices=[*HANDLES, "all"],
+                 help="handle type(s), or all three")
   p.add_argument("--width", type=door_width, nargs="+", default=[0.9], metavar="M",
                  help="door widths (m)")
   p.add_argument("--seeds", type=int, default=3, help="start poses (and real doors) per width")
@@ -312,12 +347,15 @@ def add_parser(subparsers):
 def _main(args) -> int:
   if args.seeds < 1:
     raise ValueError(f"--seeds {args.seeds}: need at least 1")
-  policy = args.policy or default_policy(args.door)
+  from mjxdoor.sim.apf_cli import HANDLES, OPENINGS
+  doors = list(OPENINGS) if "all" in args.door else list(dict.fromkeys(args.door))
+  handles = list(HANDLES) if "all" in args.handle else list(dict.fromkeys(args.handle))
   from mjxdoor.onboard import Policy
-  Policy.load(policy)  # a bad file is named before any run starts
+  for policy in {args.policy} if args.policy else {default_policy(d) for d in doors}:
+    Policy.load(policy)  # a bad file is named before any run starts
   widths = paper_results.WIDTHS if args.grid else args.width
   yaws = paper_results.YAWS if args.grid else None
-  runs = plan(args.door, args.handle, widths, args.seeds, policy, yaws, args.door_dynamics,
+  runs = plan(doors, handles, widths, args.seeds, args.policy, yaws, args.door_dynamics,
               args.guard, args.masks)
   import sys
   result = compare(runs, args.out, args.workers, not args.quiet,
