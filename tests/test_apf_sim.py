@@ -257,12 +257,11 @@ def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angl
 
 # After an RL pull, APF pushes the leaf on from its inner face, the fingertips toed in.
 # The hand-over generalist's 1.25 m Pull-CCW lever door (base backed off and turned −0.23
-# rad): at 0.2 rad the wrist behind the gripper grazed the leaf (0.04 mm). The guard-trained
-# one's 1.25 m Pull-CCW knob door (base 0.26 m off the centre line): at 0.3 rad it grazed it
-# (0.11 mm near 56°). The shipped 0.4 rad clears both.
+# rad): at 0.2 rad the wrist behind the gripper grazed the leaf (0.04 mm); the shipped 0.4 rad
+# clears it. (The guard-trained one's knob door grazed at 0.3 rad while ST2 still stopped the
+# knob at 52°; turned on to its 70° stop, it clears the leaf at 0.1 rad too.)
 @pytest.mark.parametrize("policy_file, handle, too_little", [
-    ("artifacts/door_any_handover.npz", "lever", 0.2),
-    ("artifacts/door_any_handover_guard.npz", "knob", 0.3)])
+    ("artifacts/door_any_handover.npz", "lever", 0.2)])
 def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it(policy_file, handle,
                                                                      too_little):
   policy = Policy.load(policy_file)
@@ -358,7 +357,9 @@ def test_a_policy_pushing_a_knob_door_to_its_stop_is_seen_to_have_opened_it(monk
   assert opened.success and not opened.collided, opened.task.reason
   monkeypatch.setattr(DoorOpener, "observe_policy", DoorOpener.observe)
   by_the_hand = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
-  assert "not open after 12 s (87° estimated)" in by_the_hand.task.reason
+  import re
+  read = re.search(r"not open after 12 s \((\d+)° estimated\)", by_the_hand.task.reason)
+  assert read and int(read.group(1)) < 95, by_the_hand.task.reason  # the stop is at 100°
 
 
 def test_a_grip_that_slid_along_a_lever_still_finds_the_leafs_edge(monkeypatch):
@@ -440,3 +441,56 @@ def test_after_a_policys_push_the_leaf_is_swung_on_from_the_grasp_points_path(mo
   assert seen["turn"] >= Policy.load("artifacts/door_push_ccw.npz").contract.open_angle - 1e-6
   assert seen["path"] is not None and seen["handed"] == seen["path"]
   assert abs(seen["path"] - seen["turn"]) < 0.2
+
+
+def _unlatch_knob(robot, cfg):
+  """ST2's twist on the knob the hand already holds, until it ends: the subtask, its step."""
+  from mjxdoor.onboard.apf.grasp_point import Grasp
+  from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
+  ee = rd.Readings.from_robot(robot)
+  h = rd.hand_state(ee)
+  st2 = GraspAndUnlatch(cfg, HandleType.KNOB, Grasp(h.frames.ee_pos, np.array([-1.0, 0.0, 0.0]),
+                                                    0.0, 0.0), 0.0)
+  st2.phase, st2.hold = "grasp", h.frames.ee_pos.copy()
+  for _ in range(60):
+    step = st2(rd.Readings.from_robot(robot))
+    robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
+    robot.step()
+    if step.status != "running":
+      break
+  return st2, step
+
+
+def test_a_stiff_knob_spring_is_turned_past_to_the_stop_and_its_closer_door_read_right():
+  """A 1.1 m Push-CW knob door with a 9.7 N·m closer and a 1.1 N·m knob spring (real doors,
+  seed 2). The spring alone passes Λ = 0.9 N·m at 35°, short of the 40° that frees the
+  latch: read by Λ alone, ST2 stops there and ST3 finds the door blocked both ways. By the
+  torque's slope, ST2 turns on to the 70° stop. Held against that spring and the closer, the
+  hand's heading then lags the leaf: ST3 reads the turn with the grasp's twist."""
+  from mjxdoor import door_model, kinematics
+  door = door_model.of("real", 1.1, 2)
+  assert door.closer_moment > 9.0 and door.handle_spring * np.radians(40) > 1.0
+
+  def latched_knob_door():
+    robot = SimRobot(SimRobot.st4(1.1, 0.0, "push_cw", "knob", door=door).cfg.replace(latched=True),
+                     mechanisms=True)  # the latch lets go past 40°
+    kinematics.place_for_grasp(robot.m, robot.d, 0.0, -1)
+    return robot
+
+  base = APFConfig()
+  by_threshold = base.with_changes({"st2.unlatch_stop_stiffness": 1e-3})  # any rise will do
+  robot = latched_knob_door()
+  st2, step = _unlatch_knob(robot, by_threshold)
+  assert step.status == DONE and robot.latched  # "to its stop": the spring, not the stop
+  assert st2.result_turn < np.radians(40)
+
+  robot = latched_knob_door()
+  st2, step = _unlatch_knob(robot, base)
+  assert step.status == DONE and not robot.latched, step.note
+  assert st2.result_turn > np.radians(60)
+  st3, step = _explore(robot)
+  assert step.status == DONE, step.note
+  assert opening_type(st3.psi_x, st3.psi_y) is OpeningType.PUSH_CW
+  heading = st3.arc.angle(rd.hand_state(rd.Readings.from_robot(robot)).rot_door)
+  leaf = -robot.door_angle()  # clockwise
+  assert abs(st3.turn - leaf) < 0.5 * abs(heading - leaf)  # nearer the leaf than the heading

@@ -351,6 +351,24 @@ def test_a_stalled_door_is_open_once_the_robot_fits_through(width, angle, moving
   assert door.opened is opened
 
 
+def test_a_stalled_door_whose_hand_turned_less_than_its_path_is_open_by_the_path():
+  """Held against a stiff knob spring and a closer, the hand yaws behind the leaf: its turn
+  reads 64° where the grasp point's path round the hinge says 72°."""
+  from mjxdoor.onboard.apf.door_arc import DoorArc
+  from mjxdoor.onboard.apf.opener import STALL_PERIODS, DoorOpener
+  door = DoorOpener(APFConfig(), 1, 1)
+  hinge, radius = np.array([0.0, 0.75]), 1.43  # a 1.5 m Push-CCW door's, door frame
+  start = hinge + radius * np.array([0.0, -1.0])
+  door.arc = DoorArc.start(1, 1, np.r_[start, 1.0], np.eye(3), (-1.0, 0.0, 0.0), 0.9)
+  door.width, door.angle = 1.5, np.radians(64)
+  door.history = [door.angle] * STALL_PERIODS
+  arc = lambda a: hinge + radius * np.array([np.sin(a), -np.cos(a)])
+  door.path = [arc(a) for a in np.linspace(0.0, np.radians(60), 30)]
+  assert not door.opened  # the path agrees with the hand: 60°, short of open_enough_angle
+  door.path = [arc(a) for a in np.linspace(0.0, np.radians(72), 30)]
+  assert door.opened
+
+
 def test_st1_keeps_an_estimate_whole_views_gave_over_one_cut_off_by_the_image_border(monkeypatch):
   from mjxdoor.door_types import HandleType
   from mjxdoor.onboard.apf import st1_approach

@@ -94,7 +94,16 @@ class UnlatchConfig:
   unlatch_force_threshold: float = 10.0
   """Ω on the manipulation axis: the lever's stop is felt (N)."""
   unlatch_torque_threshold: float = 0.9
-  """Λ on the manipulation axis: the knob's stop is felt (N·m)."""
+  """Λ on the manipulation axis: the least counter-torque (N·m) a knob's stop is read at."""
+  unlatch_stop_stiffness: float = 6.0
+  """A knob's stop is where the counter-torque rises faster than this against the turn
+  (N·m/rad), not where it passes Λ alone: a return spring resists with up to 2 N·m at the
+  40° unlatch angle (``door_model.HANDLE_MOMENT_RANGE``), so it alone reaches Λ short of it,
+  but it stiffens by at most 2.9 N·m/rad; the end stop, felt through the grasp, by about
+  12 N·m/rad (the simulated robot, docs/FINDINGS.md)."""
+  unlatch_torque_limit: float = 5.0
+  """The wrist's torque budget about a knob's axis while it turns (N·m): above the stiffest
+  return spring at the 70° end stop (3.5 N·m)."""
   unlatch_min_turn: float = 0.45
   """A handle that stops before turning this far has not unlatched (rad)."""
   unlatch_timeout: float = 6.0
@@ -120,6 +129,12 @@ class ExploreConfig:
   """Longest exploratory push or pull (s)."""
   delta_x: float = 0.10
   """δ_x: compliant opening until the hand has moved this far along x, then read ψy (m)."""
+  grasp_yaw_stiffness: float = 25.0
+  """How stiffly the grasp holds the hand's heading to the handle's (N·m/rad). The hand
+  follows the leaf about z only as fast as its yaw-torque feedback lets it; the rest of the
+  leaf's turn twists the grasp, by the change of that torque over this stiffness. On the
+  simulated robot: 22 for a knob, 35–38 for a lever (ST3 traces, 1.1 m doors). Uncounted,
+  a door with a closer turned 0.09 rad while the hand's heading did not, or turned back."""
 
   def __post_init__(self) -> None:
     _check_knobs(self)

@@ -18,6 +18,7 @@ since an arc of 50–60° places a free centre poorly once the grip slides along
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,14 +69,20 @@ class DoorArc:
   axis_in_hand: np.ndarray  # (3,) the handle's axis (door normal), in the hand's frame
   start_yaw: float       # heading of that axis in the door frame then (rad)
   radius_prior: float
+  start_yaw_torque: float = 0.0  # the wrist's yaw torque then (N·m)
+  grasp_stiffness: float = math.inf
+  """The grasp's stiffness about z (N·m/rad): the leaf turns ahead of the hand by the yaw
+  torque's change over it (``st3.grasp_yaw_stiffness``); inf, a rigid grasp."""
 
   @classmethod
-  def start(cls, psi_x: int, psi_y: int, hand_pos, hand_rot, normal, radius_prior: float):
-    """At the closed door: ``hand_pos`` (3,), ``hand_rot`` (3, 3) in the door frame and the
-    door's horizontal normal (3,) there."""
+  def start(cls, psi_x: int, psi_y: int, hand_pos, hand_rot, normal, radius_prior: float,
+            yaw_torque: float = 0.0, grasp_stiffness: float = math.inf):
+    """At the closed door: ``hand_pos`` (3,), ``hand_rot`` (3, 3) in the door frame, the
+    door's horizontal normal (3,) there, and the wrist's yaw torque (N·m)."""
     n = np.asarray(normal, float)
     return cls(psi_x, psi_y, np.asarray(hand_pos)[:2].copy(), np.asarray(hand_rot).T @ n,
-               float(np.arctan2(n[1], n[0])), radius_prior)
+               float(np.arctan2(n[1], n[0])), radius_prior, float(yaw_torque),
+               float(grasp_stiffness))
 
   @property
   def hinge_x(self) -> float:
@@ -88,10 +95,15 @@ class DoorArc:
     """+1 when opening turns the leaf counter-clockwise seen from above."""
     return self.psi_x * self.psi_y
 
-  def angle(self, hand_rot: np.ndarray) -> float:
-    """Estimated door angle (rad) from the hand's orientation (3, 3) in the door frame."""
+  def angle(self, hand_rot: np.ndarray, yaw_torque: float | None = None) -> float:
+    """Estimated door angle (rad) from the hand's orientation (3, 3) in the door frame, and,
+    given the wrist's ``yaw_torque`` (N·m), the grasp's twist: the hand turns only as fast
+    as its yaw-torque feedback lets it, and the leaf runs ahead by the rest."""
     n = np.asarray(hand_rot) @ self.axis_in_hand
-    return float(self.rotation * spatial.wrap_angle(np.arctan2(n[1], n[0]) - self.start_yaw))
+    heading = spatial.wrap_angle(np.arctan2(n[1], n[0]) - self.start_yaw)
+    if yaw_torque is not None and math.isfinite(self.grasp_stiffness):
+      heading = heading + (float(yaw_torque) - self.start_yaw_torque) / self.grasp_stiffness
+    return float(self.rotation * heading)
 
   def hinge(self, hand_pos: np.ndarray, angle: float) -> np.ndarray | None:
     """Estimated hinge position (2,) in the door frame; None while the arc is too short."""

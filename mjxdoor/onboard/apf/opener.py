@@ -55,6 +55,7 @@ class DoorOpener:
     self.angle = 0.0
     # Until the arc measures it, assume the narrowest door: the base keeps most clearance.
     self.width = rs.DOOR_WIDTH_RANGE[0]
+    self.path: list[np.ndarray] = []  # the grasp point's, door frame (``begin`` starts it)
     self.taken_over = False
     """Whether this opener took the door from an RL ST4 (``guard.rl_push_handover_angle``)."""
 
@@ -115,6 +116,7 @@ class DoorOpener:
     cfg, arc = self.cfg, self.arc
     h = hand_state(r)
     angle = self.observe(h)
+    self.path.append(h.pos_door[:2].copy())
     radius = arc.radius(h.pos_door, angle) if angle > 0 else cfg.st4.radius_prior
     hinge = arc.hinge(h.pos_door, angle)
     if hinge is not None and angle > WIDTH_FROM_ANGLE:  # long enough an arc; smooth it
@@ -142,12 +144,20 @@ class DoorOpener:
 
   @property
   def opened(self) -> bool:
-    """At the target angle, or no longer opening (a stop, a wall) but wide enough to pass."""
+    """At the target angle, or no longer opening (a stop, a wall) but wide enough to pass.
+    Stalled, the angle is the larger of the hand's turn and the grasp point's fitted path's
+    (``DoorArc.fit_path``): held against a stiff knob spring and a closer, the hand yaws
+    behind the leaf, and a 1.5 m Push-CCW knob door stalled at 64° by the hand's turn while
+    its path said 70° (real doors, seeds 0–2: not open after 40 s)."""
     hist = self.history[-STALL_PERIODS:]
     stalled = len(hist) == STALL_PERIODS and max(hist) - min(hist) < STALL_ANGLE
-    wide = rs.clear_width(self.width, self.angle) >= rs.ROBOT_WIDTH + self.cfg.st4.pass_clearance
+    angle = self.angle
+    if stalled and angle < self.cfg.st4.open_enough_angle and len(self.path) > 2:
+      fitted = self.arc.fit_path(self.path)
+      angle = max(angle, fitted[1]) if fitted is not None else angle
+    wide = rs.clear_width(self.width, angle) >= rs.ROBOT_WIDTH + self.cfg.st4.pass_clearance
     return self.angle >= self.cfg.st4.open_target_angle or (
-        self.angle >= self.cfg.st4.open_enough_angle and stalled and wide)
+        angle >= self.cfg.st4.open_enough_angle and stalled and wide)
 
   def step(self, r: Readings):
     """The subtask interface: a ``Step`` that is done once the door is open."""

@@ -6,9 +6,11 @@ door), ``reach`` (a target creeping along the door normal until the wrist force 
 point down on its arc about the lever's axis; knob: twist about the approach axis; bar:
 nothing). Unlatching is the APF controller with high limits on the handle's manipulation axes
 (z and roll for a lever, roll for a knob) and low ones elsewhere; it stops when the
-manipulation axis' force or torque reaches its threshold Ω, Λ — the handle's end stop. A stop
-before ``st2.unlatch_min_turn`` is a failed unlatch (a stuck or locked handle), and so is a hand
-that presses on without ever meeting a stop (nothing held).
+manipulation axis' force reaches Ω (a lever), or the counter-torque is past Λ and rising
+faster than ``st2.unlatch_stop_stiffness`` against the turn (a knob, whose return spring alone
+can pass Λ before the latch is free) — the handle's end stop. A stop before
+``st2.unlatch_min_turn`` is a failed unlatch (a stuck or locked handle), and so is a hand that
+presses on without ever meeting a stop (nothing held).
 """
 from __future__ import annotations
 
@@ -37,6 +39,9 @@ YIELDING_PERIODS = 3
 """A door that is not latched (a bar) swings away from the palm with less than
 ``st2.contact_force`` at the handle of a wide leaf (0.8 N at 1.5 m): this fraction of it, held
 for this many periods, is contact too."""
+STIFFNESS_SPAN = 0.04
+"""Knob: the counter-torque's slope is taken over the last this much turn (rad), about two
+periods at ``st2.unlatch_rate``: a single period's turn is too small against the wrench's noise."""
 
 
 def _roll(rot: np.ndarray) -> float:
@@ -56,6 +61,7 @@ class GraspAndUnlatch:
     self.press = 0.0
     self.turn_start = None
     self.result_turn = 0.0
+    self.pushbacks: list[tuple[float, float]] = []  # (turn, counter-torque), knob only
 
   def _enter(self, phase: str):
     self.phase, self.t = phase, 0.0
@@ -103,6 +109,16 @@ class GraspAndUnlatch:
       return Step(cmd, gripper=GRIPPER_CLOSED)
     return self._unlatch(r, h)
 
+  def _stiffening(self, turn: float, torque: float) -> bool:
+    """Whether the knob's counter-torque rose faster than ``st2.unlatch_stop_stiffness``
+    over the last ``STIFFNESS_SPAN`` of turn: the end stop, not the return spring."""
+    self.pushbacks.append((turn, torque))
+    earlier = [p for p in self.pushbacks if turn - p[0] >= STIFFNESS_SPAN]
+    if not earlier:
+      return False
+    t0, q0 = earlier[-1]
+    return (torque - q0) / (turn - t0) > self.cfg.st2.unlatch_stop_stiffness
+
   def _unlatch(self, r: Readings, h) -> Step:
     """Drive a handle-turn target φ forward; the position controller follows it, so a handle
     at its stop builds force until the threshold says so."""
@@ -121,7 +137,7 @@ class GraspAndUnlatch:
       beta = _roll(h.frames.ee_rot) - self.turn_start
       roll_rate = -g.lever_side * cfg.st2.unlatch_speed / g.lever_radius
     else:
-      lim[3] = 2 * cfg.st2.unlatch_torque_threshold
+      lim[3] = cfg.st2.unlatch_torque_limit
       self.press += cfg.st2.unlatch_rate * cfg.control_dt
       beta = self.press
       target_pos = self.start_pos
@@ -138,7 +154,8 @@ class GraspAndUnlatch:
     self.pushback = pushback
     threshold = cfg.st2.unlatch_force_threshold if lever else cfg.st2.unlatch_torque_threshold
     self.result_turn = turn
-    if pushback > threshold:
+    at_stop = lever or self._stiffening(turn, pushback)  # a knob's spring alone can pass Λ
+    if pushback > threshold and at_stop:
       if turn < cfg.st2.unlatch_min_turn:
         return Step(_hold_still(h, r, cfg, self.pi), FAILED,
                     f"handle stopped after {np.degrees(turn):.0f}°: not unlatched",

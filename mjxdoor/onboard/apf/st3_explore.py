@@ -9,7 +9,10 @@ along x. Held by the handle, the hand turns with the leaf; it also drifts sidewa
 δ_x only by R(1 − cos θ) ≈ δ_x²/2R, a few millimetres, whereas its heading has changed by
 δ_x/R ≈ 0.1 rad. ψy (+1 when the handle goes to the robot's left) is read from that turn —
 of the handle's axis, fixed in the hand (``door_arc``): ψx·ψy = its sign (counter-clockwise
-positive). The lateral drift is reported with it, but it is too small, and too much bent by
+positive). The hand turns only as fast as its yaw-torque feedback lets it, so the grasp's own
+twist makes up the rest: the turn read is the hand's heading change plus the yaw torque's
+change over ``st3.grasp_yaw_stiffness``. A closer's door leaves the heading alone far behind
+(a 1.1 m knob door: 0.09 rad of leaf, 0.001 of hand). The lateral drift is reported with it, but it is too small, and too much bent by
 the hand's compliance, to decide on. CW iff ψx·ψy = −1 (``door_types``).
 """
 from __future__ import annotations
@@ -45,7 +48,8 @@ class ExploreDoor:
     self.start_pos_door, self.start_rot_door = h.pos_door.copy(), h.rot_door.copy()
     self.normal = np.asarray(normal, float)
     # The handle's axis, fixed in the hand, turns with the leaf only (door_arc).
-    self.arc = DoorArc.start(1, 1, h.pos_door, h.rot_door, self.normal, cfg.st4.radius_prior)
+    self.arc = DoorArc.start(1, 1, h.pos_door, h.rot_door, self.normal, cfg.st4.radius_prior,
+                             h.wrench[5], cfg.st3.grasp_yaw_stiffness)
     self.phase, self.t, self.offset = "push", 0.0, 0.0
     self.blocked: list[int] = []
     self.psi_x = self.psi_y = 0
@@ -103,7 +107,7 @@ class ExploreDoor:
     target = self.start_pos + np.array([self.offset, h.frames.ee_pos[1] - self.start_pos[1], 0.0])
     cmd = hand_to(h, r, target, self._follow_rot(h), cfg, self.pi, limits=self._limits())
     if self.psi_x * moved >= cfg.st3.delta_x:
-      self.turn = self.arc.angle(h.rot_door)  # counter-clockwise positive (rotation +1)
+      self.turn = self.arc.angle(h.rot_door, h.wrench[5])  # counter-clockwise positive
       self.lateral = float((h.pos_door - self.start_pos_door)[1])
       if abs(self.turn) < MIN_TURN:
         return Step(cmd, FAILED, f"door turned only {self.turn:.3f} rad after δ_x: no ψy")
