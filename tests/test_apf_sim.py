@@ -16,16 +16,20 @@ from mjxdoor.sim.apf_full import run_full
 from mjxdoor.sim.robot import SimRobot
 
 
-def _explore(robot, periods: int = 150):
-  """ST3 on the robot until it ends (or ``periods`` run out): (the subtask, its last step)."""
-  st3 = ExploreDoor(APFConfig(), rd.Readings.from_robot(robot))
+def _run_subtask(robot, subtask, periods: int):
+  """``subtask`` on the robot until it ends (or ``periods`` run out): (it, its last step)."""
   for _ in range(periods):
-    step = st3(rd.Readings.from_robot(robot))
+    step = subtask(rd.Readings.from_robot(robot))
     robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
     robot.step()
     if step.status != "running":
       break
-  return st3, step
+  return subtask, step
+
+
+def _explore(robot, periods: int = 150):
+  """ST3 on the robot until it ends (or ``periods`` run out): (the subtask, its last step)."""
+  return _run_subtask(robot, ExploreDoor(APFConfig(), rd.Readings.from_robot(robot)), periods)
 
 
 @pytest.mark.parametrize("kind", list(OpeningType))
@@ -447,18 +451,11 @@ def _unlatch_knob(robot, cfg):
   """ST2's twist on the knob the hand already holds, until it ends: the subtask, its step."""
   from mjxdoor.onboard.apf.grasp_point import Grasp
   from mjxdoor.onboard.apf.st2_unlatch import GraspAndUnlatch
-  ee = rd.Readings.from_robot(robot)
-  h = rd.hand_state(ee)
+  h = rd.hand_state(rd.Readings.from_robot(robot))
   st2 = GraspAndUnlatch(cfg, HandleType.KNOB, Grasp(h.frames.ee_pos, np.array([-1.0, 0.0, 0.0]),
                                                     0.0, 0.0), 0.0)
   st2.phase, st2.hold = "grasp", h.frames.ee_pos.copy()
-  for _ in range(60):
-    step = st2(rd.Readings.from_robot(robot))
-    robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
-    robot.step()
-    if step.status != "running":
-      break
-  return st2, step
+  return _run_subtask(robot, st2, 60)
 
 
 def test_a_stiff_knob_spring_is_turned_past_to_the_stop_and_its_closer_door_read_right():
