@@ -12,8 +12,9 @@ of the handle's axis, fixed in the hand (``door_arc``): ψx·ψy = its sign (cou
 positive). The hand turns only as fast as its yaw-torque feedback lets it, so the grasp's own
 twist makes up the rest: the turn read is the hand's heading change plus the yaw torque's
 change over ``st3.grasp_yaw_stiffness``. A closer's door leaves the heading alone far behind
-(a 1.1 m knob door: 0.09 rad of leaf, 0.001 of hand). The lateral drift is reported with it, but it is too small, and too much bent by
-the hand's compliance, to decide on. CW iff ψx·ψy = −1 (``door_types``).
+(a 1.1 m knob door: 0.09 rad of leaf, 0.001 of hand). The lateral drift is reported with it,
+but it is too small, and too much bent by the hand's compliance, to decide on. CW iff
+ψx·ψy = −1 (``door_types``).
 """
 from __future__ import annotations
 
