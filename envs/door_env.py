@@ -72,6 +72,33 @@ def _start_posture_tables(config: DoorEnvConfig):
           jnp.asarray(widths, jnp.float32), jnp.asarray(counts))
 
 
+ENVELOPE_TOLERANCE = 1e-3
+"""How much deeper (m) than it started a start inside the safety envelope may go before it
+collides: the weld's give under the hand's own weight, not a move towards the wall."""
+
+
+def _contact_depth(d) -> jax.Array:
+  """The deepest penetration (m) of any contact of ``d``; negative when none touches."""
+  dist = d._impl.contact.dist  # pylint: disable=protected-access
+  return -jnp.min(dist) if dist.size else jnp.full((), -jnp.inf)
+
+
+def _envelope_judged_not_felt(mx: mjx.Model, mj_model, clearance: float) -> mjx.Model:
+  """``mx`` with its safety-envelope contacts judged but not felt: an envelope touching the
+  wall counts as a collision, yet pushes only where the true shape would (a pair's margin of
+  −clearance: MJX applies a contact's force below its margin, and reports its distance
+  always). A robot started inside the envelope is not thrown out of it with hundreds of
+  newtons, and a near miss moves the arm as it would move the real one."""
+  if clearance <= 0:
+    return mx
+  names = [(mj_model.geom(int(a)).name, mj_model.geom(int(b)).name)
+           for a, b in zip(mj_model.pair_geom1, mj_model.pair_geom2)]
+  envelope = np.array([a.endswith(scene.ENVELOPE_SUFFIX) or b.endswith(scene.ENVELOPE_SUFFIX)
+                       for a, b in names])
+  margin = np.where(envelope, -clearance, np.asarray(mj_model.pair_margin))
+  return mx.replace(pair_margin=jnp.asarray(margin, mx.pair_margin.dtype))
+
+
 class DoorEnv(Env):
   """Open the door (handle already grasped and unlatched) and pass through it."""
 
@@ -91,7 +118,8 @@ class DoorEnv(Env):
     # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     self.mj_model = mj_model
-    self._mjx_model = mjx.put_model(mj_model)
+    self._mjx_model = _envelope_judged_not_felt(mjx.put_model(mj_model), mj_model,
+                                                config.episode.collision_clearance)
     self._ids = _Ids(mj_model)
     # Grasp postures with the hand to the right (ψy = +1) and to the left (ψy = −1).
     postures = [kinematics.grasp_posture(rs.HANDLE_HEIGHT, -s * rs.GRASP_LATERAL_OFFSET)
@@ -229,6 +257,9 @@ class DoorEnv(Env):
         "sent": jnp.zeros(rs.ARM_DOF + 2),
         "prev_angle": angle,
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
+        # How deep the start already is inside the safety envelope (m): APF hands a knob over
+        # with the fingers 7 mm from the latch-side jamb, inside the 1.5 cm envelope.
+        "envelope_depth": jnp.maximum(_contact_depth(d), 0.0),
         "success": jnp.zeros((), bool),
         "hold": jnp.zeros((), jnp.int32),
         "time_to_open": jnp.zeros(()),
@@ -271,8 +302,12 @@ class DoorEnv(Env):
     holding = info["hold"] > 0
     cmd = jnp.where(holding, 0.0, cmd)
     with jax.named_scope("physics"):
-      d, sent, collided, grasp_force, wrist_torque = self._simulate(
+      d, sent, depth, grasp_force, wrist_torque = self._simulate(
           m, state.pipeline_state, cmd, info["sent"], info["door"])
+    # A collision: a contact deeper than allowed. Only a start inside the envelope allows any
+    # depth, and the margin closes behind the robot as it moves out (``envelope_depth``).
+    allowed = info["envelope_depth"]
+    collided = depth > jnp.where(allowed > 0, allowed + ENVELOPE_TOLERANCE, 0.0)
     finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
     # A world whose physics blew up keeps its last finite state and ends; it is reset by the
     # auto-reset wrapper and counted, so it never poisons the batch.
@@ -325,6 +360,7 @@ class DoorEnv(Env):
         "sent": sent,
         "prev_angle": angle,
         "prev_potential": potential,
+        "envelope_depth": jnp.minimum(allowed, jnp.maximum(_contact_depth(d), 0.0)),
         "success": (info["success"] | opened_now) & ~stopped,  # a stop is a fault: failed
         "hold": hold,
         "time_to_open": jnp.where(opened_now, step * cfg.control_dt, info["time_to_open"]),
@@ -459,7 +495,8 @@ class DoorEnv(Env):
     towards ``cmd`` at the acceleration limits, the base's servo keeps it from slipping
     sideways, the door's closer pushes on the hinge.
 
-    Also returns whether any contact penetrated, and the peak force (N) the grasp weld
+    Also returns the deepest any contact penetrated (m; negative: none touched), the peak
+    force (N) the grasp weld
     transmitted between hand and handle and the peak torque (N·m) it put on the wrist: what
     the wrist force/torque sensor would feel, less the gripper's own weight and inertia."""
     ids, cfg = self._ids, self._cfg
@@ -468,7 +505,7 @@ class DoorEnv(Env):
     dyn = dict(zip(door_model.FIELDS, door))
 
     def substep(carry, _):
-      d, sent, collided, peak, peak_torque = carry
+      d, sent, depth, peak, peak_torque = carry
       # Acceleration-limited commands, then world-frame base velocities with no lateral slip.
       sent = drive_limits.ramp(sent, target, dt, jnp)
       v, omega = sent[rs.ARM_DOF], sent[rs.ARM_DOF + 1]
@@ -478,15 +515,15 @@ class DoorEnv(Env):
       closer = door_model.hinge_torque(d.qpos[ids.hinge_qpos], d.qvel[ids.hinge_dof],
                                        dyn["closer_moment"], dyn["closer_damping"], jnp)
       d = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=d.qfrc_applied.at[ids.hinge_dof].set(closer)))
-      collided = collided | jnp.any(d._impl.contact.dist < 0.0)  # pylint: disable=protected-access
+      depth = jnp.maximum(depth, _contact_depth(d))
       force, torque = self._grasp_wrench(d)
-      return (d, sent, collided, jnp.maximum(peak, jnp.linalg.norm(force)),
+      return (d, sent, depth, jnp.maximum(peak, jnp.linalg.norm(force)),
               jnp.maximum(peak_torque, jnp.linalg.norm(torque))), None
 
     zero = jnp.zeros(())
-    (d, sent, collided, peak, peak_torque), _ = jax.lax.scan(
-        substep, (d, sent, jnp.zeros((), bool), zero, zero), None, length=cfg.substeps)
-    return d, sent, collided, peak, peak_torque
+    (d, sent, depth, peak, peak_torque), _ = jax.lax.scan(
+        substep, (d, sent, jnp.full((), -jnp.inf), zero, zero), None, length=cfg.substeps)
+    return d, sent, depth, peak, peak_torque
 
   def _guarded(self, m, d, cmd, info):
     """The command (9,) after the onboard wrist guard, from the wrist reading and posture at

@@ -60,10 +60,12 @@ def test_a_damaged_or_missing_file_is_refused_by_name(tmp_path):
 
 
 def test_training_episodes_start_in_recorded_postures_of_their_own_door_and_handle_type():
-  # Fixed doors: no closer pushes an ajar leaf back against the hand standing still.
+  # Fixed doors: no closer pushes an ajar leaf back against the hand standing still. The
+  # real-door recipe's 1.5 cm safety envelope: APF hands push knobs over inside it.
   env = envs.make("door_any", handle="any",
                   doors={"start_postures": str(SHIPPED), "start_postures_share": 0.5,
-                         "initial_angle_range": (0.0, 0.2), "dynamics": "fixed"})
+                         "initial_angle_range": (0.0, 0.2), "dynamics": "fixed"},
+                  episode={"collision_clearance": 0.015})
   rec = postures.load(SHIPPED)
   names = [o.value for o in env.config.openings]
   n = 16
@@ -88,15 +90,36 @@ def test_training_episodes_start_in_recorded_postures_of_their_own_door_and_hand
       np.testing.assert_allclose(q[i], side_grasp, atol=1e-5)
   assert 3 <= recorded <= n - 3
   # Standing still, the weld holds the hand where the recorded posture put it: no pull.
-  still = program_cache.jit(jax.vmap(env.step))(s0, jnp.zeros((n, env.action_size)))
+  step = program_cache.jit(jax.vmap(env.step))
+  still = step(s0, jnp.zeros((n, env.action_size)))
   assert float(still.metrics["grasp_force"].max()) < 3.0 and not still.done.any()
+  # Every push knob recorded, at the angle ST3 left it (world 0: an evaluation grid's start).
+  knob = np.nonzero((rec["opening"] <= 1) & (rec["handle"] == 1))[0][::2][:n - 1]
+  signs = np.array([[1.0, 1.0], [1.0, -1.0]])[rec["opening"][knob]]
+  reset_to = program_cache.jit(jax.vmap(lambda key, w, y, p, a, h, k: env.reset_to(
+      key, w, y, p, angle=a, handle=h, posture=k)))
+  s0 = reset_to(jax.random.split(jax.random.PRNGKey(0), n),
+                jnp.asarray(np.r_[1.0, rec["width"][knob]], jnp.float32), jnp.zeros(n),
+                jnp.asarray(np.r_[[[1.0, 1.0]], signs], jnp.float32),
+                jnp.asarray(np.r_[0.0, rec["door_angle"][knob]], jnp.float32),
+                jnp.asarray(np.r_[0, np.ones(n - 1)], jnp.int32),
+                jnp.asarray(np.r_[-1, knob], jnp.int32))  # (an index mod the width's count)
   # Evaluation grids keep the paper's start: the grasp posture.
-  # (Jitted: run op by op, the door_any reset took about half this test's time.)
-  grid = program_cache.jit(lambda key: env.reset_to(key, 1.0, 0.0, jnp.asarray([1.0, 1.0])))(
-      jax.random.PRNGKey(0))
-  np.testing.assert_allclose(np.asarray(grid.pipeline_state.qpos[ids.arm_qpos]),
+  np.testing.assert_allclose(np.asarray(s0.pipeline_state.qpos[0, ids.arm_qpos]),
                              kinematics.grasp_posture(rs.HANDLE_HEIGHT, -rs.GRASP_LATERAL_OFFSET)[0],
                              atol=1e-5)
+  # A knob's fingers start inside the envelope, by the latch-side jamb. The envelope is judged,
+  # not felt: standing still, nothing pushes the hand off the knob, and no collision ends the
+  # episode. Only deeper than it started would be one.
+  inside = np.asarray(s0.info["envelope_depth"])[1:]
+  assert (inside > 0.002).mean() > 0.5 and inside.max() < 0.015
+  still = step(s0, jnp.zeros((n, env.action_size)))
+  assert float(still.metrics["grasp_force"].max()) < 3.0 and not still.done.any()
+  assert (np.asarray(still.info["envelope_depth"]) <= np.asarray(s0.info["envelope_depth"]) + 1e-6).all()
+  judged_clear = s0.replace(info={**s0.info, "envelope_depth": jnp.zeros(n)})
+  struck = step(judged_clear, jnp.zeros((n, env.action_size)))
+  np.testing.assert_array_equal(np.asarray(struck.metrics["collision"]) > 0,
+                                np.r_[False, inside > 0])
 
 
 def test_training_can_evaluate_from_the_hand_over_postures(monkeypatch):
