@@ -10,30 +10,13 @@ inside its budget without changing what a test proves:
   ``MAX_WORKERS``: XLA compiles a program on one core, so two workers compile two programs at
   once. The tests of a module that share a module fixture (a built environment and its
   compiled programs) run on one worker, so that it is compiled once
-  (``pytest_collection_modifyitems``). The slowest start first (``SLOW_FIRST``), so that
-  the two workers end together rather than one waiting on a long test begun last.
+  (``pytest_collection_modifyitems``).
 """
 import os
 
 TEST_XLA_FLAGS = "--xla_backend_optimization_level=0"
 MAX_WORKERS = 4
 """More workers each hold their own compiled programs (1–3 GiB each) for little gain."""
-SLOW_FIRST = (
-    "tests/test_compare_brax.py::test_brax_sac_trains",
-    "tests/test_pipeline.py::test_run_gathers_every_artifact",
-    "tests/test_env.py::test_reset_and_step_sizes",  # (the module-fixture group: ~400 s)
-    "tests/test_scripted.py",
-    "tests/test_env.py::test_mixed_handles",
-    "tests/test_env.py::test_the_time_limit",
-    "tests/test_handover.py::test_training_episodes_start",
-    "tests/test_training.py::test_two_processes",
-    "tests/test_env.py::test_a_collision_after",
-    "tests/test_evaluate.py::test_grid_evaluator_runs_every_cell",
-    "tests/test_bc.py",
-    "tests/test_benchmark_mjx.py",
-)
-"""Node-id prefixes of the slowest tests of a cold run (``.ci/run`` prints them), slowest
-first: they are handed out first. A name gone stale only loses its place in the queue."""
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering without a display
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
@@ -65,8 +48,3 @@ def pytest_collection_modifyitems(config, items):  # pylint: disable=unused-argu
               if defs and defs[-1].scope == "module"]
     if shared:
       item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}:module-fixtures"))
-
-  def rank(item):
-    return next((i for i, prefix in enumerate(SLOW_FIRST) if item.nodeid.startswith(prefix)),
-                len(SLOW_FIRST))
-  items.sort(key=rank)  # stable: the rest keep their collection order
