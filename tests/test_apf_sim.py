@@ -78,8 +78,12 @@ def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
   r = run_full("push_ccw", "knob", 0.9, seed=0, masks="renderer", cfg=cfg)
   assert r.success, r.task.reason
   assert r.metrics["peak_force"] < 45.0
-  step = np.abs(np.diff(np.array(sent), axis=0)).max(1)
-  moving = np.abs(np.array(sent[1:])).max(1) > 0  # the final stops are not ramped
+  # Through ST4. (In PASS a joint at its position limit's margin is stopped there, which
+  # the ramp gives way to: ``task.limit_acceleration``.)
+  passing = next(x.entered_s for x in r.task.records if x.name == "PASS")
+  sent = np.array(sent[:int(round(passing / cfg.control_dt))])
+  step = np.abs(np.diff(sent, axis=0)).max(1)
+  moving = np.abs(sent[1:]).max(1) > 0  # the final stops are not ramped
   assert step[moving].max() <= cfg.arm.joint_acceleration_limit * cfg.control_dt + 1e-9
 
 
@@ -491,3 +495,18 @@ def test_a_stiff_knob_spring_is_turned_past_to_the_stop_and_its_closer_door_read
   heading = st3.arc.angle(rd.hand_state(rd.Readings.from_robot(robot)).rot_door)
   leaf = -robot.door_angle()  # clockwise
   assert abs(st3.turn - leaf) < 0.5 * abs(heading - leaf)  # nearer the leaf than the heading
+
+
+def test_a_narrow_knob_door_is_grasped_turned_so_the_wrist_clears_the_latch_jamb():
+  """A 0.9 m Push-CW knob door with a closer (real doors, seed 2). A knob is held nearer the
+  leaf's edge than a lever's grip: grasped at the lever's ``st2.grasp_yaw`` (0.45 rad), the
+  wrist touched the latch-side jamb 2 s into ST4 and the run failed. A knob is grasped at
+  ``st2.knob_grasp_yaw``."""
+  from mjxdoor import door_model
+  cfg = APFConfig()
+  assert cfg.st2.grasp_yaw_for("knob") == cfg.st2.knob_grasp_yaw > cfg.st2.grasp_yaw
+  assert cfg.st2.grasp_yaw_for("lever") == cfg.st2.grasp_yaw_for("bar") == cfg.st2.grasp_yaw
+  door = door_model.of("real", 0.9, 2)
+  assert door.closer_moment > 0.0
+  r = run_full("push_cw", "knob", 0.9, seed=2, masks="renderer", door=door)
+  assert r.success and not r.collided, r.task.reason

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mjxdoor import overrides
+from mjxdoor.door_types import HandleType
 from mjxdoor import robot_spec as rs
 from mjxdoor.onboard.apf import arm_model
 
@@ -79,6 +80,10 @@ class UnlatchConfig:
   grasp_yaw: float = 0.45
   """The hand grasps turned this far toward the latch side (rad), so that its wrist, which
   swings toward the latch jamb as the leaf turns, starts well clear of it."""
+  knob_grasp_yaw: float = 0.6
+  """``grasp_yaw`` for a knob (rad). A knob is held nearer the leaf's edge than a lever's
+  grip, so the wrist starts nearer the latch jamb: at 0.45 it touched it early in ST4 on 0.75
+  and 0.9 m knob doors. Turned further, a lever's grip misses the lever in ST2."""
   pregrasp_distance: float = 0.10
   """Hand stops this far in front of the estimated grasp point before the slow reach (m)."""
   reach_speed: float = 0.04
@@ -108,6 +113,11 @@ class UnlatchConfig:
   """A handle that stops before turning this far has not unlatched (rad)."""
   unlatch_timeout: float = 6.0
   """Give up unlatching after this long (s)."""
+
+  def grasp_yaw_for(self, handle) -> float:
+    """How far toward the latch side the hand grasps ``handle`` (a ``HandleType``; rad)."""
+    knob = handle is not None and HandleType.parse(handle) is HandleType.KNOB
+    return self.knob_grasp_yaw if knob else self.grasp_yaw
 
   def __post_init__(self) -> None:
     _check_knobs(self)

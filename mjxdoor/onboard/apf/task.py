@@ -236,8 +236,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       gb = st1.grasp_in_base(r.base_pose)
       # The handle is on the latch side of the doorway's centre line (door frame y = 0).
       latch_side = float(np.sign(g.position[1]) or 1.0)
-      hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.st2.grasp_yaw
       handle = st1.handle
+      hand_yaw = st1.door_yaw() - r.base_pose[2] + latch_side * cfg.st2.grasp_yaw_for(handle)
       result.handle_class = handle.value
       current = GraspAndUnlatch(cfg, handle, gb, float(wrap_angle(hand_yaw)))
     elif name == "ST2":
