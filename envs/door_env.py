@@ -73,8 +73,9 @@ def _start_posture_tables(config: DoorEnvConfig):
 
 
 ENVELOPE_TOLERANCE = 1e-3
-"""How much deeper (m) than it started a start inside the safety envelope may go before it
-collides: the weld's give under the hand's own weight, not a move towards the wall."""
+"""How much deeper (m) than it began a start inside the safety envelope may go before it
+collides: slack for the grasp settling while the robot stands still, not room to move
+towards the wall."""
 
 
 def _contact_depth(d) -> jax.Array:
@@ -496,9 +497,9 @@ class DoorEnv(Env):
     sideways, the door's closer pushes on the hinge.
 
     Also returns the deepest any contact penetrated (m; negative: none touched), the peak
-    force (N) the grasp weld
-    transmitted between hand and handle and the peak torque (N·m) it put on the wrist: what
-    the wrist force/torque sensor would feel, less the gripper's own weight and inertia."""
+    force (N) the grasp weld transmitted between hand and handle and the peak torque (N·m)
+    it put on the wrist: what the wrist force/torque sensor would feel, less the gripper's
+    own weight and inertia."""
     ids, cfg = self._ids, self._cfg
     dt = cfg.physics.timestep
     target = drive_limits.clip_to_limits(cmd, jnp)
