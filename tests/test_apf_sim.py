@@ -78,10 +78,9 @@ def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
   r = run_full("push_ccw", "knob", 0.9, seed=0, masks="renderer", cfg=cfg)
   assert r.success, r.task.reason
   assert r.metrics["peak_force"] < 45.0
-  # Through ST4. (In PASS a joint at its position limit's margin is stopped there, which
-  # the ramp gives way to: ``task.limit_acceleration``.)
-  passing = next(x.entered_s for x in r.task.records if x.name == "PASS")
-  sent = np.array(sent[:int(round(passing / cfg.control_dt))])
+  # The whole task, the pass's fold included: a joint nearing its position limit brakes on
+  # the ramp (``task._limit_velocities``) instead of being stopped there in one period.
+  sent = np.array(sent)
   step = np.abs(np.diff(sent, axis=0)).max(1)
   moving = np.abs(sent[1:]).max(1) > 0  # the final stops are not ramped
   assert step[moving].max() <= cfg.arm.joint_acceleration_limit * cfg.control_dt + 1e-9

@@ -459,12 +459,37 @@ def test_the_command_ramp_yields_to_the_joint_position_limits():
   free = limit_acceleration(prev, wanted, 0.3)
   np.testing.assert_allclose(free, [0.3, 0.5, -0.3, 0, 0, 0, 0])
   # Joint 2 two hundredths of a radian inside its margin, still moving toward the limit at
-  # 0.5 rad/s after the ramp: it is stopped at what one period leaves it.
+  # 0.5 rad/s after the ramp: it slows to what one period's travel and a stop at the
+  # acceleration limit leave it (v·dt + v²/2a = 0.02).
   q = np.zeros(7)
   q[1] = arm_model.UPPER[1] - cfg.arm.joint_limit_margin - 0.02
   out = limit_acceleration(prev, wanted, 0.3, *_limit_velocities(q, cfg))
-  assert out[1] == pytest.approx(0.02 / cfg.control_dt) and out[1] < free[1]
+  dt, a = cfg.control_dt, cfg.arm.joint_acceleration_limit
+  assert out[1] * dt + out[1] ** 2 / (2 * a) == pytest.approx(0.02) and out[1] < free[1]
   np.testing.assert_allclose(np.delete(out, 1), np.delete(free, 1))  # continuous joints: no bound
+
+
+def test_a_joint_driven_at_its_limit_brakes_on_the_ramp_and_stops_short_of_the_margin():
+  # Asked for full speed toward its limit all the way, joint 4 slows down in steps the ramp
+  # allows and comes to rest inside the margin: bounded by one period's room alone, it ran
+  # on at speed and was stopped in one period (0.39 rad/s where the ramp allows 0.30).
+  from mjxdoor.onboard.apf import arm_model
+  from mjxdoor.onboard.apf.task import _limit_velocities, limit_acceleration
+  cfg = APFConfig()
+  dt, step = cfg.control_dt, cfg.arm.joint_acceleration_limit * cfg.control_dt
+  hi = arm_model.UPPER[3] - cfg.arm.joint_limit_margin
+  q, sent = np.zeros(7), np.zeros(7)
+  q[3] = hi - 0.6
+  wanted = np.zeros(7)
+  wanted[3] = 1.2
+  speeds = []
+  for _ in range(40):
+    new = limit_acceleration(sent, wanted, step, *_limit_velocities(q, cfg))
+    assert np.abs(new - sent).max() <= step + 1e-9
+    q, sent = q + new * dt, new
+    assert q[3] <= hi + 1e-9
+    speeds.append(sent[3])
+  assert max(speeds) > 0.5 and sent[3] < 1e-3 and q[3] > hi - 0.02
 
 
 def test_a_policys_push_reads_the_door_angle_from_the_path_where_the_hands_turn_lags():

@@ -278,11 +278,25 @@ def limit_acceleration(previous: np.ndarray, wanted: np.ndarray, max_change: flo
 
 
 def _limit_velocities(q, cfg: APFConfig) -> tuple[np.ndarray, np.ndarray]:
-  """Per joint, the velocities (rad/s) that stay, for one period, within the position limits
-  less ``arm.joint_limit_margin`` (as ``ik.solve`` bounds them)."""
+  """Per joint, the velocities (rad/s) that keep it within the position limits less
+  ``arm.joint_limit_margin`` (as ``ik.solve`` bounds them): toward a limit, no faster than the
+  ramp of ``arm.joint_acceleration_limit`` can still stop it short of the margin, one period's
+  travel included. Bounded by the period alone, a joint ran at full speed onto its margin and
+  stopped there in one period: a step of 0.39 rad/s where the ramp allows 0.30 (joint 4 in a
+  0.9 m knob door's pass)."""
   lo = arm_model.LOWER + cfg.arm.joint_limit_margin
   hi = arm_model.UPPER - cfg.arm.joint_limit_margin
-  return (lo - q) / cfg.control_dt, (hi - q) / cfg.control_dt
+  dt, a = cfg.control_dt, cfg.arm.joint_acceleration_limit
+  return -_stoppable(q - lo, dt, a), _stoppable(hi - q, dt, a)
+
+
+def _stoppable(room, dt: float, a: float) -> np.ndarray:
+  """The largest speed v toward a limit ``room`` (rad) away that one period at v and then a
+  stop at ``a`` (rad/s²) keep short of it: v·dt + v²/(2a) = room. Past the limit (room < 0),
+  the speed that brings the joint back within one period."""
+  room = np.asarray(room, float)
+  braking = a * (np.sqrt(dt * dt + 2.0 * np.maximum(room, 0.0) / a) - dt)
+  return np.where(room >= 0.0, braking, room / dt)
 
 
 def _horizontal(v) -> np.ndarray:
