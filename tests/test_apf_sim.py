@@ -496,6 +496,24 @@ def test_a_stiff_knob_spring_is_turned_past_to_the_stop_and_its_closer_door_read
   assert abs(st3.turn - leaf) < 0.5 * abs(heading - leaf)  # nearer the leaf than the heading
 
 
+def test_on_a_knob_door_the_hand_turns_no_faster_than_the_leaf():
+  """A 0.75 m Push-CW knob door with a closer (real doors, seed 0). Paced by the arc's
+  radius, which reads short early on (0.58 m of 0.69), the hand turned ahead of the leaf and
+  the wrist swung onto the latch-side jamb 3 s into ST4. On a knob the turn is paced by
+  ``st4.knob_turn_radius``; the knob's grasp lets the leaf carry the hand round."""
+  from mjxdoor import door_model
+  cfg = APFConfig()
+  assert cfg.st4.turn_radius(0.6, "knob") == cfg.st4.knob_turn_radius
+  assert cfg.st4.turn_radius(0.6, "lever") == cfg.st4.turn_radius(0.6, "bar") == 0.6
+  door = door_model.of("real", 0.75, 0)
+  # Through the first 7 s of ST4, where the wrist passes the jamb.
+  paced = run_full("push_cw", "knob", 0.75, seed=0, masks="renderer", door=door, max_time=28.0)
+  assert [r.name for r in paced.task.records][-1] == "ST4" and not paced.collided
+  ahead = run_full("push_cw", "knob", 0.75, seed=0, masks="renderer", door=door, max_time=28.0,
+                   cfg=cfg.with_changes({"st4.knob_turn_radius": 0.01}))
+  assert ahead.collided
+
+
 def test_a_narrow_knob_door_is_grasped_turned_so_the_wrist_clears_the_latch_jamb():
   """A 0.9 m Push-CW knob door with a closer (real doors, seed 2). A knob is held nearer the
   leaf's edge than a lever's grip: grasped at the lever's ``st2.grasp_yaw`` (0.45 rad), the

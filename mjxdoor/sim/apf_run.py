@@ -30,7 +30,7 @@ def run_st4_apf(width: float, yaw: float, opening: str = "push_ccw", handle: str
   kind = OpeningType.parse(opening)
   robot = SimRobot.st4(width, yaw, kind, handle, seed=seed, control_dt=cfg.control_dt,
                        door=door)
-  opener = DoorOpener(cfg, kind.psi_x, kind.psi_y)
+  opener = DoorOpener(cfg, kind.psi_x, kind.psi_y, handle)
   opener.begin(rd.Readings.from_robot(robot))
   log = InteractionLog(robot, video)
   opened_at = None

@@ -48,8 +48,10 @@ class PassHandoff(NamedTuple):
 class DoorOpener:
   """Call ``begin`` once with the hand on the unlatched handle, then once per period."""
 
-  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int):
-    self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
+  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int, handle=None):
+    """``handle``: the handle held (a ``HandleType``; None: not known), which paces the
+    hand's turn (``st4.turn_radius``)."""
+    self.cfg, self.psi_x, self.psi_y, self.handle = cfg, psi_x, psi_y, handle
     self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.arc: DoorArc | None = None
     self.angle = 0.0
@@ -123,7 +125,7 @@ class DoorOpener:
       width = float(np.clip(2 * abs(hinge[1]), *rs.DOOR_WIDTH_RANGE))
       self.width += WIDTH_SMOOTHING * (width - self.width)
     speed = cfg.st4.open_speed if angle < cfg.st4.open_target_angle else 0.0
-    twist = arc.opening_twist(max(angle, 0.0), radius, speed)
+    twist = arc.opening_twist(max(angle, 0.0), cfg.st4.turn_radius(radius, self.handle), speed)
     # Passive axes: hold the height, and the roll/pitch the leaf would give the hand.
     hold = controller.pose_twist(h.pos_door, h.rot_door,
                                  np.r_[h.pos_door[:2], self.start_z],

@@ -47,10 +47,10 @@ def _rot2(a: float) -> np.ndarray:
 class PullThenPush:
   """The ST4 subtask for ψx = −1; ``begin`` and ``step`` as ``DoorOpener``'s."""
 
-  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int):
+  def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int, handle=None):
     self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
     self.rotation = psi_x * psi_y
-    self.pull = DoorOpener(cfg, psi_x, psi_y)
+    self.pull = DoorOpener(cfg, psi_x, psi_y, handle)
     self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.phase, self.t = "pull", 0.0
     self.u0 = np.array([0.0, -float(psi_y)])

@@ -246,7 +246,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       result.psi_x, result.psi_y = st3.psi_x, st3.psi_y
       result.opening = opening_type(st3.psi_x, st3.psi_y).value
       pull = st3.psi_x < 0 and (policy is None or cfg.guard.rl_pull_handover)
-      opener = (PullThenPush if pull else DoorOpener)(cfg, st3.psi_x, st3.psi_y)
+      opener = (PullThenPush if pull else DoorOpener)(cfg, st3.psi_x, st3.psi_y, handle)
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
