@@ -109,3 +109,28 @@ def test_run_policy_writes_a_video(tmp_path):
   from PIL import Image
   with Image.open(out) as gif:
     assert gif.n_frames == result.steps + 1 and gif.size == (640, 480)
+
+
+def test_a_closer_shuts_a_released_leaf_and_the_latch_catches_it_again():
+  # A 0.9 m Pull-CCW lever door with a closer, let go of 0.3 rad open: the leaf shuts and
+  # the bolt springs back into the strike, so the door must be unlatched again. Held
+  # turned past its unlatch angle, the handle keeps the bolt in and the leaf free.
+  import mujoco
+
+  from mjxdoor.sim.robot import RELATCH_ANGLE
+  door = door_model.of("real", 0.9, 0)
+  assert door.closer_moment > 0.0
+  for held, latches in ((0.0, True), (np.radians(50.0), False)):
+    robot = SimRobot(SimRobot.st4(0.9, 0.0, "pull_ccw", "lever", door=door).cfg.replace(
+        grasped=False), mechanisms=True)
+    m, d = robot.m, robot.d
+    if held:  # as a hand would: the handle cannot spring back below ``held``
+      handle = m.joint("handle_joint").id
+      m.jnt_range[handle, 0] = d.qpos[m.jnt_qposadr[handle]] = held
+    d.qpos[robot.hinge_q] = 0.3
+    mujoco.mj_forward(m, d)
+    assert not robot.latched
+    for _ in range(40):
+      robot.step()
+    assert abs(robot.door_angle()) < RELATCH_ANGLE, robot.door_angle()
+    assert robot.latched == latches

@@ -17,6 +17,9 @@ from mjxdoor import robot_spec as rs
 from mjxdoor.door_types import HandleType, OpeningType
 from mjxdoor.onboard import drive_limits
 
+RELATCH_ANGLE = 0.01
+"""A shutting leaf within this (rad) of closed meets the strike: about a latch bolt's 10–13 mm
+throw at a 1 m leaf."""
 LIDAR_BEAMS = 720  # 0.5° resolution over a full turn
 LIDAR_ANGLES = np.linspace(-np.pi, np.pi, LIDAR_BEAMS, endpoint=False)
 
@@ -256,10 +259,16 @@ class SimRobot:
     return float(self.d.qpos[self._handle_q]) if self._handle_q >= 0 else 0.0
 
   def _latch(self):
-    """The latch bolt retracts once the handle has turned past its unlatch angle (it is not
-    modelled re-engaging: the leaf is never closed again within one run)."""
-    if self.latched and self._handle_q >= 0 and abs(self.handle_angle()) >= self._unlatch_angle:
+    """The latch bolt is retracted while the handle is turned past its unlatch angle, and
+    springs back into the strike once a leaf whose handle is at rest shuts: a closer's leaf,
+    let go, latches itself again."""
+    if self._handle_q < 0:
+      return
+    turned = abs(self.handle_angle()) >= self._unlatch_angle
+    if self.latched and turned:
       self.d.eq_active[self._latch_eq] = 0
+    elif not self.latched and not turned and abs(self.door_angle()) < RELATCH_ANGLE:
+      self.d.eq_active[self._latch_eq] = 1
 
   def grip_distance(self) -> float:
     """Distance (m) from the grasp point between the fingers to the grip's surface."""
