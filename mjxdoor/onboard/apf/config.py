@@ -189,14 +189,15 @@ class OpenConfig:
   width by this (m)."""
   radius_prior: float = 0.8
   """Hinge-to-handle radius assumed until the arc measures it (m)."""
-  knob_turn_radius: float = 0.95
+  knob_turn_radius: float = 1.3
   """On a knob door the hand turns as if the knob were at least this far from the hinge (m),
   so never faster than the leaf: a knob grasp twists in the hand (21–22 N·m/rad, against
   35–38 for a lever), and the leaf carries a hand that turns behind it round with it. Paced
   by the arc's own radius, which reads 0.58–0.60 m in the first 25° of a 0.75 m door (0.69 m
   true), the hand ran 11° ahead of the leaf and swung the wrist onto the latch-side jamb.
-  Levers and bars keep the arc's radius: a bar's rigid grip held 0.95 m hit the 90 N stop on
-  a 0.75 m door (docs/FINDINGS.md)."""
+  Issue 34's 60 knob doors: 35 open by the arc's radius, 39 at 0.95 m, 40 at 1.3 m (every
+  push door). Levers and bars keep the arc's radius: a bar's rigid grip paced at 0.95 m hit
+  the 90 N stop on a 0.75 m door (docs/FINDINGS.md)."""
 
   def turn_radius(self, radius: float, handle) -> float:
     """The radius (m) the hand's turn is paced by on ``handle`` (a ``HandleType`` or None)
