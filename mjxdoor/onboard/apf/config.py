@@ -53,6 +53,11 @@ def _check_knobs(group, may_be_zero: tuple[str, ...] = ()) -> None:
       raise ValueError(f"{cls}.{name} must be finite and > 0, got {value!r}")
 
 
+def _is_knob(handle) -> bool:
+  """Whether ``handle`` (a ``HandleType``, its name, or None: not known) is a knob."""
+  return handle is not None and HandleType.parse(handle) is HandleType.KNOB
+
+
 @dataclass(frozen=True)
 class ApproachConfig:
   """ST1 (``st1_approach``): the base drives to stand in front of the handle, facing the door."""
@@ -116,8 +121,7 @@ class UnlatchConfig:
 
   def grasp_yaw_for(self, handle) -> float:
     """How far toward the latch side the hand grasps ``handle`` (a ``HandleType``; rad)."""
-    knob = handle is not None and HandleType.parse(handle) is HandleType.KNOB
-    return self.knob_grasp_yaw if knob else self.grasp_yaw
+    return self.knob_grasp_yaw if _is_knob(handle) else self.grasp_yaw
 
   def __post_init__(self) -> None:
     _check_knobs(self)
@@ -202,8 +206,7 @@ class OpenConfig:
   def turn_radius(self, radius: float, handle) -> float:
     """The radius (m) the hand's turn is paced by on ``handle`` (a ``HandleType`` or None)
     for the arc's estimate ``radius``."""
-    knob = handle is not None and HandleType.parse(handle) is HandleType.KNOB
-    return max(radius, self.knob_turn_radius) if knob else radius
+    return max(radius, self.knob_turn_radius) if _is_knob(handle) else radius
 
   def __post_init__(self) -> None:
     _check_knobs(self)
