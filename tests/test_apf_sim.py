@@ -527,3 +527,41 @@ def test_a_narrow_knob_door_is_grasped_turned_so_the_wrist_clears_the_latch_jamb
   assert door.closer_moment > 0.0
   r = run_full("push_cw", "knob", 0.9, seed=2, masks="renderer", door=door)
   assert r.success and not r.collided, r.task.reason
+
+
+def test_driving_on_toward_a_shut_door_the_robot_stops_short_of_it():
+  """A closer shut the leaf while the base lined up (an RL ST4's 0.9 m Push-CW door in
+  ``mjxdoor compare``): DRIVE watches its lane with the LiDAR and stops before the folded
+  gripper reaches the leaf. Blind, it drives on into it."""
+  from mjxdoor import robot_spec as rs, scene
+  from mjxdoor.onboard.apf import base_planner
+  from mjxdoor.onboard.apf.pass_through import Drive
+
+  def drive(watch: bool):
+    line = base_planner.pass_line(-1)
+    cfg = scene.SceneConfig(width=0.9, opening=OpeningType.PUSH_CW, handle=HandleType.LEVER,
+                            base_pose=(-1.3, line, 0.0), latched=True, grasped=False,
+                            finger_joints=True, hand_contacts=True)
+    robot = SimRobot(cfg, mechanisms=True)
+    d = Drive(APFConfig(), rd.Readings.from_robot(robot), +1, -1)
+    peak = 0.0
+    for _ in range(40):
+      r = rd.Readings.from_robot(robot)
+      step = d(r, robot.lidar_scan() if watch else None)
+      robot.command(step.command.joint_velocity, step.command.v, step.command.omega)
+      robot.step()
+      peak = max(peak, robot.wrist_peaks()[0])
+      if step.status != "running" or robot.collided:
+        break
+    return step, robot, peak
+
+  step, robot, peak = drive(watch=True)
+  assert step.status == FAILED and "blocked" in step.note, step.note
+  for _ in range(5):  # the drivers ramp the base down
+    robot.command(np.zeros(7), 0.0, 0.0)
+    robot.step()
+  assert not robot.collided and peak < 20.0 and robot.door_angle() == pytest.approx(0.0, abs=1e-3)
+  from mjxdoor.onboard.apf import arm_model
+  assert robot.odometry()[0][0] + arm_model.HOME_REACH < -rs.WALL_THICKNESS / 2
+  _, blind, blind_peak = drive(watch=False)
+  assert blind.collided or blind_peak > 90.0

@@ -250,3 +250,46 @@ def test_letting_go_the_hand_backs_off_at_the_targets_speed_and_waits_until_it_h
   while p.phase == "retreat" and p.t < pt.RETREAT_TIMEOUT + CFG.control_dt:
     p(r)
   assert p.phase == "clear" and p.t == 0.0
+
+
+def _scan(points):
+  """A full-turn LiDAR scan (base frame, from the LiDAR) whose beams end on ``points`` (x, y);
+  the rest see nothing."""
+  from mjxdoor.sim.robot import LIDAR_ANGLES
+  ranges = np.full(LIDAR_ANGLES.size, np.inf)
+  for x, y in points:
+    i = int(np.argmin(np.abs(np.angle(np.exp(1j * (LIDAR_ANGLES - np.arctan2(y, x)))))))
+    ranges[i] = min(ranges[i], np.hypot(x, y))
+  return ranges, LIDAR_ANGLES.copy()
+
+
+def _leaf_across(ahead: float):
+  """A shut leaf standing square across the lane ``ahead`` m in front of the LiDAR."""
+  return [(ahead, y) for y in np.linspace(-0.6, 0.6, 400)]
+
+
+def test_clear_ahead_counts_only_a_lane_full_of_returns():
+  from mjxdoor.onboard import lidar
+  ranges, angles = _scan(_leaf_across(1.2))
+  assert lidar.clear_ahead(ranges, angles, 0.28, 10) == pytest.approx(1.2, abs=0.01)
+  # A doorway's jambs beside the lane, one stray beam in it, a wall behind the robot: clear.
+  beside = [(0.4, s * 0.375) for s in (-1, 1)] + [(0.9, 0.05), (-1.0, 0.0)]
+  assert lidar.clear_ahead(*_scan(beside), 0.28, 10) == np.inf
+
+
+def test_driving_on_stops_short_of_a_leaf_across_its_lane_and_says_so():
+  from mjxdoor.onboard.apf.pass_through import STOP_MARGIN
+  r = _readings((-1.2, LINE, 0.0))
+  drive = Drive(CFG, r, +1, +1)
+  gripper_to_lidar = arm_model.HOME_REACH - rs.LIDAR_XYZ[0]
+  far = drive(r, _scan(_leaf_across(gripper_to_lidar + 2.0)))
+  assert far.status != "failed" and far.command.v > 0.0
+  near = drive(r, _scan(_leaf_across(gripper_to_lidar + STOP_MARGIN - 0.05)))
+  assert near.status == "failed" and "blocked" in near.note
+  assert near.command.v == 0.0 and near.command.omega == 0.0
+  # At speed it stops sooner: it needs room to brake (0.29 m from 0.8 m/s, 0.15 m from the
+  # 0.5 m/s a standing base reaches in one period).
+  moving = Readings(r.q, r.qd, r.effort, r.force, r.torque, r.base_pose, np.array([0.8, 0.0, 0.0]))
+  leaf = _scan(_leaf_across(gripper_to_lidar + STOP_MARGIN + 0.22))
+  assert drive(moving, leaf).status == "failed"
+  assert drive(r, leaf).status != "failed"

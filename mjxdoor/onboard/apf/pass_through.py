@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjxdoor import robot_spec as rs
+from mjxdoor.onboard import lidar
 from mjxdoor.onboard.apf import arm_model, base_planner
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.door_arc import DoorArc
@@ -72,6 +73,15 @@ DRIVE_SPEED = 0.8
 the base's side before its rear was past the leaf; at 0.5 m/s a 1.4 m door's 14 N·m closer
 caught the rear corner, and a 1.1 m leaf swung back onto the folding elbow. (Past a pull door's leaf, on the robot's
 side, the base keeps ``base.base_max_v``: at 0.5 m/s the folded wrist met a 0.9 m leaf, 114 N.)"""
+LANE_MARGIN = 0.05
+"""Driving on, the LiDAR watches the lane of the robot's width less this either side (m): the
+jambs of a 0.75 m doorway stand 4.5 cm outside the robot's 0.66 m and stay out of it."""
+BLOCKED_RETURNS = 10
+"""Returns in that lane that make an obstacle: a shut leaf 0.5 m ahead fills it with about
+130 (0.5° beams); a noisy beam or a jamb's corner gives one or two."""
+STOP_MARGIN = 0.15
+"""What the robot keeps (m) between its folded gripper and an obstacle in the lane, beyond
+the distance it needs to stop from its speed (one period at it, then the drivers' ramp)."""
 BACK_AWAY_SPEED = 0.1
 """Base speed (m/s) backing away from the open leaf."""
 BACK_AWAY_MAX = 0.6
@@ -320,7 +330,8 @@ class Drive:
       if needs_squaring(r.base_pose, psi_x, cfg):
         self.staging = Staging(cfg, r.base_pose, self.line_y, square_only=True)
 
-  def __call__(self, r: Readings) -> Step:
+  def __call__(self, r: Readings, scan=None) -> Step:
+    """``scan``: the LiDAR's (ranges, angles), base frame, or None on a robot without one."""
     cfg = self.cfg
     if self.staging is not None and not self.staging.done:
       base = self.staging(r.base_pose)
@@ -331,9 +342,31 @@ class Drive:
     self.t += cfg.control_dt
     base = base_planner.drive_to(r.base_pose, (self.until + 0.2, self.line_y), cfg,
                                  max_v=DRIVE_SPEED if self.push else None)
+    blocked = self._blocked(r, scan, base[0]) if scan is not None else None
+    if blocked:
+      cmd, _ = joint_move(r, Q_INIT, cfg)
+      return Step(cmd, FAILED, blocked)
     cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
     if r.base_pose[0] >= self.until:
       return Step(cmd, DONE, f"through the doorway: base at x = {r.base_pose[0]:.2f} m")
     if self.t > 30.0:
       return Step(cmd, FAILED, "did not get through the doorway in 30 s")
     return Step(cmd)
+
+  def _blocked(self, r: Readings, scan, v: float) -> str | None:
+    """Why the robot must not drive on toward ``v`` (m/s): an obstacle in its lane nearer
+    than it could stop from the speed it reaches this period. A leaf that a closer swung shut while the robot lined up stands across the
+    doorway; driven into, the folded gripper met it at 409 N (an RL ST4's 0.9 m Push-CW door,
+    re-latched, ``mjxdoor compare``)."""
+    ahead = lidar.clear_ahead(*scan, rs.ROBOT_WIDTH / 2 - LANE_MARGIN, BLOCKED_RETURNS)
+    free = ahead - (arm_model.HOME_REACH - rs.LIDAR_XYZ[0])
+    heading = np.array([np.cos(r.base_pose[2]), np.sin(r.base_pose[2])])
+    now = float(r.base_vel[:2] @ heading)
+    speed = max(now, min(v, now + rs.BASE_MAX_ACC * self.cfg.control_dt), 0.0)
+    if speed == 0.0:  # standing (or backing away): nothing ahead to stop for
+      return None
+    stopping = speed * self.cfg.control_dt + speed ** 2 / (2 * rs.BASE_MAX_ACC) + STOP_MARGIN
+    if free < stopping:
+      return (f"the way ahead is blocked {max(free, 0.0):.2f} m in front of the gripper "
+              "(a leaf swung shut?)")
+    return None

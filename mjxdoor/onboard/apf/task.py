@@ -2,8 +2,9 @@
 explicit and logged, and the safety check before every command.
 
 ``run_task`` drives any robot interface with ``joint_states``, ``wrist_wrench``,
-``odometry`` (door frame), ``handle_view``, ``handle_class``, ``lidar_scan`` (for an RL ST4),
-``command``, ``gripper``, ``step`` and ``control_dt`` — the simulated robot or a real driver.
+``odometry`` (door frame), ``handle_view``, ``handle_class``, ``lidar_scan`` (an RL ST4, and
+DRIVE watching its lane), ``command``, ``gripper``, ``step`` and ``control_dt`` — the simulated
+robot or a real driver.
 A fault (non-finite or saturated reading, hard force/torque limit) stops the robot at once:
 zero joint and base velocities, state ``STOPPED``.
 """
@@ -197,6 +198,8 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
                     f"door at {np.degrees(opener.angle):.0f}° (estimated)")
     elif name == "ST4":
       step = opener.step(r)
+    elif name == "DRIVE":
+      step = current(r, robot.lidar_scan())
     else:
       step = current(r)
     if step.gripper is not None:
