@@ -565,3 +565,29 @@ def test_driving_on_toward_a_shut_door_the_robot_stops_short_of_it():
   assert robot.odometry()[0][0] + arm_model.HOME_REACH < -rs.WALL_THICKNESS / 2
   _, blind, blind_peak = drive(watch=False)
   assert blind.collided or blind_peak > 90.0
+
+
+def test_the_lidar_sees_a_released_closer_leaf_swing_shut_and_st4_says_so():
+  """A 1.1 m Pull-CCW lever door with a 13.8 N·m closer (real doors, seed 0): let go at 52°,
+  the leaf is shut 3.6 s later, before the hand is round its edge (docs/FINDINGS.md). The
+  LiDAR follows the leaf to within 2° and ST4 fails by that name, not with the push from
+  inside sweeping an empty arc for 8 s ("the push never met the leaf")."""
+  from mjxdoor import door_model, scene
+  from mjxdoor.onboard.apf import leaf_scan
+  door = door_model.of("real", 1.1, 0)
+  assert door.closer_moment > 10.0
+  kind = OpeningType.PULL_CCW
+  seen = []
+
+  def watch(robot, t):
+    hinge = robot.d.xanchor[scene.JointIndex.of(robot.m).hinge_joint][:2]
+    points = leaf_scan.scan_points_door(*robot.lidar_scan(), robot.odometry()[0])
+    angle = leaf_scan.leaf_angle(points, hinge, (0.0, -kind.psi_y), kind.psi_x * kind.psi_y, 1.1)
+    if angle is not None and robot.door_angle() > 0.02:
+      seen.append((angle, robot.door_angle()))
+
+  res = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", door=door, on_step=watch)
+  assert not res.success and not res.collided
+  assert "swung shut" in res.task.reason and "3." in res.task.reason, res.task.reason
+  assert len(seen) >= 30 and max(b for _, b in seen) > np.radians(50.0)
+  assert max(abs(a - b) for a, b in seen) < np.radians(2.0)

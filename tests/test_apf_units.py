@@ -551,3 +551,27 @@ def test_looking_for_a_handle_the_base_sweeps_both_ways_about_its_start():
   # (it used to turn back only to its start, never looking the other way).
   assert heading.max() == pytest.approx(0.9) and heading.min() == pytest.approx(-0.9)
   assert heading[14] == pytest.approx(0.9) and heading[44] == pytest.approx(-0.9)
+
+
+def test_the_lidar_places_a_leaf_at_its_angle_and_says_nothing_without_returns():
+  from mjxdoor import robot_spec as rs
+  from mjxdoor.onboard.apf import leaf_scan
+  rng = np.random.default_rng(0)
+  hinge, closed = np.array([0.0, -0.55]), np.array([0.0, 1.0])  # a Pull-CCW leaf, 1.1 m
+  for angle in (0.0, 0.4, 0.9, 1.6):
+    along = np.linspace(0.05, 1.1, 60)
+    leaf = hinge + along[:, None] * np.array([-np.sin(angle), np.cos(angle)])
+    # The wall's face either side of the doorway, the latch jamb, a stray return far off.
+    wall = np.array([[-0.05, y] for y in np.r_[np.linspace(-2.0, -0.6, 20), np.linspace(0.6, 2.0, 20)]])
+    points = np.vstack([leaf, wall, [[-0.02, 0.55], [-3.0, 0.4]]])
+    points = points + rng.normal(0.0, 0.02, points.shape)
+    seen = leaf_scan.leaf_angle(points, hinge, closed, +1, 1.1)
+    assert seen == pytest.approx(angle, abs=0.03)
+  assert leaf_scan.leaf_angle(wall, hinge, closed, +1, 1.1) is None  # the wall alone: no leaf
+  # The same leaf seen from the base: the scan's returns back in the door frame.
+  pose = np.array([-1.5, 0.1, 0.3])
+  lidar = pose[:2] + rs.LIDAR_XYZ[0] * np.array([np.cos(pose[2]), np.sin(pose[2])])
+  rel = leaf - lidar
+  ranges, beams = np.linalg.norm(rel, axis=1), np.arctan2(rel[:, 1], rel[:, 0]) - pose[2]
+  back = leaf_scan.scan_points_door(np.r_[ranges, np.inf], np.r_[beams, 0.0], pose)
+  assert np.allclose(back, leaf)

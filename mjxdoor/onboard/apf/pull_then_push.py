@@ -17,8 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from mjxdoor import robot_spec as rs
-from mjxdoor.onboard.apf import workspace
+from mjxdoor.onboard.apf import leaf_scan, workspace
 from mjxdoor.onboard.apf.config import APFConfig
+from mjxdoor.onboard.apf.controller import Command
 from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.opener import DoorOpener, PassHandoff
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
@@ -38,6 +39,8 @@ STALL_ANGLE = 0.02
 WAYPOINT_TIME = 6.0
 PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
+SHUT_ANGLE = 0.05
+"""A released leaf the LiDAR places below this angle (rad) has swung shut: a closer did it."""
 
 
 def _rot2(a: float) -> np.ndarray:
@@ -59,6 +62,8 @@ class PullThenPush:
     self.history: list[float] = []
     self.retreat: np.ndarray | None = None  # set once the push from inside is done
     self.leaf: tuple[np.ndarray, np.ndarray] | None = None
+    self.felt = False  # whether the push from inside has met the leaf
+    self.t_released = 0.0  # time since the hand let go (s)
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -77,6 +82,22 @@ class PullThenPush:
     """The pass's start: pushed from inside, the hand backs off along ``retreat`` (if it
     pulled alone — a policy's pull — it still holds the handle), the leaf on the robot's side."""
     return PassHandoff(retreat_door=self.retreat, leaf=self.leaf, arc=self.arc, angle=self.angle)
+
+  @property
+  def watches_leaf(self) -> bool:
+    """Whether ``step`` wants the LiDAR's scan: from letting go until the door is open."""
+    return self.phase in ("release", "back", "around", "push")
+
+  def _shut(self, r: Readings, scan) -> str | None:
+    """A failure note if the LiDAR sees the released leaf shut, else None."""
+    points = leaf_scan.scan_points_door(*scan, r.base_pose)
+    angle = leaf_scan.leaf_angle(points, self.hinge, self.u0, self.rotation, self.width)
+    if angle is None or angle >= SHUT_ANGLE:
+      return None
+    return (f"pull door: the leaf swung shut ({np.degrees(angle):.0f}° by the LiDAR) "
+            f"{self.t_released:.1f} s after the hand let go at "
+            f"{np.degrees(self.release_angle):.0f}°, before the hand was round its edge "
+            "(a closer)")
 
   def _u(self, angle):
     return _rot2(self.rotation * angle) @ self.u0
@@ -141,17 +162,23 @@ class PullThenPush:
       self.width = float(np.clip(2 * abs(self.hinge[1]), *rs.DOOR_WIDTH_RANGE))
       self.edge = self.width - rs.DOOR_GAP
       self.release_angle = self.angle
+      self.t_released = 0.0
       self.hold = h.pos_door.copy(), h.rot_door.copy()
       self._next("release")
     return None
 
-  def step(self, r: Readings) -> Step:
+  def step(self, r: Readings, scan=None) -> Step:
+    """``scan``: the LiDAR's (ranges, angles), base frame, while ``watches_leaf`` (or None)."""
     cfg = self.cfg
     self.t += cfg.control_dt
     if self.phase == "pull":
       s = self.pull.step(r)
       why = self.track_pull(r)
       return Step(s.command, FAILED, why) if why else Step(s.command, note=s.note)
+    self.t_released += cfg.control_dt
+    shut = self._shut(r, scan) if scan is not None and not self.felt else None
+    if shut:
+      return Step(Command.stop(), FAILED, shut)
     h = hand_state(r)
     a1 = self.release_angle
     t_leaf = rs.DOOR_THICKNESS
