@@ -277,19 +277,29 @@ def test_clear_ahead_counts_only_a_lane_full_of_returns():
   assert lidar.clear_ahead(*_scan(beside), 0.28, 10) == np.inf
 
 
-def test_driving_on_stops_short_of_a_leaf_across_its_lane_and_says_so():
+def test_driving_on_stops_short_of_a_leaf_across_the_doorway_and_says_so():
   from mjxdoor.onboard.apf.pass_through import STOP_MARGIN
-  r = _readings((-1.2, LINE, 0.0))
-  drive = Drive(CFG, r, +1, +1)
   gripper_to_lidar = arm_model.HOME_REACH - rs.LIDAR_XYZ[0]
-  far = drive(r, _scan(_leaf_across(gripper_to_lidar + 2.0)))
-  assert far.status != "failed" and far.command.v > 0.0
-  near = drive(r, _scan(_leaf_across(gripper_to_lidar + STOP_MARGIN - 0.05)))
-  assert near.status == "failed" and "blocked" in near.note
-  assert near.command.v == 0.0 and near.command.omega == 0.0
+
+  def facing_the_wall(ahead, speed=0.0):
+    """Readings of a base on the line whose LiDAR stands ``ahead`` m before the wall plane."""
+    pose = np.array([-(rs.LIDAR_XYZ[0] + ahead), LINE, 0.0])
+    return Readings(np.array(rs.HOME_QPOS), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
+                    pose, np.array([speed, 0.0, 0.0]))
+
+  r = facing_the_wall(gripper_to_lidar + 2.0)
+  drive = Drive(CFG, r, +1, +1)
+  assert drive(r, _scan(_leaf_across(gripper_to_lidar + 2.0))).command.v > 0.0
+  near = gripper_to_lidar + STOP_MARGIN - 0.05
+  stop = drive(facing_the_wall(near), _scan(_leaf_across(near)))
+  assert stop.status == "failed" and "blocked" in stop.note
+  assert stop.command.v == 0.0 and stop.command.omega == 0.0
+  # As near, but out of the doorway (a pull door's leaf standing open beside the lane, seen
+  # at its edge as the base steers onto the line): not the shut door it watches for.
+  beside = drive(facing_the_wall(near + 0.5), _scan(_leaf_across(near)))
+  assert beside.status != "failed" and beside.command.v > 0.0
   # At speed it stops sooner: it needs room to brake (0.29 m from 0.8 m/s, 0.15 m from the
   # 0.5 m/s a standing base reaches in one period).
-  moving = Readings(r.q, r.qd, r.effort, r.force, r.torque, r.base_pose, np.array([0.8, 0.0, 0.0]))
-  leaf = _scan(_leaf_across(gripper_to_lidar + STOP_MARGIN + 0.22))
-  assert drive(moving, leaf).status == "failed"
-  assert drive(r, leaf).status != "failed"
+  gap = gripper_to_lidar + STOP_MARGIN + 0.22
+  assert drive(facing_the_wall(gap, speed=0.8), _scan(_leaf_across(gap))).status == "failed"
+  assert drive(facing_the_wall(gap), _scan(_leaf_across(gap))).status != "failed"
