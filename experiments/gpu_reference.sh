@@ -1,26 +1,16 @@
 #!/usr/bin/env bash
 # The GPU measurements of issues 2 and 3, in one go (one H100/H200). Usage:
-#   bash experiments/gpu_reference.sh OUT_DIR [throughput|ours|brax|all|any|specialists] [BUDGET_S]
+#   bash experiments/gpu_reference.sh OUT_DIR [throughput|ours|brax|all|specialists|generalist|seg] [BUDGET_S]
 # throughput: env steps/s at 1,024-32,768 worlds; ours: train paper_push_ccw until the grid's
 # mean success reaches 0.95 (at most BUDGET_S of wall clock); brax: brax's own SAC on the same
 # env for BUDGET_S, plotted against ours (OURS=DIR names our run if not OUT_DIR/ours);
-# any: the told-ψ generalist (door_any_signs) until every type reaches 0.95 (at most BUDGET_S;
-# resumes OUT_DIR/any if there, so a budget longer than one call is reached over several);
 # specialists: one single-type run per opening type, BUDGET_S/4 each (issue 7's comparison);
 # specialists_shared: the four at once, sharing the GPU for BUDGET_S of wall clock (the same
 # total GPU time as one run of BUDGET_S, without four compilations eating a quarter each;
 # SPEC_STOP: each ends once every cell of its grid reaches it; SPEC_EVAL: steps between grids);
-# onboard: the generalist for the onboard pipeline (EXPERIMENT, default door_any_onboard;
-# door_any_all_handles for every handle type) for BUDGET_S; resumes OUT_DIR/onboard if there
-# (its checkpoint holds no replay buffer, so it travels between machines);
-# hand_ab: the all-handles onboard generalist trained fresh twice at once, sharing the GPU for
-# BUDGET_S each: joint-space actions (door_any_all_handles) and hand-space ones
-# (door_any_hand), the policies and grids under OUT_DIR/<experiment>; handover_ab: the same
-# for door_any_hand and door_any_handover (pull episodes ending at APF's hand-over); AB:
-# any two (or more) experiment names instead;
-# spec_then_any: issue 7's table in one call: the told-psi generalist alone until every
-# type reaches 0.95 (at most ANY_S), then the four specialists sharing the GPU (as
-# specialists_shared with SPEC_STOP=0.95) for BUDGET_S;
+# generalist: the real-door generalist (door_any_real, issue 34) for BUDGET_S; resumes
+# OUT_DIR/generalist if there (its checkpoint holds no replay buffer, so it travels between
+# machines and a budget longer than one call is reached over several);
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
 # architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
@@ -47,15 +37,6 @@ if [[ $what == brax || $what == all ]]; then
     --out "$out/brax" --ours "${OURS:-$out/ours}"
   cp "$out/brax/brax_sac_curve.json" "$out/brax/comparison.png" "$out/" 2>/dev/null
 fi
-if [[ $what == any ]]; then
-  if [[ -f "$out/any/config.toml" ]]; then  # a later call: go on from the last checkpoint
-    python3 -m mjxdoor.cli train --resume "$out/any" --quiet
-  else
-    python3 -m mjxdoor.cli train door_any_signs --out "$out/any" --quiet \
-      --set train.max_wall_s="$budget" --set train.stop_at_success=0.95 \
-      --set train.eval_every=153600 --set train.checkpoint_every=307200 --set train.checkpoint_replay_buffer=false
-  fi
-fi
 if [[ $what == specialists ]]; then
   for opening in push_ccw push_cw pull_ccw pull_cw; do
     python3 -m mjxdoor.cli train paper_push_ccw --out "$out/spec_$opening" --quiet \
@@ -75,28 +56,14 @@ if [[ $what == specialists_shared ]]; then
   wait
   tail -n 3 "$out"/spec_*.log
 fi
-if [[ $what == onboard ]]; then
-  if [[ -f "$out/onboard/config.toml" ]]; then  # a later call: go on from the last checkpoint
-    python3 -m mjxdoor.cli train --resume "$out/onboard" --quiet
+if [[ $what == generalist ]]; then
+  if [[ -f "$out/generalist/config.toml" ]]; then  # a later call: go on from the last checkpoint
+    sed -i "s/^max_wall_s = .*/max_wall_s = $budget/" "$out/generalist/config.toml"
+    python3 -m mjxdoor.cli train --resume "$out/generalist" --quiet
   else
-    python3 -m mjxdoor.cli train "${EXPERIMENT:-door_any_onboard}" --out "$out/onboard" --quiet \
-      --set train.max_wall_s="$budget" --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
+    python3 -m mjxdoor.cli train door_any_real --out "$out/generalist" --quiet \
+      --set train.max_wall_s="$budget" --set train.checkpoint_replay_buffer=false --set train.max_checkpoints=1
   fi
-fi
-if [[ $what == hand_ab || $what == handover_ab ]]; then
-  if [[ $what == hand_ab ]]; then pair="door_any_all_handles door_any_hand"
-  else pair="door_any_hand door_any_handover"; fi
-  for exp in ${AB:-$pair}; do
-    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m mjxdoor.cli train "$exp" --out "$out/$exp" --quiet \
-      --set train.max_wall_s="$budget" --set train.eval_every=3000000 --set train.checkpoint_every=0 \
-      > "$out/$exp.log" 2>&1 &
-  done
-  wait
-  tail -n 4 "$out"/door_*.log
-fi
-if [[ $what == spec_then_any ]]; then
-  bash "$0" "$out" any "${ANY_S:-230}"
-  SPEC_STOP=0.95 bash "$0" "$out" specialists_shared "$budget"
 fi
 if [[ $what == seg ]]; then
   cache=${SEG_CACHE:-/tmp/seg_cache}

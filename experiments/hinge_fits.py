@@ -4,10 +4,11 @@ the hinge of a pull door from two fits").
 ``python experiments/hinge_fits.py [--policy P.npz] [--widths …] [--seeds …] [--workers N]``
 runs the full pipeline on every pull door (2 openings × 3 handles × widths × seeds) up to
 the moment ``PullThenPush`` lets go, once with APF's own pull and once with the policy's
-(``--policy``; default the guard-trained generalist), and prints, per fit, the hinge's
-distance from the true one and the leaf width it implies against the true width: the circle
-held on the hinge line, the free circle (where it passes ``fit_path``'s checks), the wider
-of the two (what ``fit_path`` takes) and the estimate the run itself used.
+(``--policy``; default the guard-trained generalist the finding used, a test fixture now),
+and prints, per fit, the hinge's distance from the true one and the leaf width it implies
+against the true width: the circle held on the hinge line, the free circle (where it passes
+``fit_path``'s checks), the wider of the two (what ``fit_path`` takes) and the estimate the
+run itself used.
 """
 import argparse
 import os
@@ -69,7 +70,7 @@ def _fits(seen):
 
 def main():
   p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-  p.add_argument("--policy", default="artifacts/door_any_handover_guard.npz")
+  p.add_argument("--policy", default="tests/fixtures/door_any_handover_guard.npz")
   p.add_argument("--widths", type=float, nargs="+", default=[0.75, 0.9, 1.1, 1.25, 1.5])
   p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
   p.add_argument("--workers", type=int, default=2)

@@ -196,7 +196,7 @@ def test_apf_benchmark_hands_st4_to_a_policy_file_and_refuses_a_bad_one(tmp_path
     raise RuntimeError("the simulator broke")
 
   monkeypatch.setattr(apf_full, "run_full", fake_run_full)
-  row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "artifacts/door_any_signs.npz",  # pylint: disable=protected-access
+  row = apf_benchmark._one(("push_ccw", "knob", 0.9, 0, "renderer", "tests/fixtures/door_any_signs.npz",  # pylint: disable=protected-access
                             {"guard.rl_guard_force": 30.0}))
   assert isinstance(seen[-1], Policy) and seen[-1].contract.observe_door_signs
   # One door's error is recorded as that door's failure, named; the grid goes on.
@@ -268,7 +268,7 @@ def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angl
 # clears it. (The guard-trained one's knob door grazed at 0.3 rad while ST2 still stopped the
 # knob at 52°; turned on to its 70° stop, it clears the leaf at 0.1 rad too.)
 @pytest.mark.parametrize("policy_file, handle, too_little", [
-    ("artifacts/door_any_handover.npz", "lever", 0.2)])
+    ("tests/fixtures/door_any_handover.npz", "lever", 0.2)])
 def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it(policy_file, handle,
                                                                      too_little):
   policy = Policy.load(policy_file)
@@ -284,7 +284,7 @@ def test_from_a_turned_rl_end_pose_the_base_backs_out_lines_up_and_passes():
   at (−0.21, 0.14) m, turned 0.66 rad. Moving in holding the door from there slid the base
   into the jamb and left it stuck at the wall; now the hand lets go where it is, the base
   backs out, lines up with the doorway and drives through without touching anything."""
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   staged = run_full("push_ccw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
   assert staged.success and not staged.collided, staged.task.reason
   assert [r.name for r in staged.task.records][-2:] == ["PASS", "DRIVE"]
@@ -302,7 +302,7 @@ def test_trace_pipeline_draws_the_run_from_above(tmp_path, capsys):
   trace = importlib.util.module_from_spec(spec)
   spec.loader.exec_module(trace)
   png = tmp_path / "top.png"
-  trace.main("push_ccw", "lever", 0.75, "artifacts/door_any_handover_guard.npz",
+  trace.main("push_ccw", "lever", 0.75, "tests/fixtures/door_any_handover_guard.npz",
              plot=str(png))
   out = capsys.readouterr().out
   assert out.startswith("DONE") and "no collision" in out
@@ -315,7 +315,7 @@ def test_after_a_long_rl_pull_the_base_keeps_the_way_round_the_leaf_within_reach
   reach at its side: the base now turns toward the waypoint (``workspace.reach_turn``), where
   driving along its heading alone left the hand 9 cm short."""
   from mjxdoor.onboard.apf import workspace
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   clean = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
   assert clean.success and not clean.collided, clean.task.reason
   monkeypatch.setattr(workspace, "reach_turn", lambda *args: 0.0)
@@ -328,7 +328,7 @@ def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(mo
   the open leaf, and the folded hand would stand on its free edge (156 N, the hard limit).
   The pass now backs the base away until the fold clears the leaf (``back_away``)."""
   from mjxdoor.onboard.apf import pass_through
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
   assert clean.success and not clean.collided, clean.task.reason
   with monkeypatch.context() as patch:
@@ -347,7 +347,7 @@ def test_going_round_the_leaf_the_base_keeps_each_waypoint_well_within_reach():
   the edge 0.40 m from joint 1, inside the usual reach band but too near for a hand pointing
   along the leaf: the base keeps each waypoint at ``st4.around_reach`` (0.6 m). (Under the
   drivers' acceleration limits the pull ends elsewhere and 0.4 m gets round too.)"""
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   kept = run_full("pull_cw", "lever", 1.25, seed=0, policy=policy, masks="renderer")
   assert kept.success and not kept.collided, kept.task.reason
   assert any(r.name == "PASS" and r.outcome == "done" for r in kept.task.records)
@@ -358,7 +358,7 @@ def test_a_policy_pushing_a_knob_door_to_its_stop_is_seen_to_have_opened_it(monk
   hand's turn on the knob read 87°, and the policy pushed on against the stop until ST4 timed
   out. Read from the grasp point's path (``DoorOpener.observe_policy``), the door is open."""
   from mjxdoor.onboard.apf.opener import DoorOpener
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   cfg = APFConfig().with_changes({"st4.st4_timeout": 12.0})
   opened = run_full("push_cw", "knob", 0.75, seed=0, policy=policy, masks="renderer", cfg=cfg)
   assert opened.success and not opened.collided, opened.task.reason
@@ -376,7 +376,7 @@ def test_a_grip_that_slid_along_a_lever_still_finds_the_leafs_edge(monkeypatch):
   the leaf's near side. The circle held on the hinge line finds the edge; with free fits
   alone the push now fails by name instead of passing into the leaf (155 N)."""
   from mjxdoor.onboard.apf import door_arc
-  policy = Policy.load("artifacts/door_any_handover_guard.npz")
+  policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   found = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
   assert found.success and not found.collided, found.task.reason
   free = door_arc.fit_circle
@@ -591,3 +591,26 @@ def test_the_lidar_sees_a_released_closer_leaf_swing_shut_and_st4_says_so():
   assert "swung shut" in res.task.reason and "3." in res.task.reason, res.task.reason
   assert len(seen) >= 30 and max(b for _, b in seen) > np.radians(50.0)
   assert max(abs(a - b) for a, b in seen) < np.radians(2.0)
+
+
+def test_mjxdoor_apf_runs_st4_by_the_shipped_generalist_unless_told_another(monkeypatch):
+  from mjxdoor import cli
+  from mjxdoor.onboard import Policy
+  from mjxdoor.sim import apf_full
+  from mjxdoor.sim.compare import GENERALIST
+  seen = []
+
+  class Stop(Exception):
+    pass
+
+  def fake_run_full(*a, policy=None, **kw):
+    seen.append(policy)
+    raise Stop
+
+  monkeypatch.setattr(apf_full, "run_full", fake_run_full)
+  for extra, want in (([], GENERALIST), (["--policy", "tests/fixtures/door_any_signs.npz"],
+                                          "tests/fixtures/door_any_signs.npz")):
+    with pytest.raises(Stop):
+      cli.main(["apf", "--st4", "rl", "--door", "pull_cw", *extra])
+    assert seen[-1].metadata == Policy.load(want).metadata
+  assert GENERALIST.name == "door_any.npz" and GENERALIST.exists()

@@ -20,7 +20,7 @@ HAND_GUARDED = PolicyContract(observe_wrench=True, observe_door_signs=True,
                               action_space=layout.HAND_ACTIONS, action_speed=0.4,
                               open_angle=1.75, pull_handover_angle=1.0, wrist_guard=True)
 
-# Actions of the shipped policies on one fixed observation (rng 32: obs, then the wrench),
+# Actions of the older generalists (schema 1, kept as test fixtures) on one fixed observation (rng 32: obs, then the wrench),
 # told the signs (1, −1), computed by the schema-1 runtime before the contract existed.
 SHIPPED_ACTIONS = {
     "door_any_handover": [-0.66451444, 0.37848842, 0.99471391, -0.85494667, -0.94513977,
@@ -188,10 +188,10 @@ def test_a_file_with_a_bad_or_no_contract_is_refused_by_name(tmp_path):
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED_ACTIONS))
-def test_the_shipped_schema_1_policies_load_and_act_as_before(name):
-  """The older shipped files stay in schema 1 (their checksums are on record): ``Policy.load``
-  builds their contract from the old metadata, and they act as they always did."""
-  path = f"artifacts/{name}.npz"
+def test_the_schema_1_policies_load_and_act_as_before(name):
+  """The older generalists stay in schema 1 (their checksums are on record; now test fixtures):
+  ``Policy.load`` builds their contract from the old metadata, and they act as they always did."""
+  path = f"tests/fixtures/{name}.npz"
   policy = Policy.load(path)
   assert policy.metadata["schema_version"] == LEGACY_SCHEMA_VERSION
   assert policy.contract == SHIPPED_CONTRACTS[name]
@@ -214,7 +214,7 @@ def test_the_shipped_push_ccw_policy_carries_its_contract():
 
 
 def test_a_garbled_schema_1_file_is_refused_by_name(tmp_path):
-  shipped = "artifacts/door_any_signs.npz"
+  shipped = "tests/fixtures/door_any_signs.npz"
   with np.load(shipped, allow_pickle=False) as f:
     arrays = {k: f[k] for k in f.files}
   base = json.loads(str(arrays.pop("metadata")))

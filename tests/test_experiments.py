@@ -10,8 +10,7 @@ FILES = sorted(exp.EXPERIMENTS_DIR.glob("*.toml"))
 
 def test_the_shipped_experiments_are_there():
   names = {f.stem for f in FILES}
-  assert {"paper_push_ccw", "door_any", "door_any_signs", "door_any_safe",
-          "seg_handles"} <= names
+  assert {"paper_push_ccw", "door_any_real", "seg_handles"} <= names
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)

@@ -93,7 +93,7 @@ def test_files_that_are_not_npz_files_say_so_and_never_suggest_pickle(tmp_path, 
 
 
 def test_bad_readings_name_the_row_field_and_index_and_bad_signs_their_shape():
-  policy = Policy.load("artifacts/door_any_signs.npz")
+  policy = Policy.load("tests/fixtures/door_any_signs.npz")
   assert policy.contract.observe_door_signs
   obs = np.zeros((4, layout.OBS_SIZE))
   obs[2, layout.OBS_SLICES["lidar"].start + 3] = np.nan

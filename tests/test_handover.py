@@ -128,12 +128,13 @@ def test_training_can_evaluate_from_the_hand_over_postures(monkeypatch):
   seen = {}
   monkeypatch.setattr(runner, "make_grid_evaluator",
                       lambda *a, **kw: seen.update(kw) or "evaluator")
-  cfg = exp.load("door_any_all_handles", ["train.eval_from_start_postures=true"])
+  cfg = exp.load("door_any_real", ["train.eval_from_start_postures=true"])
   assert runner._grid_evaluator(cfg.make_env(), None, cfg.train) == "evaluator"  # pylint: disable=protected-access
   assert seen["start_postures"] is True and len(seen["psis"]) == 4
   # Without a postures file there is nothing to start from: refused when the file loads.
   with pytest.raises(ValueError, match="eval_from_start_postures needs env.doors.start_postures"):
-    exp.load("door_any_signs", ["train.eval_from_start_postures=true"])
+    exp.load("door_any_real", ["train.eval_from_start_postures=true",
+                               'env.doors.start_postures=""'])
 
 
 def test_training_judges_its_grid_at_contact_whatever_its_envelope(monkeypatch):

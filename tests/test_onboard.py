@@ -374,7 +374,7 @@ def test_a_handover_policys_pull_ends_handed_over_on_the_c_robot_and_in_mjx(tmp_
   a success, as its MJX episodes do; push doors and policies without one are unchanged."""
   from mjxdoor.benchmark import sim2sim
   from mjxdoor.sim import run_policy
-  shipped = "artifacts/door_any_signs.npz"  # opens a 1 m Pull-CCW door alone in ~10 periods
+  shipped = "tests/fixtures/door_any_signs.npz"  # opens a 1 m Pull-CCW door alone in ~10 periods
 
   def handover_at(arrays):
     meta = json.loads(str(arrays["metadata"]))

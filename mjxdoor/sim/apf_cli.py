@@ -1,8 +1,9 @@
 """``mjxdoor apf``: the whole task by the onboard APF pipeline on the simulated robot.
 
 Prints each subtask's outcome and duration, the estimated and the true handle pose, ψx and
-ψy, and the interaction metrics; ``--st4 rl --policy P`` runs ST4 by an exported policy
-(ST1–ST3 stay APF, as in the paper's real-world comparison).
+ψy, and the interaction metrics; ``--st4 rl`` runs ST4 by an exported policy, the shipped
+generalist unless ``--policy P`` names another (ST1–ST3 stay APF, as in the paper's
+real-world comparison).
 """
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
   p.add_argument("--width", type=door_width, default=0.9,
                  help="door width (m), %.1f–%.1f" % rs.SUPPORTED_DOOR_WIDTHS)
   p.add_argument("--st4", default="apf", choices=["apf", "rl"], help="ST4 controller")
-  p.add_argument("--policy", help="exported policy (.npz) for --st4 rl")
+  p.add_argument("--policy", help="exported policy (.npz) for --st4 rl (default: the shipped "
+                                   "generalist, artifacts/door_any.npz)")
   p.add_argument("--video", help="write the run to this .gif (or .mp4 with imageio-ffmpeg)")
   p.add_argument("--seed", type=int, default=0,
                  help="start pose (lateral offset, yaw) and, for real doors, the door")
@@ -81,10 +83,9 @@ def run(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s")
   policy = None
   if args.st4 == "rl":
-    if not args.policy:
-      raise ValueError("--st4 rl needs --policy FILE")
     from mjxdoor.onboard import Policy
-    policy = Policy.load(args.policy)
+    from mjxdoor.sim.compare import GENERALIST
+    policy = Policy.load(args.policy or GENERALIST)
   from mjxdoor import door_model
   door = door_model.of(args.door_dynamics, args.width, args.seed)
   r = run_full(args.door, args.handle, args.width, args.seed, policy=policy, video=args.video,

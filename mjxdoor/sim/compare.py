@@ -25,8 +25,8 @@ from mjxdoor import paper_results, provenance
 CONTROLLERS = ("apf", "rl")
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 SHIPPED_POLICIES = {"push_ccw": REPO_ROOT / "artifacts" / "door_push_ccw.npz"}
-GENERALIST = REPO_ROOT / "artifacts" / "door_any_handover_guard.npz"
-"""The policy for doors without a specialist."""
+GENERALIST = REPO_ROOT / "artifacts" / "door_any.npz"
+"""The policy for doors without a specialist: the real-door generalist (docs/GENERALIST.md)."""
 ST4_METRICS = ("st4_mean_force_n", "st4_peak_force_n", "st4_mean_torque_nm", "st4_peak_torque_nm",
                "st4_mean_joint_effort_nm", "st4_mean_joint_acc", "st4_mean_joint7_acc",
                "st4_moving_joint_acc", "st4_peak_door_speed", "st4_time_s", "guard_interventions")
