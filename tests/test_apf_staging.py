@@ -287,17 +287,24 @@ def test_driving_on_stops_short_of_a_leaf_across_the_doorway_and_says_so():
     return Readings(np.array(rs.HOME_QPOS), np.zeros(7), np.zeros(7), np.zeros(3), np.zeros(3),
                     pose, np.array([speed, 0.0, 0.0]))
 
-  r = facing_the_wall(gripper_to_lidar + 2.0)
-  drive = Drive(CFG, r, +1, +1)
-  assert drive(r, _scan(_leaf_across(gripper_to_lidar + 2.0))).command.v > 0.0
   near = gripper_to_lidar + STOP_MARGIN - 0.05
-  stop = drive(facing_the_wall(near), _scan(_leaf_across(near)))
-  assert stop.status == "failed" and "blocked" in stop.note
-  assert stop.command.v == 0.0 and stop.command.omega == 0.0
-  # As near, but out of the doorway (a pull door's leaf standing open beside the lane, seen
-  # at its edge as the base steers onto the line): not the shut door it watches for.
-  beside = drive(facing_the_wall(near + 0.5), _scan(_leaf_across(near)))
-  assert beside.status != "failed" and beside.command.v > 0.0
+  for psi_x in (+1, -1):
+    r = facing_the_wall(gripper_to_lidar + 2.0)
+    drive = Drive(CFG, r, psi_x, +1)
+    assert drive(r, _scan(_leaf_across(gripper_to_lidar + 2.0))).command.v > 0.0
+    stop = drive(facing_the_wall(near), _scan(_leaf_across(near)))
+    assert stop.status == "failed" and "blocked" in stop.note
+    assert stop.command.v == 0.0 and stop.command.omega == 0.0
+  # A leaf face along the lane's left edge, as near: blocking straight ahead, clear of the
+  # lane bent by the right turn the planner commands back onto the line.
+  from mjxdoor.onboard import lidar
+  face = [(x, 0.26) for x in np.linspace(near - 0.1, near + 0.6, 60)]
+  ranges, angles = _scan(face)
+  assert lidar.clear_ahead(ranges, angles, 0.28, 10) < near + 0.1
+  assert lidar.clear_ahead(ranges, angles, 0.28, 10, curvature=-1.0) == np.inf
+  turned = _readings((-1.2, LINE + 0.3, 0.33))
+  steering = Drive(CFG, turned, -1, +1)
+  assert steering(turned, (ranges, angles)).status != "failed"
   # At speed it stops sooner: it needs room to brake (0.29 m from 0.8 m/s, 0.15 m from the
   # 0.5 m/s a standing base reaches in one period).
   gap = gripper_to_lidar + STOP_MARGIN + 0.22

@@ -60,16 +60,18 @@ def footprint_ranges(angles) -> np.ndarray:
   return np.minimum(to_front, to_side)
 
 
-def clear_ahead(ranges, angles, half_width: float, min_returns: int) -> float:
+def clear_ahead(ranges, angles, half_width: float, min_returns: int,
+                curvature: float = 0.0) -> float:
   """How far ahead of the LiDAR (m, along the base's heading) an obstacle stands in the lane
-  ``half_width`` either side of the base's axis: the ``min_returns``-th nearest return inside
-  it, or inf if fewer fall there. A shut leaf across a doorway fills the lane with returns; a
-  jamb at its edge, or one noisy beam, gives a few."""
+  ``half_width`` either side of the path the base turns onto (``curvature`` ω/v, 1/m, left
+  positive; the lane's centre at y = curvature·x²/2): the ``min_returns``-th nearest return
+  inside it, or inf if fewer fall there. A shut leaf across a doorway fills the lane with
+  returns; a jamb at its edge, or one noisy beam, gives a few."""
   ranges, angles = np.asarray(ranges, float), np.asarray(angles, float)
   hit = np.isfinite(ranges)
   r = np.where(hit, ranges, 0.0)
   x, y = r * np.cos(angles), r * np.sin(angles)
-  inside = hit & (x > 0.0) & (np.abs(y) <= half_width)
+  inside = hit & (x > 0.0) & (np.abs(y - 0.5 * curvature * x ** 2) <= half_width)
   ahead = np.sort(x[inside])
   return float(ahead[min_returns - 1]) if ahead.size >= min_returns else math.inf
 

@@ -79,11 +79,6 @@ jambs of a 0.75 m doorway stand 4.5 cm outside the robot's 0.66 m and stay out o
 BLOCKED_RETURNS = 10
 """Returns in that lane that make an obstacle: a shut leaf 0.5 m ahead fills it with about
 130 (0.5° beams); a noisy beam or a jamb's corner gives one or two."""
-DOORWAY_SLAB = 0.15
-"""Only returns this near the wall's plane (m, door frame) count: a leaf shut across the
-doorway stands within it. A pull door's leaf standing open beside the lane stands out of it,
-and a base turned toward that leaf as it steers onto the line (0.33 rad, 0.75 m Pull-CW door
-after an RL pull) saw its face at the lane's edge 0.2 m ahead of the gripper."""
 STOP_MARGIN = 0.15
 """What the robot keeps (m) between its folded gripper and an obstacle in the lane, beyond
 the distance it needs to stop from its speed (one period at it, then the drivers' ramp)."""
@@ -347,7 +342,7 @@ class Drive:
     self.t += cfg.control_dt
     base = base_planner.drive_to(r.base_pose, (self.until + 0.2, self.line_y), cfg,
                                  max_v=DRIVE_SPEED if self.push else None)
-    blocked = self._blocked(r, scan, base[0]) if scan is not None else None
+    blocked = self._blocked(r, scan, base) if scan is not None else None
     if blocked:
       cmd, _ = joint_move(r, Q_INIT, cfg)
       return Step(cmd, FAILED, blocked)
@@ -358,18 +353,20 @@ class Drive:
       return Step(cmd, FAILED, "did not get through the doorway in 30 s")
     return Step(cmd)
 
-  def _blocked(self, r: Readings, scan, v: float) -> str | None:
-    """Why the robot must not drive on toward ``v`` (m/s): an obstacle in its lane, in the
-    doorway, nearer than it could stop from the speed it reaches this period. A leaf that a closer swung shut while the robot lined up stands across the
-    doorway; driven into, the folded gripper met it at 409 N (an RL ST4's 0.9 m Push-CW door,
-    re-latched, ``mjxdoor compare``)."""
-    ranges, angles = (np.asarray(a, float) for a in scan)
-    x, _, yaw = r.base_pose
-    hit_x = x + rs.LIDAR_XYZ[0] * np.cos(yaw) + np.where(np.isfinite(ranges), ranges, 0.0) * np.cos(
-        yaw + angles)
-    in_doorway = np.where(np.abs(hit_x) < DOORWAY_SLAB, ranges, np.inf)
-    ahead = lidar.clear_ahead(in_doorway, angles, rs.ROBOT_WIDTH / 2 - LANE_MARGIN,
-                              BLOCKED_RETURNS)
+  def _blocked(self, r: Readings, scan, base: tuple[float, float]) -> str | None:
+    """Why the robot must not drive on with ``base`` (v m/s, ω rad/s): an obstacle in the
+    lane it turns onto nearer than it could stop from the speed it reaches this period.
+
+    A leaf that a closer swung shut while the robot lined up stands across the doorway;
+    driven into, the folded gripper met it at 409 N (an RL ST4's 0.9 m Push-CW door,
+    re-latched, ``mjxdoor compare``). The lane bends with the turn: a base turned 0.33 rad
+    toward a pull door's open leaf as it steered onto the line (0.75 m Pull-CW door after an
+    RL pull) saw the leaf's face at a straight lane's edge 0.2 m ahead of the gripper, and
+    turned away from it."""
+    v, omega = base
+    curvature = omega / v if v > 1e-3 else 0.0
+    ahead = lidar.clear_ahead(*scan, rs.ROBOT_WIDTH / 2 - LANE_MARGIN, BLOCKED_RETURNS,
+                              curvature)
     free = ahead - (arm_model.HOME_REACH - rs.LIDAR_XYZ[0])
     heading = np.array([np.cos(r.base_pose[2]), np.sin(r.base_pose[2])])
     now = float(r.base_vel[:2] @ heading)
