@@ -48,6 +48,10 @@ class PassHandoff(NamedTuple):
 class DoorOpener:
   """Call ``begin`` once with the hand on the unlatched handle, then once per period."""
 
+  watches_leaf = False
+  """The hand holds a push door's leaf throughout: ``step`` wants no LiDAR scan
+  (``PullThenPush`` does once it lets go)."""
+
   def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int, handle=None):
     """``handle``: the handle held (a ``HandleType``; None: not known), which paces the
     hand's turn (``st4.turn_radius``)."""

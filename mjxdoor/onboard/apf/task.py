@@ -198,8 +198,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
                     f"door at {np.degrees(opener.angle):.0f}° (estimated)")
     elif name == "ST4":
       # A pull's released leaf is watched with the LiDAR (scans cost rays: only then).
-      watching = getattr(opener, "watches_leaf", False)
-      step = opener.step(r, robot.lidar_scan()) if watching else opener.step(r)
+      step = opener.step(r, robot.lidar_scan()) if opener.watches_leaf else opener.step(r)
     elif name == "DRIVE":
       step = current(r, robot.lidar_scan())
     else:
