@@ -245,6 +245,21 @@ def test_on_a_pull_door_the_policy_pulls_and_apf_lets_go_and_pushes():
     APFConfig().with_changes({"guard.rl_pull_handover": 0.5})
 
 
+def test_apf_takes_a_pull_over_from_a_policy_too_slow_and_pulls_the_door_on():
+  """A policy that pulls a door less than ``POLICY_MIN_TURN`` in ``POLICY_SLOW_TIME`` hands
+  the pull to APF, which pulls on from there (the generalist crept Pull-CW knob doors and ST4
+  timed out). A still policy commands for exactly that long; APF then opens the door."""
+  from mjxdoor.onboard.apf import pull_then_push
+  cfg = APFConfig().with_changes({"st4.st4_timeout": 9.0})
+  still, widest = _StillPolicy(), [0.0]
+  on_step = lambda robot, t: widest.__setitem__(0, max(widest[0], robot.door_angle()))
+  r = run_full("pull_ccw", "lever", 0.9, seed=0, cfg=cfg, policy=still, masks="renderer",
+               on_step=on_step)
+  assert len(still.observations) == round(pull_then_push.POLICY_SLOW_TIME / cfg.control_dt)
+  assert r.task.apf_took_over_at is not None and r.task.apf_took_over_at < 0.2
+  assert widest[0] > r.task.apf_took_over_at + 0.3  # APF pulled it on
+
+
 def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angle():
   """``guard.rl_push_handover_angle``: past it (estimated), APF's opener opens the push door on from
   where the policy left it. ST3 hands over a door already ajar, so with the angle below that

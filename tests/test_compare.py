@@ -88,6 +88,10 @@ def test_several_door_types_and_handles_are_planned_and_judged_per_type():
               success=not (r.controller == "rl" and r.door == "pull_cw" and r.seed == 0
                            and r.handle == "bar"))
           for r in runs]
+  # APF took one RL pull over, at 0.3 rad; none of the others.
+  for r in rows:
+    took = r["controller"] == "rl" and r["door"] == "pull_cw" and r["seed"] == 1 and r["handle"] == "bar"
+    r["st4"] |= {"apf_took_over": float(took), "apf_took_over_at": 0.3 if took else None}
   agg = compare.aggregates(rows)
   assert agg["rl"]["success_rate"] == pytest.approx(7 / 8)
   assert agg["by_door"]["pull_cw"]["rl"]["success_rate"] == pytest.approx(3 / 4)
@@ -96,8 +100,11 @@ def test_several_door_types_and_handles_are_planned_and_judged_per_type():
   assert rat["by_door"]["push_ccw"]["st4_peak_force_n"] == pytest.approx(2.0)
   assert rat["by_door"]["pull_cw"]["st4_peak_force_n"] == pytest.approx(1.0)
   assert rat["st4_peak_force_n"] == pytest.approx(15.0 / 10.0)
+  assert agg["by_door"]["pull_cw"]["rl"]["apf_took_over"] == pytest.approx(1 / 4)
+  assert "apf_took_over" not in rat and "apf_took_over" not in rat["by_door"]["pull_cw"]
   md = compare.markdown({"meta": {"door": ["push_ccw", "pull_cw"], "handle": ["lever", "bar"],
                                   "door_dynamics": "real"},
                          "aggregates": agg, "ratios": rat, "runs": rows})
   assert "push_ccw, pull_cw" in md and "| opening type |" in md
-  assert "| pull_cw | 4 | 1 | 0.75 | 1 |" in md
+  assert "| pull_cw | 4 | 1 | 0.75 | 1 | 1 | 1 | 0.25 |" in md
+  assert md.count("(APF took ST4 over at 17°)") == 1

@@ -29,8 +29,12 @@ GENERALIST = REPO_ROOT / "artifacts" / "door_any.npz"
 """The policy for doors without a specialist: the real-door generalist (docs/GENERALIST.md)."""
 ST4_METRICS = ("st4_mean_force_n", "st4_peak_force_n", "st4_mean_torque_nm", "st4_peak_torque_nm",
                "st4_mean_joint_effort_nm", "st4_mean_joint_acc", "st4_mean_joint7_acc",
-               "st4_moving_joint_acc", "st4_peak_door_speed", "st4_time_s", "guard_interventions")
-"""Per-run numbers of the ST4 window, averaged in ``aggregates`` over the runs that reached ST4."""
+               "st4_moving_joint_acc", "st4_peak_door_speed", "st4_time_s", "guard_interventions",
+               "apf_took_over")
+"""Per-run numbers of the ST4 window, averaged in ``aggregates`` over the runs that reached ST4
+(``apf_took_over``, 1 or 0 per run, so averages to the share of an RL ST4's runs that APF's
+opener took over: ``TaskResult.apf_took_over_at``)."""
+NOT_RATIOS = ("guard_interventions", "apf_took_over")
 PAPER_METRIC = {"st4_mean_force_n": "mean_force", "st4_peak_force_n": "peak_force",
                 "st4_mean_torque_nm": "mean_torque", "st4_peak_torque_nm": "peak_torque",
                 "st4_mean_joint_effort_nm": "mean_joint_effort",
@@ -131,6 +135,8 @@ def run_one(run: Run) -> dict:
   st4 = st4_window(trace, r.task.records)
   if st4 is not None:
     st4["guard_interventions"] = r.task.guard_interventions
+    st4["apf_took_over"] = float(r.task.apf_took_over_at is not None)
+    st4["apf_took_over_at"] = r.task.apf_took_over_at
   return record | {"success": bool(r.success), "state": r.task.state, "reason": r.task.reason,
                    "collided": bool(r.collided), "max_clear_width": r.max_clear_width,
                    "st4_success": bool(st4 is not None and st4["st4_outcome"] == "done"),
@@ -212,7 +218,7 @@ def ratios(agg: dict) -> dict:
   if not a or not b:
     return {}
   out = {m: a[m] / b[m] for m in ST4_METRICS
-         if a.get(m) and b.get(m) and m not in ("guard_interventions",)}
+         if a.get(m) and b.get(m) and m not in NOT_RATIOS}
   if "by_door" in agg:
     out["by_door"] = {d: ratios(sub) for d, sub in agg["by_door"].items()}
   return out
@@ -237,14 +243,16 @@ def markdown(result: dict) -> str:
                 "are the simulated robot's ST4 windows.", ""]
   if "by_door" in agg:
     lines += ["| opening type | runs | APF success | RL success | APF/RL peak N | "
-              "APF/RL mean N | APF/RL joint acc |", "|---|---|---|---|---|---|---|"]
+              "APF/RL mean N | APF/RL joint acc | RL ST4s APF took over |",
+              "|---|---|---|---|---|---|---|---|"]
     for d, sub in agg["by_door"].items():
       r = rat.get("by_door", {}).get(d, {})
       lines.append(f"| {d} | {sub.get('rl', sub.get('apf', {})).get('runs', 0)} | "
                    f"{fmt(sub.get('apf', {}).get('success_rate'))} | "
                    f"{fmt(sub.get('rl', {}).get('success_rate'))} | "
                    f"{fmt(r.get('st4_peak_force_n'))} | {fmt(r.get('st4_mean_force_n'))} | "
-                   f"{fmt(r.get('st4_mean_joint_acc'))} |")
+                   f"{fmt(r.get('st4_mean_joint_acc'))} | "
+                   f"{fmt(sub.get('rl', {}).get('apf_took_over'))} |")
     lines.append("")
   lines += [
             "| controller | door | handle | width | yaw | seed | success | ST4 | ST4 s | peak N | "
@@ -257,8 +265,15 @@ def markdown(result: dict) -> str:
                  f"{'yes' if r['success'] else 'no'} | {s.get('st4_outcome', '–')} | "
                  f"{fmt(s.get('st4_time_s'))} | {fmt(s.get('st4_peak_force_n'))} | "
                  f"{fmt(s.get('st4_mean_force_n'))} | {fmt(s.get('st4_mean_joint_acc'))} | "
-                 f"{r['state']}{': ' + r['reason'] if r.get('reason') else ''} |")
+                 f"{r['state']}{': ' + r['reason'] if r.get('reason') else ''}"
+                 f"{_takeover(s)} |")
   return "\n".join(lines) + "\n"
+
+
+def _takeover(st4: dict) -> str:
+  """A run row's note on APF taking ST4 over from the policy, if it did."""
+  at = st4.get("apf_took_over_at")
+  return "" if at is None else f" (APF took ST4 over at {np.degrees(at):.0f}°)"
 
 
 def plot(rows: list[dict], path) -> bool:

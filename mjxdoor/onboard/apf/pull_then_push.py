@@ -41,6 +41,12 @@ PUSH_DEPTH = 0.01
 """How far the push target lies inside the leaf's face (m): keeps the side in contact."""
 SHUT_ANGLE = 0.05
 """A released leaf the LiDAR places below this angle (rad) has swung shut: a closer did it."""
+POLICY_SLOW_TIME = 5.0
+POLICY_MIN_TURN = 0.05
+"""A policy's pull that turned the door less than this (rad) in the last ``POLICY_SLOW_TIME``
+(s) is too slow, and APF's pull takes over from where it is (``policy_slow``). APF's own pull
+turns a door 0.1-0.2 rad/s; the real-door generalist crept a 0.9 m Pull-CW knob door from 19°
+to 32° in 30 s and ST4 timed out (docs/FINDINGS.md)."""
 
 
 def _rot2(a: float) -> np.ndarray:
@@ -64,6 +70,8 @@ class PullThenPush:
     self.leaf: tuple[np.ndarray, np.ndarray] | None = None
     self.felt = False  # whether the push from inside has met the leaf
     self.t_released = 0.0  # time since the hand let go (s)
+    self.taken_over = False
+    """Whether APF's pull took the door from a policy's (``policy_slow``)."""
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -137,6 +145,13 @@ class PullThenPush:
   def _next(self, phase):
     self.phase, self.t = phase, 0.0
     self.pi.reset()
+
+  def policy_slow(self, control_dt: float) -> bool:
+    """Whether the pull so far, a policy's, turned the door less than ``POLICY_MIN_TURN`` in
+    the last ``POLICY_SLOW_TIME`` (the door's angle by the hand's turn, ``pull.history``)."""
+    periods = int(round(POLICY_SLOW_TIME / control_dt))
+    hist = self.pull.history[-periods:]
+    return len(hist) == periods and max(hist) - min(hist) < POLICY_MIN_TURN
 
   def track_pull(self, r: Readings) -> str | None:
     """The pull phase's bookkeeping, whoever pulls (APF's opener, or an RL ST4 policy, which

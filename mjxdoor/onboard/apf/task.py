@@ -60,6 +60,10 @@ class TaskResult:
   reason: str = ""
   guard_interventions: int = 0
   """ST4 periods in which the wrist guard slowed an RL policy or complied for it."""
+  apf_took_over_at: float | None = None
+  """The door angle (rad, estimated) at which APF's opener took ST4 over from an RL policy:
+  ``guard.rl_push_handover_angle``, or a pull too slow (``PullThenPush.policy_slow``). None: it
+  did not (APF letting go of a pull at ``st4.pull_release_angle`` is the plan, not a takeover)."""
 
   @property
   def passed(self) -> bool:
@@ -116,9 +120,10 @@ def _rl_st4(policy, robot, r: rd.Readings, door_signs, cfg: APFConfig = APFConfi
 def _policy_pulls(opener) -> bool:
   """Whether an RL ST4 still commands: on a pull door that APF finishes
   (``guard.rl_pull_handover``) only until APF's pull phase would let go; on a push door until APF
-  takes it over (``guard.rl_push_handover_angle``), if it does."""
+  takes it over (``guard.rl_push_handover_angle``), if it does; on either, until APF's pull takes
+  over a policy's that is too slow (``PullThenPush.policy_slow``)."""
   if isinstance(opener, PullThenPush):
-    return opener.phase == "pull"
+    return opener.phase == "pull" and not opener.taken_over
   return not opener.taken_over
 
 
@@ -181,13 +186,19 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       if isinstance(opener, PullThenPush):  # the policy is the pull phase; APF goes on
         opener.pull.observe(h)
         why = opener.track_pull(r)
-        step = Step(_raw(qd, v, w), FAILED if why else "running",
-                    why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)")
+        note = why or f"pulled to {np.degrees(opener.angle):.0f}° (estimated)"
+        if not why and opener.phase == "pull" and opener.policy_slow(cfg.control_dt):
+          opener.taken_over = True  # APF pulls on from the next period
+          result.apf_took_over_at = opener.angle
+          note = f"the policy's pull is too slow: APF pulls on from {np.degrees(opener.angle):.0f}°"
+          log.info("%6.1f s  %s", t, note)
+        step = Step(_raw(qd, v, w), FAILED if why else "running", note)
       else:
         opener.observe_policy(h)
         # APF opens on from the next period.
         if 0 < cfg.guard.rl_push_handover_angle <= opener.angle:
           opener.taken_over = True
+          result.apf_took_over_at = opener.angle
         # The policy's training episodes ended at its open angle: past it, it would go on
         # pushing a door already at its stop (the wrist force then spikes past the limit).
         trained = policy.contract.open_angle
