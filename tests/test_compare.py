@@ -64,6 +64,26 @@ def test_compare_refuses_a_bad_policy_file_before_any_run(tmp_path, capsys):
   assert not (tmp_path / "o").exists()
 
 
+def test_one_controller_alone_is_planned_aggregated_and_written_without_ratios():
+  """``--controllers rl``: only the RL half of the same doors (a policy's change measured
+  without rerunning APF); its table has RL's numbers and no APF/RL ratio."""
+  both = compare.plan(["pull_cw"], ["knob"], [0.75, 0.9], 2)
+  rl = compare.plan(["pull_cw"], ["knob"], [0.75, 0.9], 2, controllers=["rl"])
+  assert rl == [r for r in both if r.controller == "rl"] and len(rl) == 4
+  rows = [{"controller": r.controller, "door": r.door, "handle": r.handle, "width": r.width,
+           "seed": r.seed, "start_yaw": 0.0, "success": r.seed == 0, "st4_success": True,
+           "state": "DONE", "door_force_at_handle_n": 5.0,
+           "st4": {m: 2.0 for m in compare.ST4_METRICS} | {"apf_took_over_at": None}}
+          for r in rl]
+  agg = compare.aggregates(rows)
+  assert "apf" not in agg and agg["rl"]["success_rate"] == 0.5 and compare.ratios(agg) == {}
+  md = compare.markdown({"meta": {"door": "pull_cw", "handle": "knob", "door_dynamics": "real"},
+                         "aggregates": agg, "ratios": {}, "runs": rows})
+  assert "| success_rate | – | 0.5 | – |" in md
+  with pytest.raises(ValueError, match="controllers must be some of"):
+    compare.plan(["pull_cw"], ["knob"], [0.9], 1, controllers=["mpc"])
+
+
 def test_several_door_types_and_handles_are_planned_and_judged_per_type():
   """``--door all --handle all``: every type × handle × start for both controllers, each
   type's RL runs with its own default policy; aggregates and APF/RL ratios per type too."""

@@ -150,10 +150,14 @@ def _start_yaw(seed: int) -> float:
 
 
 def plan(door, handle, widths, seeds: int, policy=None, yaws=None,
-         door_dynamics: str = "real", guard: bool = False, masks: str = "renderer") -> list[Run]:
-  """Both controllers on every opening type × handle × width × start (seeds, or the
-  ``yaws`` × seeds of ``--grid``). ``door`` and ``handle``: one name or several; each door
-  type's RL runs use ``policy`` or, without one, its default policy."""
+         door_dynamics: str = "real", guard: bool = False, masks: str = "renderer",
+         controllers=CONTROLLERS) -> list[Run]:
+  """The ``controllers`` (both by default) on every opening type × handle × width × start
+  (seeds, or the ``yaws`` × seeds of ``--grid``). ``door`` and ``handle``: one name or
+  several; each door type's RL runs use ``policy`` or, without one, its default policy."""
+  unknown = set(controllers) - set(CONTROLLERS)
+  if unknown or not controllers:
+    raise ValueError(f"controllers must be some of {CONTROLLERS}, got {list(controllers)}")
   doors = [door] if isinstance(door, str) else list(door)
   handles = [handle] if isinstance(handle, str) else list(handle)
   starts = [(s, None) for s in range(seeds)] if yaws is None else [
@@ -163,7 +167,8 @@ def plan(door, handle, widths, seeds: int, policy=None, yaws=None,
     rl_policy = str(policy or default_policy(d))
     runs += [Run(c, d, h, float(w), s, y, rl_policy if c == "rl" else None, door_dynamics,
                  guard, masks)
-             for h in handles for w in widths for s, y in starts for c in CONTROLLERS]
+             for h in handles for w in widths for s, y in starts for c in CONTROLLERS
+             if c in controllers]
   return runs
 
 
@@ -352,6 +357,8 @@ def add_parser(subparsers):
   p.add_argument("--guard", action="store_true", help="run the RL policy behind the wrist guard")
   p.add_argument("--masks", default="renderer", choices=["learned", "renderer", "bbox"],
                  help="ST1's handle mask (default: the renderer's ground truth)")
+  p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS,
+                 help="run only these (default: both; one alone gives no APF/RL ratios)")
   p.add_argument("--workers", type=int, default=2)
   p.add_argument("--out", default="runs/compare", help="output directory")
   p.add_argument("--quiet", action="store_true")
@@ -366,12 +373,13 @@ def _main(args) -> int:
   doors = list(OPENINGS) if "all" in args.door else list(dict.fromkeys(args.door))
   handles = list(HANDLES) if "all" in args.handle else list(dict.fromkeys(args.handle))
   from mjxdoor.onboard import Policy
-  for policy in {args.policy} if args.policy else {default_policy(d) for d in doors}:
-    Policy.load(policy)  # a bad file is named before any run starts
+  if "rl" in args.controllers:
+    for policy in {args.policy} if args.policy else {default_policy(d) for d in doors}:
+      Policy.load(policy)  # a bad file is named before any run starts
   widths = paper_results.WIDTHS if args.grid else args.width
   yaws = paper_results.YAWS if args.grid else None
   runs = plan(doors, handles, widths, args.seeds, args.policy, yaws, args.door_dynamics,
-              args.guard, args.masks)
+              args.guard, args.masks, list(dict.fromkeys(args.controllers)))
   import sys
   result = compare(runs, args.out, args.workers, not args.quiet,
                    command="mjxdoor " + " ".join(sys.argv[1:]))
