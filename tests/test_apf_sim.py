@@ -260,6 +260,24 @@ def test_apf_takes_a_pull_over_from_a_policy_too_slow_and_pulls_the_door_on():
   assert widest[0] > r.task.apf_took_over_at + 0.3  # APF pulled it on
 
 
+def test_after_a_turned_policy_pull_the_push_from_inside_squares_the_base_and_the_robot_passes():
+  """The generalist pulls the 1.25 m Pull-CCW lever door of seed 1 (no closer) and leaves its
+  base turned 0.44 rad. Pushing the leaf on from inside from there folded the elbow to its
+  limit by 70°, the leaf still in the base's lane, and DRIVE stopped short of it. The base now
+  turns square while the side pushes, and the robot gets through untouched."""
+  from mjxdoor import door_model
+  from mjxdoor.sim.compare import GENERALIST
+  yaws = []
+  r = run_full("pull_ccw", "lever", 1.25, seed=1, masks="renderer", policy=Policy.load(GENERALIST),
+               door=door_model.of("real", 1.25, 1),
+               on_step=lambda robot, t: yaws.append((t, float(robot.odometry()[0][2]))))
+  assert r.success and not r.collided, r.task.reason
+  st4 = next(rec for rec in r.task.records if rec.name == "ST4")
+  turned = max(abs(y) for t, y in yaws if st4.entered_s < t < st4.exited_s)
+  squared = abs(next(y for t, y in yaws if t >= st4.exited_s - 1e-6))
+  assert turned > 0.35 and squared < 0.1
+
+
 def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angle():
   """``guard.rl_push_handover_angle``: past it (estimated), APF's opener opens the push door on from
   where the policy left it. ST3 hands over a door already ajar, so with the angle below that
@@ -341,15 +359,20 @@ def test_after_a_long_rl_pull_the_base_keeps_the_way_round_the_leaf_within_reach
 def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(monkeypatch):
   """Seed 1 of the same door: pushed open from inside, the base stands turned 0.7 rad toward
   the open leaf, and the folded hand would stand on its free edge (156 N, the hard limit).
-  The pass now backs the base away until the fold clears the leaf (``back_away``)."""
-  from mjxdoor.onboard.apf import pass_through
+  The pass now backs the base away until the fold clears the leaf (``back_away``). (The push
+  from inside now also squares the base, ``pull_then_push.square_turn``; either saves this
+  door, neither does not.)"""
+  from mjxdoor.onboard.apf import pass_through, pull_then_push
   policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
   clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
   assert clean.success and not clean.collided, clean.task.reason
   with monkeypatch.context() as patch:
+    patch.setattr(pull_then_push, "square_turn", lambda *args: 0.0)
+    backed = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
     patch.setattr(pass_through, "BACK_AWAY_MAX", 0.0)
     folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
-  assert not folded_into.success  # (now held up in the doorway: DRIVE runs out of time)
+  assert backed.success and not backed.collided, backed.task.reason
+  assert not folded_into.success
   # On the 0.9 m door the arm ended in another IK branch (joint 4 4.5 rad from q_init): its
   # move home sweeps wider, and the base keeps FAR_SWEEP_MARGIN more off the leaf. (Under the
   # drivers' acceleration limits that sweep no longer strikes the leaf without the margin.)
@@ -606,6 +629,24 @@ def test_the_lidar_sees_a_released_closer_leaf_swing_shut_and_st4_says_so():
   assert "swung shut" in res.task.reason and "3." in res.task.reason, res.task.reason
   assert len(seen) >= 30 and max(b for _, b in seen) > np.radians(50.0)
   assert max(abs(a - b) for a, b in seen) < np.radians(2.0)
+
+
+def test_after_a_policy_pull_the_lidar_measures_the_leaf_and_sees_a_closer_shut_it(monkeypatch):
+  """The generalist's pull of the 1.1 m Pull-CCW lever door (seed 0, a closer) bends the grasp
+  point's path, and the hinge fitted to it reads the leaf 1.3 m wide. Watched about that
+  hinge, the leaf the closer shut went unseen and ST4 blamed the width ("the push never met
+  the leaf"). Measured by the LiDAR as the hand lets go (``leaf_scan.leaf_line``), it is seen
+  shut."""
+  from mjxdoor import door_model
+  from mjxdoor.onboard.apf import leaf_scan
+  from mjxdoor.sim.compare import GENERALIST
+  door, policy = door_model.of("real", 1.1, 0), Policy.load(GENERALIST)
+  assert door.closer_moment > 10.0
+  seen = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door)
+  assert "the leaf swung shut" in seen.task.reason, seen.task.reason
+  monkeypatch.setattr(leaf_scan, "leaf_line", lambda *args: None)
+  blind = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door)
+  assert "the push never met the leaf (its estimate, 1.3" in blind.task.reason, blind.task.reason
 
 
 def test_mjxdoor_apf_runs_st4_by_the_shipped_generalist_unless_told_another(monkeypatch):

@@ -575,3 +575,27 @@ def test_the_lidar_places_a_leaf_at_its_angle_and_says_nothing_without_returns()
   ranges, beams = np.linalg.norm(rel, axis=1), np.arctan2(rel[:, 1], rel[:, 0]) - pose[2]
   back = leaf_scan.scan_points_door(np.r_[ranges, np.inf], np.r_[beams, 0.0], pose)
   assert np.allclose(back, leaf)
+
+
+def test_the_lidar_measures_a_leafs_hinge_angle_and_edge_where_the_pull_misread_them():
+  """``leaf_scan.leaf_line``: from a pull's estimate 8 cm off the hinge and 5° off the angle
+  (a policy's grip slid along the lever), the returns' line gives the hinge within 1 cm, the
+  angle within 1°, and the edge no nearer than it is (an edge put too near would send the
+  hand round into the leaf). A leaf near the wall's plane, or no leaf, gives None."""
+  from mjxdoor.onboard.apf import leaf_scan
+  rng = np.random.default_rng(1)
+  hinge, closed, hinge_x = np.array([-0.02, -0.625]), np.array([0.0, 1.0]), -0.02
+  wall = np.array([[-0.05, y] for y in np.r_[np.linspace(-2.0, -0.7, 20), np.linspace(0.7, 2.0, 20)]])
+  for angle, width in ((0.85, 1.25), (1.2, 0.75), (0.6, 1.5)):
+    edge = width - 0.005
+    along = np.arange(0.05, edge, 0.015)
+    leaf = hinge + along[:, None] * np.array([-np.sin(angle), np.cos(angle)])
+    points = np.vstack([leaf, wall, [[-3.0, 0.4]]]) + rng.normal(0.0, 0.008, (len(leaf) + 41, 2))
+    guess = hinge + np.array([0.08, -0.05])
+    line = leaf_scan.leaf_line(points, guess, closed, +1, angle - 0.08, hinge_x, width + 0.1)
+    assert np.linalg.norm(line.hinge - hinge) < 0.01
+    assert line.angle == pytest.approx(angle, abs=np.radians(1.0))
+    assert abs(line.edge - edge) < 0.03
+  near_wall = hinge + np.arange(0.05, 1.0, 0.015)[:, None] * np.array([-np.sin(0.1), np.cos(0.1)])
+  assert leaf_scan.leaf_line(near_wall, hinge, closed, +1, 0.1, hinge_x, 1.1) is None
+  assert leaf_scan.leaf_line(wall, hinge, closed, +1, 0.85, hinge_x, 1.3) is None

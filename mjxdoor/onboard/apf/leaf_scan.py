@@ -8,6 +8,8 @@ is doing.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from mjxdoor import robot_spec as rs
@@ -49,3 +51,54 @@ def leaf_angle(points_door, hinge, closed_dir, rotation: int, width: float) -> f
   if inside.sum() < MIN_RETURNS:
     return None
   return float(np.median(phi[inside]))
+
+LINE_BAND = 0.025
+"""Returns within this (m) of the fitted leaf line are the leaf's; the LiDAR's noise is about
+1 cm at 2 m."""
+ANGLE_WINDOW = 0.3
+"""How far (rad) from the expected angle about the expected hinge a return may lie to count
+as the leaf's before the line is fitted: the estimate the pull hands over is off by 5–10°."""
+MIN_WALL_ANGLE = 0.25
+"""Below this angle (rad) the leaf lies too near the wall's plane for its line to cross the
+hinge line at a trustworthy point."""
+
+
+class LeafLine(NamedTuple):
+  """A leaf placed by the LiDAR alone (door frame)."""
+  hinge: np.ndarray
+  """Where the leaf's face meets the hinge line x = ``hinge_x`` (2,)."""
+  angle: float
+  """Its angle (rad, 0 closed, in the sense it opens)."""
+  edge: float
+  """How far its free edge lies from the hinge (m): the farthest return along it."""
+
+
+def leaf_line(points_door, hinge_guess, closed_dir, rotation: int, angle_guess: float,
+              hinge_x: float, max_width: float) -> LeafLine | None:
+  """The leaf's face as a line fitted to the returns near where the pull left it (about
+  ``hinge_guess`` at ``angle_guess``), crossed with the hinge line x = ``hinge_x``: hinge,
+  angle and free edge measured, not inferred from the hand's path. A grip that slid along a
+  lever bends that path, and the hinge fitted to it read a 1.25 m leaf as 1.35 m. None
+  when too few returns fall there, or the leaf lies too near the wall's plane."""
+  p = np.asarray(points_door, float)
+  v = p - np.asarray(hinge_guess, float)[:2]
+  u = np.asarray(closed_dir, float)
+  radius = np.linalg.norm(v, axis=1)
+  phi = rotation * np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], v @ u)
+  near = ((radius > HINGE_CLEARANCE) & (radius < max_width + 0.15)
+          & (np.abs(phi - angle_guess) < ANGLE_WINDOW))
+  for _ in range(2):  # fit, then refit to the returns near the first line
+    if near.sum() < MIN_RETURNS:
+      return None
+    centre = p[near].mean(axis=0)
+    _, _, vt = np.linalg.svd(p[near] - centre, full_matrices=False)
+    direction = vt[0]
+    off = np.abs((p - centre) @ np.array([-direction[1], direction[0]]))
+    near = near & (off < LINE_BAND)
+  if near.sum() < MIN_RETURNS or abs(direction[0]) < np.sin(MIN_WALL_ANGLE):
+    return None
+  hinge = centre + (hinge_x - centre[0]) / direction[0] * direction
+  if (p[near] - hinge).mean(axis=0) @ direction < 0:
+    direction = -direction  # from the hinge toward the leaf
+  angle = float(rotation * np.arctan2(u[0] * direction[1] - u[1] * direction[0], direction @ u))
+  return LeafLine(hinge, angle, float(np.max((p[near] - hinge) @ direction)))

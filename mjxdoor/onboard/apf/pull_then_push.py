@@ -24,6 +24,7 @@ from mjxdoor.onboard.apf.force_feedback import ForcePI
 from mjxdoor.onboard.apf.opener import DoorOpener, PassHandoff
 from mjxdoor.onboard.apf.readings import Readings, hand_state, to_base
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, hand_to
+from mjxdoor.onboard.spatial import wrap_angle
 
 GRIPPER_OPEN = 0.09
 SIDE = rs.GRIPPER_HALF_WIDTH
@@ -49,6 +50,16 @@ turns a door 0.1-0.2 rad/s; the real-door generalist crept a 0.9 m Pull-CW knob 
 to 32° in 30 s and ST4 timed out (docs/FINDINGS.md)."""
 
 
+def square_turn(yaw: float, cfg: APFConfig) -> float:
+  """The base's turn rate (rad/s) toward square to the doorway while the side pushes the
+  leaf, at most ``base.hold_max_omega``. A base a policy's pull left turned (0.44 rad, the
+  generalist's 1.25 m Pull-CCW lever door) folded the elbow to its limit by 70°, the leaf
+  still in the base's lane, and DRIVE stopped short of it; squared, it passes. (Squared, the
+  hand-over generalist's 0.75 m Pull-CW lever door no longer needs the pass's back-away.)"""
+  b = cfg.base
+  return float(np.clip(b.heading_gain * wrap_angle(-yaw), -b.hold_max_omega, b.hold_max_omega))
+
+
 def _rot2(a: float) -> np.ndarray:
   return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
 
@@ -72,6 +83,10 @@ class PullThenPush:
     self.t_released = 0.0  # time since the hand let go (s)
     self.taken_over = False
     """Whether APF's pull took the door from a policy's (``policy_slow``)."""
+    self.measured = False
+    """Whether the LiDAR has placed the leaf the hand let go of (``_measure_leaf``)..."""
+    self.seen: tuple[np.ndarray, float] | None = None
+    """... and the hinge and width it measured, if it saw the leaf."""
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -99,13 +114,29 @@ class PullThenPush:
   def _shut(self, r: Readings, scan) -> str | None:
     """A failure note if the LiDAR sees the released leaf shut, else None."""
     points = leaf_scan.scan_points_door(*scan, r.base_pose)
-    angle = leaf_scan.leaf_angle(points, self.hinge, self.u0, self.rotation, self.width)
+    hinge, width = self.seen or (self.hinge, self.width)
+    angle = leaf_scan.leaf_angle(points, hinge, self.u0, self.rotation, width)
     if angle is None or angle >= SHUT_ANGLE:
       return None
     return (f"pull door: the leaf swung shut ({np.degrees(angle):.0f}° by the LiDAR) "
             f"{self.t_released:.1f} s after the hand let go at "
             f"{np.degrees(self.release_angle):.0f}°, before the hand was round its edge "
             "(a closer)")
+
+  def _measure_leaf(self, r: Readings, scan) -> None:
+    """The leaf's hinge and free edge from the LiDAR as the hand lets go, where it sees the
+    leaf (``leaf_scan.leaf_line``), for the watch for a shut leaf (``_shut``) and the failure
+    notes. The pull's estimate, from the grasp point's path, read a 1.25 m leaf as 1.35 m after
+    a policy's pull (its grip slid along the lever): watched about that hinge, a leaf a
+    closer had shut went unseen, and ST4 blamed the width. The LiDAR's was within 5 mm of the
+    hinge, 1° of the angle and 3 cm of the edge. The way round keeps the pull's estimate: on
+    it the hand got round every pull door of the grid, and with the LiDAR's it stopped 10 cm
+    short of the last waypoint once (the hand-over generalist's 1.25 m Pull-CCW lever door)."""
+    points = leaf_scan.scan_points_door(*scan, r.base_pose)
+    line = leaf_scan.leaf_line(points, self.hinge, self.u0, self.rotation, self.release_angle,
+                               self.arc.hinge_x, self.width)
+    if line is not None:
+      self.seen = (line.hinge, float(np.clip(line.edge + rs.DOOR_GAP, *rs.DOOR_WIDTH_RANGE)))
 
   def _u(self, angle):
     return _rot2(self.rotation * angle) @ self.u0
@@ -138,6 +169,8 @@ class PullThenPush:
     v = workspace.reach_speed(target, h.frames.arm_base, *band, b.base_gain)
     omega = workspace.reach_turn(target, h.frames.arm_base, b.reach_max, b.heading_gain,
                                  b.hold_max_omega)
+    if self.phase == "push" and omega == 0.0:
+      omega = square_turn(r.base_pose[2], cfg)
     base = (float(np.clip(v, -b.base_max_v, b.base_max_v)), omega)
     cmd = hand_to(h, r, target, rot, cfg, self.pi, max_linear=max_linear, base=base)
     return cmd, float(np.linalg.norm(target_door - h.pos_door))
@@ -191,6 +224,9 @@ class PullThenPush:
       why = self.track_pull(r)
       return Step(s.command, FAILED, why) if why else Step(s.command, note=s.note)
     self.t_released += cfg.control_dt
+    if scan is not None and not self.measured:
+      self.measured = True  # once, as the hand lets go: the leaf is still where the pull left it
+      self._measure_leaf(r, scan)
     shut = self._shut(r, scan) if scan is not None and not self.felt else None
     if shut:
       return Step(Command.stop(), FAILED, shut)
@@ -259,8 +295,9 @@ class PullThenPush:
         # near side, as when the edge lies farther out than the pull's estimate. The leaf
         # still stands where the pull left it, and the pass would drive into it (167 N on
         # the 1.5 m Pull-CCW lever door, estimated 1.29 m wide).
+        seen = "" if self.seen is None else f"; the LiDAR read {self.seen[1]:.2f} m"
         return Step(cmd, FAILED, "pull door: the push never met the leaf (its estimate, "
-                    f"{self.width:.2f} m wide, is off)")
+                    f"{self.width:.2f} m wide, is off{seen})")
       self.phase = "done"
       self.retreat = np.r_[self._a(self.angle), 0.0]
       self.leaf = (self.hinge.copy(), self.hinge + self.width * self._u(self.angle))
