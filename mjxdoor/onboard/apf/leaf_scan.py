@@ -37,20 +37,27 @@ def scan_points_door(ranges, angles, base_pose) -> np.ndarray:
   return origin + ranges[hit, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
 
 
+def _about_hinge(points_door, hinge, closed_dir, rotation: int):
+  """Each point's distance (m) from ``hinge`` and angle (rad) about it from ``closed_dir``,
+  in the sense ``rotation`` the leaf opens."""
+  v = np.asarray(points_door, float) - np.asarray(hinge, float)[:2]
+  u = np.asarray(closed_dir, float)
+  return (np.linalg.norm(v, axis=1),
+          rotation * np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], v @ u))
+
+
 def leaf_angle(points_door, hinge, closed_dir, rotation: int, width: float) -> float | None:
   """The leaf's angle (rad, 0 closed) from LiDAR returns ``points_door`` (N, 2): the median
   angle about ``hinge`` of those in its sweep, measured from ``closed_dir`` (the closed leaf's
   direction from the hinge) in the sense ``rotation`` (ψx·ψy) the leaf opens; None when too
   few returns fall there to say."""
-  v = np.asarray(points_door, float) - np.asarray(hinge, float)[:2]
-  u = np.asarray(closed_dir, float)
-  radius = np.linalg.norm(v, axis=1)
-  phi = rotation * np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], v @ u)
+  radius, phi = _about_hinge(points_door, hinge, closed_dir, rotation)
   inside = ((radius > HINGE_CLEARANCE) & (radius < width - EDGE_CLEARANCE)
             & (phi > SWEEP[0]) & (phi < SWEEP[1]))
   if inside.sum() < MIN_RETURNS:
     return None
   return float(np.median(phi[inside]))
+
 
 LINE_BAND = 0.025
 """Returns within this (m) of the fitted leaf line are the leaf's; the LiDAR's noise is about
@@ -81,10 +88,8 @@ def leaf_line(points_door, hinge_guess, closed_dir, rotation: int, angle_guess: 
   lever bends that path, and the hinge fitted to it read a 1.25 m leaf as 1.35 m. None
   when too few returns fall there, or the leaf lies too near the wall's plane."""
   p = np.asarray(points_door, float)
-  v = p - np.asarray(hinge_guess, float)[:2]
   u = np.asarray(closed_dir, float)
-  radius = np.linalg.norm(v, axis=1)
-  phi = rotation * np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], v @ u)
+  radius, phi = _about_hinge(p, hinge_guess, u, rotation)
   near = ((radius > HINGE_CLEARANCE) & (radius < max_width + 0.15)
           & (np.abs(phi - angle_guess) < ANGLE_WINDOW))
   for _ in range(2):  # fit, then refit to the returns near the first line
