@@ -11,6 +11,9 @@
 # generalist: the real-door generalist (door_any_real, issue 34) for BUDGET_S; resumes
 # OUT_DIR/generalist if there (its checkpoint holds no replay buffer, so it travels between
 # machines and a budget longer than one call is reached over several);
+# scale: SAC at scale (issue 33): paper_push_ccw, then scale_push_ccw, each from its own empty
+# compilation cache until the grid's mean success reaches 0.95 or BUDGET_S of wall clock;
+# the two time-to-target numbers of one machine, compilation included;
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
 # architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
@@ -64,6 +67,16 @@ if [[ $what == generalist ]]; then
     python3 -m mjxdoor.cli train door_any_real --out "$out/generalist" --quiet \
       --set train.max_wall_s="$budget" --set train.checkpoint_replay_buffer=false --set train.max_checkpoints=1
   fi
+fi
+if [[ $what == scale ]]; then
+  for name in paper_push_ccw scale_push_ccw; do
+    JAX_COMPILATION_CACHE_DIR="$out/cache_$name" \
+      python3 -m mjxdoor.cli train "$name" --out "$out/$name" --quiet \
+      --set train.max_wall_s="$budget" --set train.total_env_steps=50000000 \
+      --set train.eval_every=204800 --set train.stop_at_success=0.95 \
+      --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
+    rm -rf "$out/cache_$name"
+  done
 fi
 if [[ $what == seg ]]; then
   cache=${SEG_CACHE:-/tmp/seg_cache}

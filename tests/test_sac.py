@@ -128,3 +128,22 @@ def test_squashed_gaussian_log_prob_matches_change_of_variables():
   std = np.exp(-0.5)
   gauss = -0.5 * ((u - 0.3) / std) ** 2 - np.log(std) - 0.5 * np.log(2 * np.pi)
   assert float(logp[0]) == pytest.approx(gauss - np.log(1 - np.tanh(u) ** 2), rel=1e-4)
+
+
+def test_layer_normed_critics_are_blind_to_a_layers_scale_and_still_learn_a_probe():
+  """``sac.critic_layer_norm``: every Q layer's pre-activation is normalised, so scaling the
+  encoder's weights and bias leaves Q unchanged (without it, Q changes); and the normalised
+  critic still learns the constant-reward probe's Q = 1."""
+  from agents.sac.networks import QEnsemble
+  obs, act = jnp.linspace(-1, 1, 12).reshape(4, 3), jnp.linspace(-1, 1, 8).reshape(4, 2)
+  for layer_norm, unchanged in ((True, True), (False, False)):
+    q = QEnsemble(16, (16, 16), 2, layer_norm)
+    params = q.init(jax.random.PRNGKey(0), obs, act)
+    scaled = jax.tree_util.tree_map_with_path(
+        lambda path, x: 3.0 * x if "encoder" == getattr(path[2], "key", None) else x, params)
+    same = np.allclose(q.apply(params, obs, act), q.apply(scaled, obs, act), atol=1e-5)
+    assert same == unchanged, layer_norm
+  trainer, ts, _ = _train(ProbeEnv("constant"),
+                          sac=dataclasses.replace(SMALL_SAC, critic_layer_norm=True), chunks=5)
+  assert {"encoder_norm", "LayerNorm_0", "LayerNorm_1"} <= set(ts.q_params["params"]["q"])
+  np.testing.assert_allclose(_q(trainer, ts, 0.0), 1.0, atol=0.05)

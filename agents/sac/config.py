@@ -18,6 +18,9 @@ class SACConfig:
   """...then these hidden layers, then one output."""
   num_q: int = 2
   """Q ensemble size; the minimum is used in the target and in the actor loss."""
+  critic_layer_norm: bool = False
+  """Layer normalisation in every layer of the Q networks (``QNetwork``): the large-batch
+  configuration's critics (``experiments/scale_push_ccw.toml``)."""
   actor_lr: float = 3e-4
   critic_lr: float = 3e-4
   alpha_lr: float = 3e-4

@@ -27,17 +27,27 @@ class Policy(nn.Module):
 
 
 class QNetwork(nn.Module):
-  """A state encoder, the action concatenated, hidden layers, one output."""
+  """A state encoder, the action concatenated, hidden layers, one output. ``layer_norm``
+  normalises every layer's pre-activation (encoder included), as large-batch off-policy
+  critics do (FastTD3, BRO, SimBa): it keeps the critic's scale in check when many updates
+  follow fast-changing targets."""
 
   encoder: int
   hidden: Sequence[int]
+  layer_norm: bool = False
+
+  def _layer(self, x, width, name=None):
+    x = nn.Dense(width, name=name)(x)
+    if self.layer_norm:
+      x = nn.LayerNorm(name=None if name is None else f"{name}_norm")(x)
+    return nn.relu(x)
 
   @nn.compact
   def __call__(self, obs, action):
-    x = nn.relu(nn.Dense(self.encoder, name="encoder")(obs))
+    x = self._layer(obs, self.encoder, name="encoder")
     x = jnp.concatenate([x, action], axis=-1)
     for width in self.hidden:
-      x = nn.relu(nn.Dense(width)(x))
+      x = self._layer(x, width)
     return nn.Dense(1, name="out")(x)[..., 0]
 
 
@@ -47,12 +57,13 @@ class QEnsemble(nn.Module):
   encoder: int
   hidden: Sequence[int]
   num_q: int = 2
+  layer_norm: bool = False
 
   @nn.compact
   def __call__(self, obs, action):
     ensemble = nn.vmap(QNetwork, variable_axes={"params": 0}, split_rngs={"params": True},
                        in_axes=None, out_axes=0, axis_size=self.num_q)
-    return ensemble(self.encoder, self.hidden, name="q")(obs, action)  # (num_q, batch)
+    return ensemble(self.encoder, self.hidden, self.layer_norm, name="q")(obs, action)
 
 
 def sample_action(mean, log_std, key):

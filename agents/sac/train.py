@@ -75,7 +75,7 @@ class Trainer:
     self.mesh = Mesh(np.asarray(self.devices), (AXIS,))
     self.batched_env = VmapAutoReset(env)
     self.policy = Policy(env.action_size, sac.policy_hidden, sac.log_std_min, sac.log_std_max)
-    self.q = QEnsemble(sac.q_encoder, sac.q_hidden, sac.num_q)
+    self.q = QEnsemble(sac.q_encoder, sac.q_hidden, sac.num_q, sac.critic_layer_norm)
     clip = [optax.clip_by_global_norm(sac.grad_clip)] if sac.grad_clip else []
     self.policy_opt = optax.chain(*clip, optax.adam(sac.actor_lr))
     self.q_opt = optax.chain(*clip, optax.adam(sac.critic_lr))
