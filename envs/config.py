@@ -13,7 +13,6 @@ from mjxdoor.onboard import layout
 from mjxdoor.onboard.apf.config import ArmConfig, SafetyConfig
 from mjxdoor.onboard.contract import PolicyContract
 from mjxdoor import scene
-from mjxdoor.scene import PhysicsConfig
 
 _SAFETY = SafetyConfig()
 JOINT_ACCELERATION_SCALE = ArmConfig().joint_acceleration_limit
@@ -276,6 +275,38 @@ class EpisodeConfig:
     # hold_time: whole control periods of DoorEnvConfig.control_dt, checked there.
 
 
+IMPLS = ("jax", "warp")
+"""MJX's backends an environment may step on (``physics.impl``): ``"jax"``, MJX's own XLA
+code; ``"warp"``, MuJoCo Warp's kernels through MJX (the ``warp`` extra: ``pip install -e
+".[warp]"``), which the Warp backend runs on a CUDA GPU or on the CPU."""
+
+
+@dataclass(frozen=True)
+class PhysicsConfig(scene.PhysicsConfig):
+  """The scene's simulation options (``scene.PhysicsConfig``: step, solver, integrator) and
+  the MJX backend that steps them, with the budget Warp's preallocated buffers are sized for
+  (``envs.warp_reads.budgets``)."""
+
+  impl: str = "jax"
+  """MJX backend (``IMPLS``). ``"warp"`` gives the same rollouts as ``"jax"`` to float32
+  round-off while the robot stands holding the handle; where it pushes the door or hits the
+  wall the two solvers' contacts and friction part by centimetres within a period
+  (tests/test_warp_impl.py). Warp's kernels build once (about 45 s on a CPU, cached in
+  ``~/.cache/warp``)."""
+  worlds: int = 4096
+  """Under ``"warp"``: the most worlds one batch steps together (``jax.vmap`` over
+  ``reset``/``step``). Warp holds the contacts of all worlds in one pool allocated up front,
+  sized from this and the model; a larger batch is refused when traced. Ignored by ``"jax"``,
+  whose buffers are per world."""
+
+  def __post_init__(self):
+    super().__post_init__()
+    if self.impl not in IMPLS:
+      raise ValueError(f"unknown physics.impl {self.impl!r}; choose one of {list(IMPLS)}")
+    if self.worlds < 1:
+      raise ValueError(f"physics.worlds {self.worlds} must be >= 1")
+
+
 LEGACY_KEYS: dict[str, str] = {
     # doors
     "width_range": "doors.width_range",
@@ -369,6 +400,7 @@ class DoorEnvConfig:
   collisions, the safety stops."""
   reward: RewardConfig = field(default_factory=RewardConfig)
   physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+  """The scene's simulation options and the MJX backend (``physics.impl``) that steps them."""
 
   def __post_init__(self):
     valid = [t.value for t in OpeningType] + [ANY_OPENING]

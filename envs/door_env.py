@@ -20,7 +20,7 @@ import numpy as np
 from brax.envs.base import Env, State
 from mujoco import mjx
 
-from envs import rewards, wrist_guard
+from envs import rewards, warp_reads, wrist_guard
 from envs.config import DoorEnvConfig
 from mjxdoor import door_model, kinematics, scene
 from mjxdoor import robot_spec as rs
@@ -78,18 +78,16 @@ collides: slack for the grasp settling while the robot stands still, not room to
 towards the wall."""
 
 
-def _contact_depth(d) -> jax.Array:
-  """The deepest penetration (m) of any contact of ``d``; negative when none touches."""
-  dist = d._impl.contact.dist  # pylint: disable=protected-access
-  return -jnp.min(dist) if dist.size else jnp.full((), -jnp.inf)
-
-
 def _envelope_judged_not_felt(mx: mjx.Model, mj_model, clearance: float) -> mjx.Model:
   """``mx`` with its safety-envelope contacts judged but not felt: an envelope touching the
-  wall counts as a collision, yet pushes only where the true shape would (a pair's margin of
-  −clearance: MJX applies a contact's force below its margin, and reports its distance
-  always). A robot started inside the envelope is not thrown out of it with hundreds of
-  newtons, and a near miss moves the arm as it would move the real one."""
+  wall counts as a collision, yet pushes only where the true shape would. Both backends
+  apply a contact's force only below its margin, so the envelope pairs' margin is
+  −clearance (the true shapes touching). MJX-JAX reports every pair's distance always and
+  ignores ``pair_gap``; MJX-Warp writes a contact only below margin + gap (MuJoCo's gap: a
+  contact reported, no force), so a gap of +clearance reports the envelopes touching. The
+  same judged depths and forces either way. A robot started inside the envelope is not
+  thrown out of it with hundreds of newtons, and a near miss moves the arm as it would move
+  the real one."""
   if clearance <= 0:
     return mx
   names = [(mj_model.geom(int(a)).name, mj_model.geom(int(b)).name)
@@ -97,7 +95,22 @@ def _envelope_judged_not_felt(mx: mjx.Model, mj_model, clearance: float) -> mjx.
   envelope = np.array([a.endswith(scene.ENVELOPE_SUFFIX) or b.endswith(scene.ENVELOPE_SUFFIX)
                        for a, b in names])
   margin = np.where(envelope, -clearance, np.asarray(mj_model.pair_margin))
-  return mx.replace(pair_margin=jnp.asarray(margin, mx.pair_margin.dtype))
+  gap = np.where(envelope, clearance, np.asarray(mj_model.pair_gap))
+  as_model = lambda x, like: jnp.asarray(x, like.dtype).reshape(like.shape)
+  return mx.replace(pair_margin=as_model(margin, mx.pair_margin),
+                    pair_gap=as_model(gap, mx.pair_gap))
+
+
+def _put_model(mj_model, physics) -> tuple[mjx.Model, mjx.Data]:
+  """The MJX model of ``mj_model`` on ``physics.impl`` and its data of one world. Warp's
+  buffers (one contact pool for the batch, rows per world) are sized by
+  ``warp_reads.budgets`` for ``physics.worlds`` worlds from MJX-JAX's layout."""
+  mx = mjx.put_model(mj_model)
+  if physics.impl == "jax":
+    return mx, mjx.make_data(mx)
+  naconmax, njmax = warp_reads.budgets(*warp_reads.jax_layout(mx), physics.worlds)
+  return (mjx.put_model(mj_model, impl="warp"),
+          mjx.make_data(mj_model, impl="warp", naconmax=naconmax, njmax=njmax))
 
 
 class DoorEnv(Env):
@@ -119,8 +132,8 @@ class DoorEnv(Env):
     # Sensors (wrist F/T) are for the C robot; skipping them keeps the MJX step lean.
     mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     self.mj_model = mj_model
-    self._mjx_model = _envelope_judged_not_felt(mjx.put_model(mj_model), mj_model,
-                                                config.episode.collision_clearance)
+    mx, self._data0 = _put_model(mj_model, config.physics)
+    self._mjx_model = _envelope_judged_not_felt(mx, mj_model, config.episode.collision_clearance)
     self._ids = _Ids(mj_model)
     # Grasp postures with the hand to the right (ψy = +1) and to the left (ψy = −1).
     postures = [kinematics.grasp_posture(rs.HANDLE_HEIGHT, -s * rs.GRASP_LATERAL_OFFSET)
@@ -149,7 +162,6 @@ class DoorEnv(Env):
     self._action_scale = (jnp.asarray(layout.action_scale(config.action.space))
                           * config.action.speed)
     self._hand_actions = config.action.space == layout.HAND_ACTIONS
-    self._data0 = mjx.make_data(self._mjx_model)
     # The guard acts once per control period, as on the robot: its integral, IK horizon and
     # command ramp run on this environment's period. Hand-space actions use its IK numbers.
     ik_params = wrist_guard.GuardParams.of(APFConfig(control_dt=config.control_dt))
@@ -245,7 +257,7 @@ class DoorEnv(Env):
           d.xpos[ids.gripper_body], d.xmat[ids.gripper_body], d.xquat[ids.gripper_body],
           jnp.asarray(self.mj_model.eq_data[ids.grasp_eq, 0:3]), jnp)
       m = self._world_model(width, psi, relpose, handle, door)
-      d = mjx.forward(m, d)
+      d = mjx.forward(m, warp_reads.place_static_geoms(m, d, ids.static_geoms))
     info = {
         "rng": rng,
         "width": width,
@@ -260,7 +272,7 @@ class DoorEnv(Env):
         "prev_potential": rewards.pass_potential(d.qpos[ids.base_qpos], self._cfg.reward),
         # How deep the start already is inside the safety envelope (m): APF hands a knob over
         # with the fingers 7 mm from the latch-side jamb, inside the 1.5 cm envelope.
-        "envelope_depth": jnp.maximum(_contact_depth(d), 0.0),
+        "envelope_depth": jnp.maximum(self._contact_depth(d), 0.0),
         "success": jnp.zeros((), bool),
         "hold": jnp.zeros((), jnp.int32),
         "time_to_open": jnp.zeros(()),
@@ -312,7 +324,7 @@ class DoorEnv(Env):
     finite = jnp.isfinite(d.qpos).all() & jnp.isfinite(d.qvel).all()
     # A world whose physics blew up keeps its last finite state and ends; it is reset by the
     # auto-reset wrapper and counted, so it never poisons the batch.
-    d = jax.tree.map(lambda new, old: jnp.where(finite, new, old), d, state.pipeline_state)
+    d = warp_reads.keep_where(~finite, d, state.pipeline_state)
     rng, k_obs = jax.random.split(info["rng"])
     with jax.named_scope("observation"):
       obs, lidar_clean = self._observation(m, d, k_obs)
@@ -361,7 +373,7 @@ class DoorEnv(Env):
         "sent": sent,
         "prev_angle": angle,
         "prev_potential": potential,
-        "envelope_depth": jnp.minimum(allowed, jnp.maximum(_contact_depth(d), 0.0)),
+        "envelope_depth": jnp.minimum(allowed, jnp.maximum(self._contact_depth(d), 0.0)),
         "success": (info["success"] | opened_now) & ~stopped,  # a stop is a fault: failed
         "hold": hold,
         "time_to_open": jnp.where(opened_now, step * cfg.control_dt, info["time_to_open"]),
@@ -389,6 +401,10 @@ class DoorEnv(Env):
                          info=new_info)
 
   # ------------------------------------------------------------------ internals
+  def _contact_depth(self, d) -> jax.Array:
+    """The deepest penetration (m) of any contact of ``d``; negative when none touches."""
+    return warp_reads.contact_depth(d, self._cfg.physics.worlds)
+
   def _status_metrics(self, d, info, collided, width):
     angle = d.qpos[self._ids.hinge_qpos]
     return {
@@ -464,8 +480,9 @@ class DoorEnv(Env):
                     .at[ids.wall_right_geom].set(lay["wall_right"]),
         "geom_size": m.geom_size.at[ids.leaf_geom].set(leaf_half),
         "geom_rbound": m.geom_rbound.at[ids.leaf_geom].set(jnp.linalg.norm(leaf_half)),
+        # (centre, half sizes): JAX's row of 6, Warp's (2, 3)
         "geom_aabb": m.geom_aabb.at[ids.leaf_geom].set(
-            jnp.concatenate([jnp.zeros(3), leaf_half])),
+            jnp.concatenate([jnp.zeros(3), leaf_half]).reshape(m.geom_aabb.shape[1:])),
         "site_pos": m.site_pos.at[ids.grasp_site].set(grasp_point),
         "jnt_axis": m.jnt_axis.at[ids.hinge_joint].set(jnp.stack([0.0, 0.0, px * py])),
         "eq_data": m.eq_data.at[ids.grasp_eq, 3:10].set(relpose),
@@ -516,7 +533,7 @@ class DoorEnv(Env):
       closer = door_model.hinge_torque(d.qpos[ids.hinge_qpos], d.qvel[ids.hinge_dof],
                                        dyn["closer_moment"], dyn["closer_damping"], jnp)
       d = mjx.step(m, d.replace(ctrl=ctrl, qfrc_applied=d.qfrc_applied.at[ids.hinge_dof].set(closer)))
-      depth = jnp.maximum(depth, _contact_depth(d))
+      depth = jnp.maximum(depth, self._contact_depth(d))
       force, torque = self._grasp_wrench(d)
       return (d, sent, depth, jnp.maximum(peak, jnp.linalg.norm(force)),
               jnp.maximum(peak_torque, jnp.linalg.norm(torque))), None
@@ -579,10 +596,10 @@ class DoorEnv(Env):
     part). The sensor also feels the force's moment about it. Checked against MuJoCo C's
     wrist torque sensor in the tests."""
     ids = self._ids
-    efc = d._impl.efc_force  # pylint: disable=protected-access
-    force = efc[ids.grasp_force_rows]
+    efc = warp_reads.weld_rows(d, ids.grasp_eq, ids.grasp_rows)
+    force = efc[:3]
     rot = d.xmat[ids.gripper_body]
-    weld_torque = 0.5 * ids.grasp_torquescale * (rot @ efc[ids.grasp_torque_rows])
+    weld_torque = 0.5 * ids.grasp_torquescale * (rot @ efc[3:])
     anchor = d.xpos[ids.gripper_body] + rot @ ids.grasp_anchor
     return force, weld_torque + jnp.cross(anchor - d.site_xpos[ids.ft_site], force)
 
@@ -667,13 +684,16 @@ class _Ids:
     self.grasp_eq = m.eq("grasp").id
     self.grasp_force_rows = grasp_force_rows(m, self.grasp_eq)
     self.grasp_torque_rows = self.grasp_force_rows + 3
+    self.grasp_rows = np.concatenate([self.grasp_force_rows, self.grasp_torque_rows])
+    self.static_geoms = warp_reads.static_geoms(m)
     self.grasp_anchor = np.asarray(m.eq_data[self.grasp_eq, 0:3], np.float32)
     self.grasp_torquescale = float(m.eq_data[self.grasp_eq, 10])
     self.ft_site = m.site("ft").id
 
 
 def grasp_force_rows(m: mujoco.MjModel, grasp_eq: int) -> np.ndarray:
-  """The constraint rows of the grasp weld's translational force in MJX's ``efc_force``.
+  """The constraint rows of the grasp weld's translational force in MJX-JAX's ``efc_force``
+  (MJX-Warp compacts its rows: ``warp_reads.weld_rows``).
 
   MJX lays out equality rows first, connects (3 rows each) then welds (6 each: 3 of force,
   3 of torque), for every equality of the model, active or not."""

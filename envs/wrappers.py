@@ -11,6 +11,8 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 
+from envs import warp_reads
+
 
 class VmapAutoReset(Wrapper):
   """Vectorises ``env`` over a leading batch axis and resets finished worlds afresh."""
@@ -46,5 +48,5 @@ class VmapAutoReset(Wrapper):
     info["final_obs"] = state.obs
     info["episodes"] = episodes + done.astype(jnp.int32)
     return state.replace(
-        pipeline_state=jax.tree.map(pick, fresh.pipeline_state, state.pipeline_state),
+        pipeline_state=warp_reads.where_worlds(done, fresh.pipeline_state, state.pipeline_state),
         obs=pick(fresh.obs, state.obs), info=info)

@@ -10,13 +10,18 @@ from mjxdoor.sim.apf_cli import door_width
 
 def _throughput(args) -> int:
   from mjxdoor import throughput
+  results = []
   for n in args.num_envs:
-    result = throughput.measure(args.env, num_envs=n, steps=args.steps, chunk=args.chunk,
-                                seed=args.seed, progress=not args.quiet)
-    print(result.summary())
-    if args.json:
-      with open(args.json, "a", encoding="utf-8") as f:
-        f.write(throughput.to_json(result) + "\n")
+    for impl in args.impl:
+      result = throughput.measure(args.env, num_envs=n, steps=args.steps, chunk=args.chunk,
+                                  seed=args.seed, progress=not args.quiet, impl=impl)
+      results.append(result)
+      print(result.summary())
+      if args.json:
+        with open(args.json, "a", encoding="utf-8") as f:
+          f.write(throughput.to_json(result) + "\n")
+  for line in throughput.ratios(results):
+    print(line)
   return 0
 
 
@@ -132,6 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
   tp.add_argument("--steps", type=_positive, default=100, help="control steps per world")
   tp.add_argument("--chunk", type=_positive, default=10, help="control steps per jitted call")
   tp.add_argument("--seed", type=int, default=0)
+  tp.add_argument("--impl", nargs="+", default=["jax"], choices=["jax", "warp"],
+                  help="MJX backends (physics.impl) to measure at each batch size")
   tp.add_argument("--json", help="append one JSON line per measurement to this file")
   tp.add_argument("--quiet", action="store_true", help="no progress bar")
   tp.set_defaults(func=_throughput)

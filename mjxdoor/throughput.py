@@ -1,7 +1,8 @@
 """Environment throughput with random actions, the full observation and reward.
 
 ``mjxdoor throughput --env door_push_ccw --num-envs 4096 --steps 200`` prints control
-steps/s (each 0.2 s of simulated time), physics steps/s and compile time.
+steps/s (each 0.2 s of simulated time), physics steps/s and compile time; ``--impl jax warp``
+measures both MJX backends (``physics.impl``) at each batch size and their ratio.
 """
 from __future__ import annotations
 
@@ -31,19 +32,23 @@ class ThroughputResult:
   physics_steps_per_s: float
   device: str
   episodes_finished: int
+  impl: str = "jax"
 
   def summary(self) -> str:
-    return (f"{self.env} on {self.device}: {self.num_envs} worlds x {self.steps} steps: "
+    return (f"{self.env} ({self.impl}) on {self.device}: {self.num_envs} worlds x {self.steps} steps: "
             f"{self.control_steps_per_s:,.0f} control steps/s, "
             f"{self.physics_steps_per_s:,.0f} physics steps/s, compile {self.compile_s:.1f} s")
 
 
 def measure(env_name: str = "door_push_ccw", num_envs: int = 64, steps: int = 100,
-            chunk: int = 10, seed: int = 0, progress: bool = True, **overrides):
-  """Step ``num_envs`` worlds for ``steps`` control steps (in jitted chunks of ``chunk``)."""
+            chunk: int = 10, seed: int = 0, progress: bool = True, impl: str = "jax",
+            **overrides):
+  """Step ``num_envs`` worlds for ``steps`` control steps (in jitted chunks of ``chunk``) on
+  MJX's ``impl`` backend (Warp's contact pool sized for exactly ``num_envs`` worlds)."""
   if num_envs < 1 or steps < 1 or chunk < 1:
     raise ValueError("num_envs, steps and chunk must all be >= 1")
-  env = envs.make(env_name, **overrides)
+  physics = {"physics.impl": impl} | ({"physics.worlds": num_envs} if impl == "warp" else {})
+  env = envs.make(env_name, **physics, **overrides)
   batched = VmapAutoReset(env)
   chunk = min(chunk, steps)
 
@@ -77,7 +82,14 @@ def measure(env_name: str = "door_push_ccw", num_envs: int = 64, steps: int = 10
       env=env_name, num_envs=num_envs, steps=n_chunks * chunk, substeps=env.config.substeps,
       compile_s=compile_s, run_s=run_s, control_steps_per_s=total / run_s,
       physics_steps_per_s=total * env.config.substeps / run_s, device=device,
-      episodes_finished=int(jnp.sum(state.info["episodes"])))
+      episodes_finished=int(jnp.sum(state.info["episodes"])), impl=impl)
+
+
+def ratios(results: list[ThroughputResult]) -> list[str]:
+  """Each other backend's control steps/s over ``jax``'s, per batch size measured by both."""
+  jax_rate = {r.num_envs: r.control_steps_per_s for r in results if r.impl == "jax"}
+  return [f"{r.num_envs} worlds: {r.impl}/jax {r.control_steps_per_s / jax_rate[r.num_envs]:.2f}"
+          for r in results if r.impl != "jax" and r.num_envs in jax_rate]
 
 
 def to_json(result: ThroughputResult) -> str:
