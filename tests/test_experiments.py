@@ -22,3 +22,12 @@ def test_experiment_file_loads(path):
     cfg = exp.load(str(path))
     assert cfg.name == path.stem  # the run directory is named after it
     assert cfg.train.total_env_steps > 0
+
+
+def test_a_warp_run_with_more_worlds_than_its_contact_pool_is_refused_when_it_loads():
+  """Warp's contact pool is allocated once for ``env.physics.worlds``: a training batch larger
+  than that would overflow it, so the experiment says so before anything is built."""
+  with pytest.raises(ValueError, match=r"num_envs 4096 .*\(env.physics.worlds 1024\)"):
+    exp.load("scale_push_ccw", ['env.physics.impl="warp"', "env.physics.worlds=1024"])
+  cfg = exp.load("scale_push_ccw", ['env.physics.impl="warp"', "env.physics.worlds=4096"])
+  assert cfg.env_overrides["physics"]["impl"] == "warp"

@@ -137,3 +137,8 @@ class TrainConfig:
     if self.eval_from_start_postures and not getattr(doors, "start_postures", ""):
       raise ValueError("train.eval_from_start_postures needs env.doors.start_postures (a file "
                        "of hand-over postures, `python -m mjxdoor.sim.handover`)")
+    physics = getattr(env_config, "physics", None)
+    if getattr(physics, "impl", "jax") == "warp" and physics.worlds < self.num_envs:
+      raise ValueError(f"train.num_envs {self.num_envs} is more worlds than Warp's contact pool "
+                       f"is sized for (env.physics.worlds {physics.worlds}); set "
+                       f"env.physics.worlds >= {self.num_envs}")
