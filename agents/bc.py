@@ -13,7 +13,7 @@ import optax
 from agents.normalizer import RunningStats
 from agents.sac.config import SACConfig
 from agents.sac.networks import Policy
-from envs import scripted
+from envs import scripted, warp_reads
 from mjxdoor import program_cache
 
 
@@ -30,7 +30,7 @@ def collect(env, worlds: int, key, steps: int | None = None):
       a = policy(s)
       nxt = env.step(s, a)
       alive = s.done == 0
-      nxt = jax.tree.map(lambda old, new: jnp.where(alive, new, old), s, nxt)
+      nxt = warp_reads.merge_states(~alive, s, nxt, batched=False)
       return nxt, (s.obs, a, alive, nxt.info["success"])
 
     _, (obs, act, alive, success) = jax.lax.scan(body, state, None, length=steps)

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from envs import warp_reads
 from mjxdoor import paper_results, program_cache
 from mjxdoor.onboard import layout
 
@@ -100,14 +101,14 @@ def make_grid_evaluator(env, act: Callable, widths: Sequence[float] = PAPER_WIDT
       s, acc, peak = carry
       nxt = jax.vmap(env.step)(s, act(params, s.obs))
       done = s.done > 0
-      keep = lambda old, new: jnp.where(done.reshape(done.shape + (1,) * (new.ndim - 1)), old, new)
       qdd = jnp.abs(nxt.obs[:, qd_sl] - s.obs[:, qd_sl]) / dt
       step = jnp.stack([jnp.ones_like(nxt.reward), jnp.abs(nxt.obs[:, eff_sl]).mean(1),
                         qdd.mean(1), qdd[:, 6]], 1)
       if has_wrench:
         wrench = jnp.stack([nxt.metrics["grasp_force"], nxt.metrics["wrist_torque"]], 1)
         peak = jnp.where(done[:, None], peak, jnp.maximum(peak, wrench))
-      return (jax.tree.map(keep, s, nxt), acc + jnp.where(done[:, None], 0.0, step), peak), None
+      return (warp_reads.merge_states(done, s, nxt, batched=True),
+              acc + jnp.where(done[:, None], 0.0, step), peak), None
 
     (final, sums, peaks), _ = jax.lax.scan(body, (state, sums, peaks), None, length=steps)
     success = final.info["success"].astype(jnp.float32).reshape(n_cells, episodes)

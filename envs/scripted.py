@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 from mujoco.mjx._src import support
 
+from envs import warp_reads
 from mjxdoor import robot_spec as rs
 from mjxdoor import scene
 from mjxdoor.onboard import layout, spatial
@@ -112,7 +113,7 @@ def rollout(env, policy, rng, width, yaw, psi, steps: int):
   def body(s, _):
     nxt = env.step(s, policy(s))
     # Freeze once done so the trajectory's last entries show how the episode ended.
-    nxt = jax.tree.map(lambda a, b: jnp.where(s.done > 0, a, b), s, nxt)
+    nxt = warp_reads.merge_states(s.done > 0, s, nxt, batched=False)
     return nxt, nxt
 
   _, states = jax.lax.scan(body, state, None, length=steps)

@@ -149,3 +149,21 @@ def where_worlds(done: jax.Array, fresh: mjx.Data, old: mjx.Data) -> mjx.Data:
   if not (isinstance(old, mjx.Data) and is_warp(old)):  # MJX-JAX, or another env's state
     return jax.tree.map(pick, fresh, old)
   return jax.vmap(lambda dn, f, o: o.where(dn, f))(done, fresh, old)
+
+
+def merge_states(take_old: jax.Array, old, new, batched: bool):
+  """A brax ``State``: ``old`` where ``take_old``, else ``new`` (an episode frozen once done,
+  a world kept). ``batched``: on a batch outside ``vmap`` (``take_old`` of shape (B,)), else
+  one world inside it. The physics state goes through ``where_worlds``/``keep_where`` (Warp's
+  pool is one for all worlds); everything else leaf by leaf."""
+  def pick(o, n):
+    return jnp.where(take_old.reshape(take_old.shape + (1,) * (n.ndim - take_old.ndim)), o, n)
+  rest = jax.tree.map(pick, old.replace(pipeline_state=None), new.replace(pipeline_state=None))
+  o, n = old.pipeline_state, new.pipeline_state
+  if not (isinstance(o, mjx.Data) and is_warp(o)):
+    physics = jax.tree.map(pick, o, n)
+  elif batched:
+    physics = where_worlds(take_old, o, n)
+  else:
+    physics = keep_where(take_old, n, o)
+  return rest.replace(pipeline_state=physics)

@@ -390,8 +390,11 @@ class Program:
     try:
       exported, out_tree = self._exported(tree, specs, self.key(*args, **kwargs))
     except Exception as err:  # pylint: disable=broad-except  (export cannot serialise it)
+      # (the first line only: jax.export quotes the whole offending program, and a Warp
+      # kernel's custom call alone runs to thousands of characters)
+      why = str(err).splitlines()[0] if str(err) else ""
       warnings.warn(f"program cache: {getattr(self._fn, '__name__', self._fn)} cannot be "
-                    f"kept ({type(err).__name__}: {err}); compiling it uncached")
+                    f"kept ({type(err).__name__}: {why}); compiling it uncached")
       self._folder = None
       return self._plain.lower(*args, **kwargs)
     meshes = [s.sharding.mesh for s in specs if s.sharding is not None]
