@@ -29,5 +29,9 @@ def test_a_warp_run_with_more_worlds_than_its_contact_pool_is_refused_when_it_lo
   than that would overflow it, so the experiment says so before anything is built."""
   with pytest.raises(ValueError, match=r"num_envs 4096 .*\(env.physics.worlds 1024\)"):
     exp.load("scale_push_ccw", ['env.physics.impl="warp"', "env.physics.worlds=1024"])
+  # ... and the grid evaluator's batch (12 cells x 4 episodes) beside a small training batch
+  with pytest.raises(ValueError, match=r"grid's 48 evaluation episodes.*>= 48"):
+    exp.load("scale_push_ccw", ['env.physics.impl="warp"', "env.physics.worlds=16",
+                                "train.num_envs=16"])
   cfg = exp.load("scale_push_ccw", ['env.physics.impl="warp"', "env.physics.worlds=4096"])
   assert cfg.env_overrides["physics"]["impl"] == "warp"

@@ -138,7 +138,10 @@ class TrainConfig:
       raise ValueError("train.eval_from_start_postures needs env.doors.start_postures (a file "
                        "of hand-over postures, `python -m mjxdoor.sim.handover`)")
     physics = getattr(env_config, "physics", None)
-    if getattr(physics, "impl", "jax") == "warp" and physics.worlds < self.num_envs:
-      raise ValueError(f"train.num_envs {self.num_envs} is more worlds than Warp's contact pool "
-                       f"is sized for (env.physics.worlds {physics.worlds}); set "
-                       f"env.physics.worlds >= {self.num_envs}")
+    # The grid evaluator steps its cells' episodes as one batch, beside training's.
+    grid = len(self.eval_widths) * len(self.eval_yaws) * self.eval_episodes
+    worlds = max(self.num_envs, grid)
+    if getattr(physics, "impl", "jax") == "warp" and physics.worlds < worlds:
+      raise ValueError(f"train.num_envs {self.num_envs} (and the grid's {grid} evaluation "
+                       f"episodes) need more worlds than Warp's contact pool is sized for "
+                       f"(env.physics.worlds {physics.worlds}); set env.physics.worlds >= {worlds}")
