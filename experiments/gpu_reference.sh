@@ -13,7 +13,8 @@
 # machines and a budget longer than one call is reached over several);
 # scale: SAC at scale (issue 33): paper_push_ccw, then scale_push_ccw, each from its own empty
 # compilation cache until the grid's mean success reaches 0.95 or BUDGET_S of wall clock;
-# the two time-to-target numbers of one machine, compilation included;
+# the two time-to-target numbers of one machine, compilation included (ours and scale take
+# TRAIN_SETS, more `--set` words for every run, e.g. TRAIN_SETS='--set env.physics.impl="warp"');
 # seg: the handle segmentation (issue 9) on the GPU: renders the 9,600 + 480 views with every
 # core (MUJOCO_GL=egl), then trains two models at once for BUDGET_S each: the shipped
 # architecture from the shipped weights, and a wider one from scratch, both on batches of 64,
@@ -30,9 +31,11 @@ if [[ $what == throughput || $what == all ]]; then
     --steps 40 --chunk 10 --quiet --json "$out/throughput.jsonl"
 fi
 if [[ $what == ours || $what == all ]]; then
+  # shellcheck disable=SC2086  (TRAIN_SETS is split into words on purpose)
   python3 -m mjxdoor.cli train paper_push_ccw --out "$out/ours" --quiet \
     --set train.max_wall_s="$budget" --set train.total_env_steps=50000000 \
-    --set train.eval_every=51200 --set train.stop_at_success=0.95 --set train.checkpoint_every=0
+    --set train.eval_every=51200 --set train.stop_at_success=0.95 --set train.checkpoint_every=0 \
+    ${TRAIN_SETS:-}
   cp "$out/ours/metrics.csv" "$out/ours/eval.csv" "$out/ours/curves.png" "$out/" 2>/dev/null
 fi
 if [[ $what == brax || $what == all ]]; then
@@ -74,7 +77,7 @@ if [[ $what == scale ]]; then
       python3 -m mjxdoor.cli train "$name" --out "$out/$name" --quiet \
       --set train.max_wall_s="$budget" --set train.total_env_steps=50000000 \
       --set train.eval_every=204800 --set train.stop_at_success=0.95 \
-      --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false
+      --set train.checkpoint_every=0 --set train.checkpoint_replay_buffer=false ${TRAIN_SETS:-}
     rm -rf "$out/cache_$name"
   done
 fi
