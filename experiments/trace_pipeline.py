@@ -83,18 +83,18 @@ def main(opening, handle, width, policy, seed=0, changes=None, plot=None):
     return command(qd, v, omega)
 
   policy.act, robot.command = logged_act, logged_command
-  first_hit, is_collision = [], robot._is_collision  # pylint: disable=protected-access
+  first_hit, contacts = [], robot._contacts  # pylint: disable=protected-access
 
   def noting_collision():
-    hit = is_collision()
+    hit, pressed = contacts()
     if hit and not first_hit:
       m, c = robot.m, robot.d.contact
       name = lambda g: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(g))
       first_hit.append((t[0], sorted({(name(c.geom1[i]), name(c.geom2[i]), round(1e3 * float(c.dist[i]), 2))
                                       for i in np.nonzero(c.dist[:robot.d.ncon] < 0)[0]})))
-    return hit
+    return hit, pressed
 
-  robot._is_collision = noting_collision  # pylint: disable=protected-access
+  robot._contacts = noting_collision  # pylint: disable=protected-access
 
   def on_step():
     t[0] += cfg.control_dt

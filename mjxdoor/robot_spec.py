@@ -86,6 +86,16 @@ HOLD_TIME = 0.6
 the door this long (s), the safety monitor on, for the opening to count: on the robot, ST4
 hands the held door to the pass there. A door thrown open yanks the stopped hand (a policy
 that opened in 1 s: 109–121 N within one period, the monitor's 90 N stop)."""
+LEAF_ON_BASE_MAX_FORCE = 90.0
+"""The base's body may carry a leaf it holds open (the paper's block) up to this contact
+force (N, normal, averaged over a control period): softer is a door resting on a robot, harder
+is a collision. The same bound as the wrist's safety monitor. The arm and the gripper may not
+touch the leaf at all."""
+LEAF_ON_BASE_TRANSIENT_FORCE = 2.0 * LEAF_ON_BASE_MAX_FORCE
+"""The same contact's bound (N) within one physics step. ISO/TS 15066 lets a transient contact
+press twice as hard as a lasting one. At the simulator's 13 ms step a leaf that meets the base
+at 0.1 m/s reads about 90 N for one step (a 12 kg tip, its momentum stopped in one step), and a
+leaf sliding along the base's side reads its friction's share too (docs/FINDINGS.md)."""
 
 
 def hold_periods(hold_time: float, control_dt: float) -> int:

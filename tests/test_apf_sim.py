@@ -15,6 +15,10 @@ from mjxdoor.sim import full_scene
 from mjxdoor.sim.apf_full import run_full
 from mjxdoor.sim.robot import SimRobot
 
+RELEASE = APFConfig().with_changes({"st4.pull_block": False})
+"""A pull door let go at the pull's end and pushed on from inside, not held open by the base
+(``st4.pull_block``): the way every bar door and ``pull_block = False`` take."""
+
 
 def _run_subtask(robot, subtask, periods: int):
   """``subtask`` on the robot until it ends (or ``periods`` run out): (it, its last step)."""
@@ -269,7 +273,7 @@ def test_after_a_turned_policy_pull_the_push_from_inside_squares_the_base_and_th
   from mjxdoor.sim.compare import GENERALIST
   yaws = []
   r = run_full("pull_ccw", "lever", 1.25, seed=1, masks="renderer", policy=Policy.load(GENERALIST),
-               door=door_model.of("real", 1.25, 1),
+               door=door_model.of("real", 1.25, 1), cfg=RELEASE,
                on_step=lambda robot, t: yaws.append((t, float(robot.odometry()[0][2]))))
   assert r.success and not r.collided, r.task.reason
   st4 = next(rec for rec in r.task.records if rec.name == "ST4")
@@ -305,10 +309,11 @@ def test_on_a_push_door_apf_takes_over_from_the_policy_at_the_push_handover_angl
 def test_after_an_rl_pull_apf_pushes_the_leaf_on_without_grazing_it(policy_file, handle,
                                                                      too_little):
   policy = Policy.load(policy_file)
-  shipped = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer")
+  shipped = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer",
+                     cfg=RELEASE)
   assert shipped.success and not shipped.collided, shipped.task.reason
   grazing = run_full("pull_ccw", handle, 1.25, seed=0, policy=policy, masks="renderer",
-                     cfg=APFConfig().with_changes({"st4.pull_push_toe_in": too_little}))
+                     cfg=RELEASE.with_changes({"st4.pull_push_toe_in": too_little}))
   assert grazing.collided and not grazing.success
 
 
@@ -349,10 +354,12 @@ def test_after_a_long_rl_pull_the_base_keeps_the_way_round_the_leaf_within_reach
   driving along its heading alone left the hand 9 cm short."""
   from mjxdoor.onboard.apf import workspace
   policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
-  clean = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
+  clean = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert clean.success and not clean.collided, clean.task.reason
   monkeypatch.setattr(workspace, "reach_turn", lambda *args: 0.0)
-  short = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer")
+  short = run_full("pull_cw", "lever", 0.75, seed=0, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert "could not get round the leaf" in short.task.reason
 
 
@@ -364,19 +371,23 @@ def test_before_the_arm_folds_the_base_backs_away_from_a_pull_doors_open_leaf(mo
   door, neither does not.)"""
   from mjxdoor.onboard.apf import pass_through, pull_then_push
   policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
-  clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+  clean = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert clean.success and not clean.collided, clean.task.reason
   with monkeypatch.context() as patch:
     patch.setattr(pull_then_push, "square_turn", lambda *args: 0.0)
-    backed = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+    backed = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer",
+                   cfg=RELEASE)
     patch.setattr(pass_through, "BACK_AWAY_MAX", 0.0)
-    folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer")
+    folded_into = run_full("pull_cw", "lever", 0.75, seed=1, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert backed.success and not backed.collided, backed.task.reason
   assert not folded_into.success
   # On the 0.9 m door the arm ended in another IK branch (joint 4 4.5 rad from q_init): its
   # move home sweeps wider, and the base keeps FAR_SWEEP_MARGIN more off the leaf. (Under the
   # drivers' acceleration limits that sweep no longer strikes the leaf without the margin.)
-  wide = run_full("pull_cw", "lever", 0.9, seed=0, policy=policy, masks="renderer")
+  wide = run_full("pull_cw", "lever", 0.9, seed=0, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert wide.success and not wide.collided, wide.task.reason
 
 
@@ -415,11 +426,13 @@ def test_a_grip_that_slid_along_a_lever_still_finds_the_leafs_edge(monkeypatch):
   alone the push now fails by name instead of passing into the leaf (155 N)."""
   from mjxdoor.onboard.apf import door_arc
   policy = Policy.load("tests/fixtures/door_any_handover_guard.npz")
-  found = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
+  found = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert found.success and not found.collided, found.task.reason
   free = door_arc.fit_circle
   monkeypatch.setattr(door_arc, "fit_circle", lambda points, centre_x=None: free(points))
-  missed = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer")
+  missed = run_full("pull_cw", "lever", 1.5, seed=0, policy=policy, masks="renderer",
+                   cfg=RELEASE)
   assert "the push never met the leaf" in missed.task.reason
 
 
@@ -624,7 +637,8 @@ def test_the_lidar_sees_a_released_closer_leaf_swing_shut_and_st4_says_so():
     if angle is not None and robot.door_angle() > 0.02:
       seen.append((angle, robot.door_angle()))
 
-  res = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", door=door, on_step=watch)
+  res = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", door=door, on_step=watch,
+                 cfg=RELEASE)
   assert not res.success and not res.collided
   assert "swung shut" in res.task.reason and "3." in res.task.reason, res.task.reason
   assert len(seen) >= 30 and max(b for _, b in seen) > np.radians(50.0)
@@ -642,10 +656,12 @@ def test_after_a_policy_pull_the_lidar_measures_the_leaf_and_sees_a_closer_shut_
   from mjxdoor.sim.compare import GENERALIST
   door, policy = door_model.of("real", 1.1, 0), Policy.load(GENERALIST)
   assert door.closer_moment > 10.0
-  seen = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door)
+  seen = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door,
+                  cfg=RELEASE)
   assert "the leaf swung shut" in seen.task.reason, seen.task.reason
   monkeypatch.setattr(leaf_scan, "leaf_line", lambda *args: None)
-  blind = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door)
+  blind = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", policy=policy, door=door,
+                  cfg=RELEASE)
   assert "the push never met the leaf (its estimate, 1.3" in blind.task.reason, blind.task.reason
 
 
@@ -670,3 +686,22 @@ def test_mjxdoor_apf_runs_st4_by_the_shipped_generalist_unless_told_another(monk
       cli.main(["apf", "--st4", "rl", "--door", "pull_cw", *extra])
     assert seen[-1].metadata == Policy.load(want).metadata
   assert GENERALIST.name == "door_any.npz" and GENERALIST.exists()
+
+
+def test_the_base_holds_a_closer_pull_door_open_and_backs_through():
+  """A 1.1 m Pull-CCW lever door with a 13.8 N·m closer (real doors, seed 0). Let go at the
+  pull's end (52°), its leaf was shut 3.6 s later, before the hand was round its edge. Now the
+  hand swings it on to 85° while the base comes round to block it, lets go, and the base backs
+  through with the leaf resting on its side, pressing it gently."""
+  from mjxdoor import door_model
+  from mjxdoor import robot_spec as rs
+  door = door_model.of("real", 1.1, 0)
+  assert door.closer_moment > 13.0
+  robots = []
+  r = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", door=door,
+               on_step=lambda robot, t: robots or robots.append(robot))
+  assert r.success and not r.collided, r.task.reason
+  notes = {rec.name: rec.note for rec in r.task.records}
+  assert "held open by the base" in notes["ST4"] and "backed through" in notes["PASS"]
+  assert 1.0 < robots[0].leaf_on_base_peak < 0.5 * rs.LEAF_ON_BASE_MAX_FORCE
+  assert r.max_clear_width > rs.ROBOT_WIDTH + 0.2

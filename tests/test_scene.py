@@ -137,7 +137,7 @@ def test_the_safety_envelope_judges_a_near_miss_alike_in_c_and_mjx(clearance, co
   assert m.npair == scene.num_contact_pairs() == 20  # the envelope replaces, adds no pair
   mx = jax.jit(mjx.forward)(mjx.put_model(m), mjx.put_data(m, d))
   c_dist = d.contact.dist[:d.ncon].copy()
-  assert robot._is_collision() is collides  # pylint: disable=protected-access
+  assert robot._contacts() == (collides, 0.0)  # pylint: disable=protected-access
   robot.step()
   assert robot.collided is collides
   mjx_dist = np.asarray(mx._impl.contact.dist)  # pylint: disable=protected-access

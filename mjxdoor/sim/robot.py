@@ -70,6 +70,15 @@ class SimRobot:
     self._touch_geoms = {frozenset((int(m.pair_geom1[i]), int(m.pair_geom2[i]))) for i in touch}
     self._grip_pair = [i for i in touch if m.pair_geom2[i] == m.geom("handle_grip").id]
     self._grip_geom = m.geom("handle_grip").id
+    # The base carries a leaf it holds open (``robot_spec.LEAF_ON_BASE_MAX_FORCE``).
+    self._leaf_geom = m.geom("leaf").id
+    self._base_geoms = {m.geom(n).id for n in ("base_col", "base_col" + scene.ENVELOPE_SUFFIX)
+                        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0}
+    self.leaf_on_base_peak = 0.0
+    """The largest normal force (N) of the leaf on the base's body so far, a control
+    period's mean (``robot_spec.LEAF_ON_BASE_MAX_FORCE``) ..."""
+    self.leaf_on_base_transient = 0.0
+    """... and within one physics step (``robot_spec.LEAF_ON_BASE_TRANSIENT_FORCE``)."""
     self._finger_q = m.jnt_qposadr[jid("finger_left")] if cfg.finger_joints else -1
     mujoco.mj_forward(m, self.d)
 
@@ -210,7 +219,7 @@ class SimRobot:
     """One control period; records any contact of the listed pairs as a collision."""
     m, d = self.m, self.d
     door = self.cfg.door
-    peak_force = peak_torque = 0.0
+    peak_force = peak_torque = on_base = 0.0
     for _ in range(self.substeps):
       self._sent = drive_limits.ramp(self._sent, self._target, m.opt.timestep)
       v, omega = self._sent[rs.ARM_DOF:]
@@ -224,12 +233,17 @@ class SimRobot:
       peak_force = max(peak_force, float(np.linalg.norm(force)))
       peak_torque = max(peak_torque, float(np.linalg.norm(torque)))
       if d.ncon and np.any(d.contact.dist[:d.ncon] < 0):
-        self.collided |= self._is_collision()
+        collision, pressed = self._contacts()
+        on_base += pressed
+        self.leaf_on_base_transient = max(self.leaf_on_base_transient, pressed)
+        self.collided |= collision or pressed > rs.LEAF_ON_BASE_TRANSIENT_FORCE
       if self.mechanisms:
         self._latch()
     if self.mechanisms:
       self._grasp()
     self._peaks = (peak_force, peak_torque)
+    self.leaf_on_base_peak = max(self.leaf_on_base_peak, on_base / self.substeps)
+    self.collided |= on_base / self.substeps > rs.LEAF_ON_BASE_MAX_FORCE
 
   def wrist_peaks(self) -> tuple[float, float]:
     """The largest wrist force (N) and torque (N·m) norms of the last period's physics steps:
@@ -237,13 +251,21 @@ class SimRobot:
     watches (a thrown door's jolt at its stop lasts a few milliseconds)."""
     return self._peaks
 
-  def _is_collision(self) -> bool:
-    """A penetrating contact that is not one of the hand's intended touches."""
+  def _contacts(self) -> tuple[bool, float]:
+    """Whether a penetrating contact is neither one of the hand's intended touches nor the
+    leaf on the base's body, and the normal force (N) the leaf presses the base's body with,
+    summed over its contact points."""
     c = self.d.contact
+    on_base, force = 0.0, np.zeros(6)
     for i in np.nonzero(c.dist[:self.d.ncon] < 0)[0]:
-      if frozenset((int(c.geom1[i]), int(c.geom2[i]))) not in self._touch_geoms:
-        return True
-    return False
+      pair = frozenset((int(c.geom1[i]), int(c.geom2[i])))
+      if pair in self._touch_geoms:
+        continue
+      if self._leaf_geom not in pair or not pair & self._base_geoms:
+        return True, on_base
+      mujoco.mj_contactForce(self.m, self.d, int(i), force)
+      on_base += float(force[0])
+    return False, on_base
 
   # ---------------------------------------------------------------- mechanisms
   @property

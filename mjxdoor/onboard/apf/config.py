@@ -168,7 +168,14 @@ class OpenConfig:
   open_target_angle: float = 1.62
   """Stop opening at this estimated door angle (rad)."""
   pull_release_angle: float = 0.9
-  """A pull door is let go at this angle (rad) and pushed on from its inner face."""
+  """A pull door's pull ends at this angle (rad): the block follows, or the push from inside."""
+  pull_block: bool = True
+  """True: from the pull's end the hand swings the leaf on while the base goes round to hold
+  it open, and the base backs through (``leaf_block``), where it can (``can_block``: not with
+  a bar, nor on a leaf under 0.8 m). A closer's leaf let go at the pull's end is shut before
+  the hand is round its edge. False, and where it cannot: the hand lets go there, goes round
+  the free edge and pushes the leaf open from its inner face, which passes only doors without
+  a closer (docs/FINDINGS.md)."""
   pull_push_toe_in: float = 0.4
   """Pushing a pull door on from its inner face, the fingertips turn this far (rad) toward
   the leaf, the wrist away from it: the wrist behind the gripper is as wide as it, and held

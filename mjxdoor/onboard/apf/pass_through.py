@@ -342,13 +342,13 @@ class Drive:
     self.t += cfg.control_dt
     base = base_planner.drive_to(r.base_pose, (self.until + 0.2, self.line_y), cfg,
                                  max_v=DRIVE_SPEED if self.push else None)
+    cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
+    if r.base_pose[0] >= self.until:  # through already (a base that backed through)
+      return Step(cmd, DONE, f"through the doorway: base at x = {r.base_pose[0]:.2f} m")
     blocked = self._blocked(r, scan, base) if scan is not None else None
     if blocked:
       cmd, _ = joint_move(r, Q_INIT, cfg)
       return Step(cmd, FAILED, blocked)
-    cmd, _ = joint_move(r, Q_INIT, cfg, base=base)
-    if r.base_pose[0] >= self.until:
-      return Step(cmd, DONE, f"through the doorway: base at x = {r.base_pose[0]:.2f} m")
     if self.t > 30.0:
       return Step(cmd, FAILED, "did not get through the doorway in 30 s")
     return Step(cmd)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjxdoor import robot_spec as rs
-from mjxdoor.onboard.apf import leaf_scan, workspace
+from mjxdoor.onboard.apf import leaf_block, leaf_scan, workspace
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.controller import Command
 from mjxdoor.onboard.apf.force_feedback import ForcePI
@@ -71,6 +71,7 @@ class PullThenPush:
     self.cfg, self.psi_x, self.psi_y = cfg, psi_x, psi_y
     self.rotation = psi_x * psi_y
     self.pull = DoorOpener(cfg, psi_x, psi_y, handle)
+    self.handle = handle
     self.pi = ForcePI(*cfg.feedback.gains, cfg.feedback.integral_limit)
     self.phase, self.t = "pull", 0.0
     self.u0 = np.array([0.0, -float(psi_y)])
@@ -87,6 +88,8 @@ class PullThenPush:
     """Whether the LiDAR has placed the leaf the hand let go of (``_measure_leaf``)..."""
     self.seen: tuple[np.ndarray, float] | None = None
     """... and the hinge and width it measured, if it saw the leaf."""
+    self.blocked = False
+    """Whether the base holds the leaf open (``leaf_block``): the pass then backs through."""
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -108,8 +111,8 @@ class PullThenPush:
 
   @property
   def watches_leaf(self) -> bool:
-    """Whether ``step`` wants the LiDAR's scan: from letting go until the door is open."""
-    return self.phase in ("release", "back", "around", "push")
+    """Whether ``step`` wants the LiDAR's scan: from the pull's end until the door is open."""
+    return self.phase in ("wrap", "release", "back", "around", "push")
 
   def _shut(self, r: Readings, scan) -> str | None:
     """A failure note if the LiDAR sees the released leaf shut, else None."""
@@ -155,7 +158,9 @@ class PullThenPush:
     x = -(np.cos(toe_in) * self._u(angle) + np.sin(toe_in) * self._a(angle))
     return np.array([[x[0], -x[1], 0.0], [x[1], x[0], 0.0], [0.0, 0.0, 1.0]])
 
-  def _go(self, r, h, target_door, rot_door, max_linear=None):
+  def _go(self, r, h, target_door, rot_door, max_linear=None, base=None):
+    """The APF step toward a hand pose (door frame); the base by the workspace checker, or
+    ``base`` (v, ω) where given."""
     yaw = r.base_pose[2]
     target = to_base(target_door - np.r_[r.base_pose[:2], 0.0], yaw)
     c, s = np.cos(yaw), np.sin(yaw)
@@ -164,6 +169,9 @@ class PullThenPush:
     # and one out of reach at its side turns it. Going round the edge, the hand holds
     # nothing, and the base keeps each waypoint at ``st4.around_reach``.
     cfg, b = self.cfg, self.cfg.base
+    if base is not None:
+      cmd = hand_to(h, r, target, rot, cfg, self.pi, max_linear=max_linear, base=base)
+      return cmd, float(np.linalg.norm(target_door - h.pos_door))
     band = ((cfg.st4.around_reach, cfg.st4.around_reach) if self.phase == "around"
             else (b.reach_min, b.reach_max))
     v = workspace.reach_speed(target, h.frames.arm_base, *band, b.base_gain)
@@ -212,8 +220,66 @@ class PullThenPush:
       self.release_angle = self.angle
       self.t_released = 0.0
       self.hold = h.pos_door.copy(), h.rot_door.copy()
-      self._next("release")
+      if cfg.st4.pull_block and leaf_block.can_block(self.handle, self.width):
+        self.base_start = r.base_pose.copy()
+        self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0, self.a0)
+        self.swing = self.release_angle
+        self._next("wrap")
+      else:
+        self._next("release")
     return None
+
+  def _block_step(self, r: Readings) -> Step:
+    """The block (``leaf_block``): swing the leaf on to ``BLOCK_ANGLE`` holding the handle
+    while the base goes to the block pose, let go, unhook."""
+    cfg, lb = self.cfg, leaf_block
+    h = hand_state(r)
+    if self.phase == "wrap":
+      radius = float(np.linalg.norm(self.hold[0][:2] - self.hinge))
+      self.swing = min(self.swing + cfg.st4.open_speed * cfg.control_dt / radius, lb.BLOCK_ANGLE)
+      pos, rot = lb.swung(*self.hold, self.hinge, self.swing - self.release_angle, self.rotation)
+      span = lb.BLOCK_ANGLE - self.release_angle
+      # The base keeps pace with the hand's target, a little ahead of the hand: following the
+      # hand's own way round instead, it lagged, and the arm ran out of reach on 1.5 m leaves.
+      share = 1.0 if span <= 0 else (self.swing - self.release_angle) / span
+      turn = float(wrap_angle(self.block[2] - self.base_start[2]))
+      goal = self.base_start + share * np.r_[self.block[:2] - self.base_start[:2], turn]
+      cmd, err = self._go(r, h, pos, rot, base=lb.track_pose(r.base_pose, goal, cfg))
+      self.angle = self.swing
+      if self.swing >= lb.BLOCK_ANGLE and self.t >= lb.SETTLE_TIME + span * radius / cfg.st4.open_speed:
+        if err > lb.HOLD_TOLERANCE:
+          # Short of the block: let go where the leaf is and push it on from inside, as
+          # without the block (a door without a closer still opens that way).
+          start, now = self.hold[0][:2] - self.hinge, h.pos_door[:2] - self.hinge
+          self.release_angle += self.rotation * float(wrap_angle(
+              np.arctan2(now[1], now[0]) - np.arctan2(start[1], start[0])))
+          self.angle, self.edge = self.release_angle, self.width - rs.DOOR_GAP
+          self.hold = h.pos_door.copy(), h.rot_door.copy()
+          self.t_released = 0.0
+          self._next("release")
+          return Step(cmd, note=f"pull door: the hand could not swing the leaf to "
+                      f"{np.degrees(lb.BLOCK_ANGLE):.0f}° ({err:.2f} m off the handle's arc): "
+                      "letting go to push it on from inside")
+        self.hold = h.pos_door.copy(), h.rot_door.copy()
+        self._next("let go")
+      return Step(cmd, note=f"door at {np.degrees(self.angle):.0f}° (estimated), the base "
+                  "going round to block it")
+    if self.phase == "let go":
+      cmd, _ = self._go(r, h, *self.hold, base=(0.0, 0.0))
+      if self.t >= lb.LET_GO_TIME:
+        self._next("unhook")
+      return Step(cmd, gripper=GRIPPER_OPEN)
+    u, a = (np.r_[e, 0.0] for e in lb.leaf_axes(lb.BLOCK_ANGLE, self.rotation, self.u0, self.a0))
+    back = min(self.t / 1.0, 1.0)
+    out = float(np.clip((self.t - 1.0) / 1.5, 0.0, 1.0))
+    target = self.hold[0] - lb.UNHOOK_BACK * back * a + lb.UNHOOK_OUT * out * u
+    cmd, _ = self._go(r, h, target, self.hold[1], base=(0.0, 0.0))
+    if self.t >= lb.UNHOOK_TIME:
+      self.phase, self.blocked = "done", True
+      self.leaf = (self.hinge.copy(), self.hinge + self.width * u[:2])
+      return Step(cmd, DONE, f"door at {np.degrees(self.angle):.0f}° (estimated), held open by "
+                  "the base")
+    return Step(cmd, gripper=GRIPPER_OPEN)
 
   def step(self, r: Readings, scan=None) -> Step:
     """``scan``: the LiDAR's (ranges, angles), base frame, while ``watches_leaf`` (or None)."""
@@ -223,6 +289,15 @@ class PullThenPush:
       s = self.pull.step(r)
       why = self.track_pull(r)
       return Step(s.command, FAILED, why) if why else Step(s.command, note=s.note)
+    if self.phase in ("wrap", "let go", "unhook"):
+      if scan is not None and not self.measured:
+        self.measured = True  # once, as the wrap begins: the LiDAR places the leaf the
+        self._measure_leaf(r, scan)  # hand swings and the base blocks
+        if self.seen:
+          self.hinge, self.width = self.seen
+          self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0,
+                                             self.a0)
+      return self._block_step(r)
     self.t_released += cfg.control_dt
     if scan is not None and not self.measured:
       self.measured = True  # once, as the hand lets go: the leaf is still where the pull left it

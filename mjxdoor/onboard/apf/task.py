@@ -19,6 +19,7 @@ from mjxdoor.door_types import HandleType
 from mjxdoor.onboard.apf import arm_model, readings as rd
 from mjxdoor.onboard.apf.config import APFConfig
 from mjxdoor.onboard.apf.opener import DoorOpener
+from mjxdoor.onboard.apf.leaf_block import ReverseThrough
 from mjxdoor.onboard.apf.pass_through import Drive, PassThrough
 from mjxdoor.onboard.apf.pull_then_push import PullThenPush
 from mjxdoor.onboard.apf.rl_guard import PolicyGuard
@@ -265,8 +266,11 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
-      current = PassThrough(cfg, r, psi_x=result.psi_x, psi_y=result.psi_y,
-                            **opener.handoff()._asdict())
+      if getattr(opener, "blocked", False):  # the base holds a pull door open: back through
+        current = ReverseThrough(cfg, result.psi_y)
+      else:
+        current = PassThrough(cfg, r, psi_x=result.psi_x, psi_y=result.psi_y,
+                              **opener.handoff()._asdict())
     elif name == "PASS":
       current = Drive(cfg, r, result.psi_x, result.psi_y, until=current.drive_until)
     elif name == "DRIVE":
