@@ -705,3 +705,19 @@ def test_the_base_holds_a_closer_pull_door_open_and_backs_through():
   assert "held open by the base" in notes["ST4"] and "backed through" in notes["PASS"]
   assert 1.0 < robots[0].leaf_on_base_peak < 0.5 * rs.LEAF_ON_BASE_MAX_FORCE
   assert r.max_clear_width > rs.ROBOT_WIDTH + 0.2
+
+
+def test_short_of_the_block_the_hand_lets_go_where_the_leaf_is_and_goes_round():
+  """After the generalist's pull of the 0.9 m Pull-CCW lever door (seed 0, a closer) the hand
+  cannot swing the leaf on to the block's 85° (0.13 m behind its target). It lets go where the
+  leaf is, at 75–78°, and goes round to push it on from inside, as without the block; here
+  the closer shuts the leaf first, and ST4 says so."""
+  from mjxdoor import door_model
+  from mjxdoor.sim.compare import GENERALIST
+  door = door_model.of("real", 0.9, 0)
+  assert door.closer_moment > 10.0
+  r = run_full("pull_ccw", "lever", 0.9, seed=0, masks="renderer", policy=Policy.load(GENERALIST),
+               door=door)
+  import re
+  let_go = re.search(r"swung shut .* after the hand let go at (\d+)°", r.task.reason)
+  assert let_go and 70 <= int(let_go.group(1)) < 85, r.task.reason

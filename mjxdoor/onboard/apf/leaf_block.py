@@ -9,7 +9,9 @@ there, the leaf comes to rest on that corner. The hand unhooks, the arm folds, a
 turns on in place, away from the door: its side pushes the leaf on toward its stop, and the
 base backs through the doorway along that side (``ReverseThrough``). The leaf rides on the
 base's side and closes behind it. Only the base touches the leaf, and softly
-(``robot_spec.LEAF_ON_BASE_MAX_FORCE``).
+(``robot_spec.LEAF_ON_BASE_MAX_FORCE``). A bar door keeps the push from inside
+(``can_block``), and a hand that cannot swing the leaf on lets go where it is and pushes it
+from inside (``pull_then_push``).
 
 Door frame as ``pull_then_push``'s: ``u`` runs from the hinge along the leaf to its free edge,
 ``a`` is the closed door's normal into the door; both turn with the leaf by ψx·ψy·θ.
