@@ -216,7 +216,9 @@ class SimRobot:
     self.d.ctrl[self.gripper_act] = np.clip(opening / 2, 0.0, rs.GRIPPER_STROKE / 2)
 
   def step(self):
-    """One control period; records any contact of the listed pairs as a collision."""
+    """One control period; records as a collision any contact of the listed pairs but the
+    hand's intended touches, and the leaf pressing the base's body past
+    ``robot_spec.LEAF_ON_BASE_MAX_FORCE`` or ``LEAF_ON_BASE_TRANSIENT_FORCE``."""
     m, d = self.m, self.d
     door = self.cfg.door
     peak_force = peak_torque = on_base = 0.0

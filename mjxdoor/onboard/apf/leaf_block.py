@@ -33,6 +33,11 @@ BLOCK_ANGLE = np.radians(85.0)
 """The hand swings the leaf to this angle before it lets go (rad). The closer's backcheck
 (70–85°) brakes the leaf there, and the leaf that comes to rest on the base leaves the doorway
 wide open."""
+HINGE_DISAGREEMENT = 0.03
+"""The block swings the leaf about the LiDAR's hinge where it lies this far (m) from the one
+fitted to the grasp point's path. After APF's own pull the path's is within 2 mm and the
+LiDAR's within 5 mm; after a policy's, whose grip slides along a lever, the path's was 8–10 cm
+off (docs/FINDINGS.md)."""
 BLOCK_YAW = np.radians(80.0)
 """How far the blocking base is turned from square to the door, toward the hinge side (rad).
 Holding the handle at 75–85°, the arm reaches it from beyond the free edge only with the base

@@ -50,7 +50,10 @@ class DoorOpener:
 
   watches_leaf = False
   """The hand holds a push door's leaf throughout: ``step`` wants no LiDAR scan
-  (``PullThenPush`` does once it lets go)."""
+  (``PullThenPush`` does from the pull's end)."""
+  blocked = False
+  """The pass takes a push door from the hand (``PullThenPush``'s base may hold a pull door
+  open instead: ``leaf_block``)."""
 
   def __init__(self, cfg: APFConfig, psi_x: int, psi_y: int, handle=None):
     """``handle``: the handle held (a ``HandleType``; None: not known), which paces the

@@ -293,7 +293,7 @@ class PullThenPush:
       if scan is not None and not self.measured:
         self.measured = True  # once, as the wrap begins: the LiDAR places the leaf the
         self._measure_leaf(r, scan)  # hand swings and the base blocks
-        if self.seen:
+        if self.seen and np.linalg.norm(self.seen[0] - self.hinge) > leaf_block.HINGE_DISAGREEMENT:
           self.hinge, self.width = self.seen
           self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0,
                                              self.a0)

@@ -266,7 +266,7 @@ def run_task(robot, cfg: APFConfig = APFConfig(), policy=None, max_time: float =
       opener.begin(r, st3.start_pos_door, st3.start_rot_door, _horizontal(result.normal_door))
       current = opener
     elif name == "ST4":
-      if getattr(opener, "blocked", False):  # the base holds a pull door open: back through
+      if opener.blocked:  # the base holds a pull door open: back through
         current = ReverseThrough(cfg, result.psi_y)
       else:
         current = PassThrough(cfg, r, psi_x=result.psi_x, psi_y=result.psi_y,
