@@ -93,9 +93,9 @@ is a collision. The same bound as the wrist's safety monitor. The arm and the gr
 touch the leaf at all."""
 LEAF_ON_BASE_TRANSIENT_FORCE = 2.0 * LEAF_ON_BASE_MAX_FORCE
 """The same contact's bound (N) within one physics step. ISO/TS 15066 lets a transient contact
-press twice as hard as a lasting one. At the simulator's 13 ms step a leaf that meets the base
-at 0.1 m/s reads about 90 N for one step (a 12 kg tip, its momentum stopped in one step), and a
-leaf sliding along the base's side reads its friction's share too (docs/FINDINGS.md)."""
+press twice as hard as a lasting one. The simulator's 13 ms step makes a knock an impulse:
+the leaf's edge sliding along the base's side at 0.3 m/s read 139 N for one step and 11.5 N
+over the control period (docs/FINDINGS.md)."""
 
 
 def hold_periods(hold_time: float, control_dt: float) -> int:

@@ -46,7 +46,8 @@ CORNER_INSET = 0.12
 """The base's front corner stands this far (m) in from the leaf's free edge..."""
 CORNER_GAP = 0.05
 """... and this far (m) off the leaf's inner face at ``REST_ANGLE``. Farther (0.09, 0.13), and
-the leaf rests lower (80°, 78°) and knocks the base harder."""
+the leaf meets the base lower (80°, 78° against 82°) and knocks it as hard (144, 148 N within
+a physics step against 139 N)."""
 REST_ANGLE = BLOCK_ANGLE - np.radians(2.0)
 """Where the released leaf comes to rest on the base's corner (rad): 82–84° on 0.9–1.5 m
 Pull-CCW lever doors (docs/FINDINGS.md)."""
