@@ -17,7 +17,8 @@ from mjxdoor.sim.robot import SimRobot
 
 RELEASE = APFConfig().with_changes({"st4.pull_block": False})
 """A pull door let go at the pull's end and pushed on from inside, not held open by the base
-(``st4.pull_block``): the way every bar door and ``pull_block = False`` take."""
+(``st4.pull_block``): the way a doorway too narrow to back through and ``pull_block = False``
+take."""
 
 
 def _run_subtask(robot, subtask, periods: int):
@@ -93,7 +94,7 @@ def test_joint_commands_ramp_so_a_knob_door_is_opened_gently(monkeypatch):
 def test_a_pulled_leaf_that_swings_ahead_of_the_pushing_hand_is_caught_up_with():
   # 1.5 m pull bar door: the push from inside sent the leaf coasting to 73° while the hand,
   # out of contact, held its estimate at 56° and its target within LEAD of it — 40 s stuck.
-  r = run_full("pull_cw", "bar", 1.5, seed=0)
+  r = run_full("pull_cw", "bar", 1.5, seed=0, cfg=RELEASE)
   assert r.success, r.task.reason
   st4 = next(rec for rec in r.task.records if rec.name == "ST4")
   assert st4.duration_s < 35.0
@@ -707,17 +708,67 @@ def test_the_base_holds_a_closer_pull_door_open_and_backs_through():
   assert r.max_clear_width > rs.ROBOT_WIDTH + 0.2
 
 
-def test_short_of_the_block_the_hand_lets_go_where_the_leaf_is_and_goes_round():
-  """After the generalist's pull of the 0.9 m Pull-CCW lever door (seed 0, a closer) the hand
-  cannot swing the leaf on to the block's 85° (0.13 m behind its target). It lets go where the
-  leaf is, at 75–78°, and goes round to push it on from inside, as without the block; here
-  the closer shuts the leaf first, and ST4 says so."""
+def test_the_base_holds_a_closer_bar_door_open_with_the_rigid_grasps_gentler_swing():
+  """A 0.9 m Pull-CW bar door with a closer (real doors, seed 0). A bar's rigid grasp stalls
+  the swing near 70°: the hand swings the leaf to 68° while the base turns, at the holding
+  limit, 70° round, and stops against the leaf; let go, the leaf stays on the base."""
+  from mjxdoor import door_model
+  from mjxdoor import robot_spec as rs
+  door = door_model.of("real", 0.9, 0)
+  assert door.closer_moment > 9.0
+  robots = []
+  r = run_full("pull_cw", "bar", 0.9, seed=0, masks="renderer", door=door,
+               on_step=lambda robot, t: robots or robots.append(robot))
+  assert r.success and not r.collided, r.task.reason
+  notes = {rec.name: rec.note for rec in r.task.records}
+  assert "door at 68°" in notes["ST4"] and "held open by the base" in notes["ST4"]
+  assert "backed through" in notes["PASS"]
+  assert 1.0 < robots[0].leaf_on_base_peak < rs.LEAF_ON_BASE_MAX_FORCE
+
+
+def test_a_leaf_the_base_does_not_hold_fails_the_block_by_the_lidar(monkeypatch):
+  """Let go before the base has turned round to its block pose (1 s of settling), the bar door's
+  leaf swings shut past the base, and ST4 says so, instead of handing a shut door to the pass."""
+  import dataclasses
+  from mjxdoor import door_model
+  from mjxdoor.onboard.apf import leaf_block
+  hasty = dataclasses.replace(leaf_block.RIGID, settle_time=1.0)
+  monkeypatch.setattr(leaf_block, "swing_for", lambda handle: hasty)
+  r = run_full("pull_cw", "bar", 0.9, seed=0, masks="renderer",
+               door=door_model.of("real", 0.9, 0))
+  st4 = next(rec for rec in r.task.records if rec.name == "ST4")
+  assert st4.outcome == "failed" and "did not come to rest on the base" in st4.note, st4.note
+
+
+def _generalists_pull_of_the_09m_lever_door(**kw):
   from mjxdoor import door_model
   from mjxdoor.sim.compare import GENERALIST
   door = door_model.of("real", 0.9, 0)
   assert door.closer_moment > 10.0
-  r = run_full("pull_ccw", "lever", 0.9, seed=0, masks="renderer", policy=Policy.load(GENERALIST),
-               door=door)
+  return run_full("pull_ccw", "lever", 0.9, seed=0, masks="renderer",
+                  policy=Policy.load(GENERALIST), door=door, **kw)
+
+
+def test_after_a_policys_pull_the_lidar_says_whether_the_swing_reached_the_block():
+  """After the generalist's pull of the 0.9 m Pull-CCW lever door (seed 0, a closer) its grip
+  has slid along the lever: swung on, the hand lags its target by 0.13 m, yet the leaf stands
+  at 81°, past the base's corner (the LiDAR: 79°). The block goes on, and the base holds it."""
+  robots = []
+  r = _generalists_pull_of_the_09m_lever_door(
+      on_step=lambda robot, t: robots or robots.append(robot))
+  assert r.success and not r.collided, r.task.reason
+  assert "held open by the base" in next(rec.note for rec in r.task.records if rec.name == "ST4")
+  assert robots[0].leaf_on_base_peak > 1.0
+
+
+def test_short_of_the_block_the_hand_lets_go_where_the_leaf_is_and_goes_round(monkeypatch):
+  """Where the leaf stands short of the base's corner (here: any leaf short of 30° past the
+  swing, on the same door), the hand lets go where it is, at 75–78° by the hand's turn, and
+  goes round to push it on from inside, as without the block; here the closer shuts the leaf
+  first, and ST4 says so."""
+  from mjxdoor.onboard.apf import leaf_block
+  monkeypatch.setattr(leaf_block, "PAST_CORNER", np.radians(-30.0))
+  r = _generalists_pull_of_the_09m_lever_door()
   import re
   let_go = re.search(r"swung shut .* after the hand let go at (\d+)°", r.task.reason)
   assert let_go and 70 <= int(let_go.group(1)) < 85, r.task.reason

@@ -171,8 +171,8 @@ class OpenConfig:
   """A pull door's pull ends at this angle (rad): the block follows, or the push from inside."""
   pull_block: bool = True
   """True: from the pull's end the hand swings the leaf on while the base goes round to hold
-  it open, and the base backs through (``leaf_block``), where it can (``can_block``: not with
-  a bar, nor on a leaf under 0.8 m). A closer's leaf let go at the pull's end is shut before
+  it open, and the base backs through (``leaf_block``), where it can (``can_block``: not on a
+  leaf under 0.75 m). A closer's leaf let go at the pull's end is shut before
   the hand is round its edge. False, and where it cannot: the hand lets go there, goes round
   the free edge and pushes the leaf open from its inner face, which passes only doors without
   a closer (docs/FINDINGS.md)."""

@@ -3,20 +3,22 @@ block the door from closing and release the end-effector"), then the pass backwa
 
 Let go of at 50–65°, a closer's leaf is shut in 2–4 s, long before the hand is round its free
 edge (docs/FINDINGS.md, "Closers and the pass"). So the hand keeps the handle and swings the
-leaf on to ``BLOCK_ANGLE`` while the base goes round beyond the free edge, turned toward the
-hinge side, until its front corner stands in the leaf's way home (``block_pose``). Let go
-there, the leaf comes to rest on that corner. The hand unhooks, the arm folds, and the base
-turns on in place, away from the door: its side pushes the leaf on toward its stop, and the
-base backs through the doorway along that side (``ReverseThrough``). The leaf rides on the
-base's side and closes behind it. Only the base touches the leaf, and softly
-(``robot_spec.LEAF_ON_BASE_MAX_FORCE``). A bar door keeps the push from inside
-(``can_block``), and a hand that cannot swing the leaf on lets go where it is and pushes it
-from inside (``pull_then_push``).
+leaf on (to 85°, a bar's rigid grasp to 68°: ``swing_for``) while the base goes round beyond
+the free edge, turned toward the hinge side, until its front corner stands in the leaf's way
+home (``block_pose``). Let go there, the leaf comes to rest on that corner. The hand unhooks,
+the arm folds, and the base turns on in place, away from the door: its side pushes the leaf
+on toward its stop, and the base backs through the doorway along that side
+(``ReverseThrough``). The leaf rides on the base's side and closes behind it. Only the base
+touches the leaf, and softly (``robot_spec.LEAF_ON_BASE_MAX_FORCE``). A doorway too narrow to
+back through keeps the push from inside (``can_block``), and a hand that cannot swing the leaf
+on lets go where it is and pushes it from inside (``pull_then_push``).
 
 Door frame as ``pull_then_push``'s: ``u`` runs from the hinge along the leaf to its free edge,
 ``a`` is the closed door's normal into the door; both turn with the leaf by ψx·ψy·θ.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,34 +31,81 @@ from mjxdoor.onboard.apf.readings import Readings
 from mjxdoor.onboard.apf.subtask import DONE, FAILED, Step, joint_move, rot_z
 from mjxdoor.onboard.spatial import wrap_angle
 
-BLOCK_ANGLE = np.radians(85.0)
-"""The hand swings the leaf to this angle before it lets go (rad). The closer's backcheck
-(70–85°) brakes the leaf there, and the leaf that comes to rest on the base leaves the doorway
-wide open."""
+@dataclass(frozen=True)
+class Swing:
+  """How far the hand swings the leaf, and how the base goes round, for one kind of grasp."""
+  angle: float
+  """The hand swings the leaf to this angle before it lets go (rad)."""
+  yaw: float
+  """How far the blocking base is turned from square to the door, toward the hinge side (rad)."""
+  settle_time: float
+  """How long the hand holds the leaf at ``angle`` (s) so that the base settles on its pose
+  before the hand lets go."""
+  holding_turn: bool
+  """Whether the base turns no faster than ``base.hold_max_omega`` while the hand holds the
+  leaf (else ``base.base_max_omega``)."""
+
+  @property
+  def rest_angle(self) -> float:
+    """Where the released leaf comes to rest on the base's corner (rad)."""
+    return self.angle - REST_BELOW
+
+
+REST_BELOW = np.radians(2.0)
+"""The released leaf comes to rest this far (rad) below the swing's angle: 82–84° on 0.9–1.5 m
+Pull-CCW lever doors swung to 85° (docs/FINDINGS.md)."""
+HOOKED = Swing(angle=np.radians(85.0), yaw=np.radians(80.0), settle_time=2.0, holding_turn=False)
+"""A lever's or a knob's grasp. The closer's backcheck (70–85°) brakes the leaf at 85°, and the
+leaf that comes to rest on the base leaves the doorway wide open. Holding the handle at
+75–85°, the arm reaches it from beyond the free edge only with the base turned 68–90° toward
+the hinge side (joint 6 near its limit: docs/FINDINGS.md, "The block"). The base turns at up
+to 0.5 rad/s to keep pace with the hand: held to 0.25, it lagged on 1.25–1.5 m doors and met
+the leaf (11 of 12 such lever doors touched)."""
+RIGID = Swing(angle=np.radians(68.0), yaw=np.radians(70.0), settle_time=6.0, holding_turn=True)
+"""A bar's grasp, rigid: it stalls the swing near 70° (the wrist's 117.6 N at 72°), and every
+turn of the base twists the wrist. Swung to 68° with the base turned 70° and turning at
+``hold_max_omega``, the base holds every bar door of issue 34's grid (30 of 30 pulls, real
+doors); turning at 0.5 rad/s, the wrist passed 90 N on 14 of them and the leaf met the base or
+the arm on 11 more; settling 2 s instead of 6, the base was still turning when the hand let
+go: 8 leaves of 0.75–0.9 m shut, 6 wider ones met it. Turned less far than for a lever, the
+base meets the held leaf's edge with its front face and stops against it (55 N over a period
+on the 1.1 m Pull-CCW door, under the 90 N bound); with its corner 5 cm from the edge instead
+of ``CORNER_INSET``, clear of the held leaf, all 8 leaves of 0.75–0.9 m with a closer slipped
+past it (docs/FINDINGS.md)."""
+
+
+def swing_for(handle) -> Swing:
+  """The swing for the grasp of ``handle`` (a ``HandleType`` or its name; None: a lever)."""
+  bar = handle is not None and HandleType.parse(handle) is HandleType.BAR
+  return RIGID if bar else HOOKED
+
+
 HINGE_DISAGREEMENT = 0.03
 """The block swings the leaf about the LiDAR's hinge where it lies this far (m) from the one
 fitted to the grasp point's path. After APF's own pull the path's is within 2 mm and the
 LiDAR's within 5 mm; after a policy's, whose grip slides along a lever, the path's was 8–10 cm
 off (docs/FINDINGS.md)."""
-BLOCK_YAW = np.radians(80.0)
-"""How far the blocking base is turned from square to the door, toward the hinge side (rad).
-Holding the handle at 75–85°, the arm reaches it from beyond the free edge only with the base
-turned 68–90° that way (joint 6 near its limit: docs/FINDINGS.md, "The block")."""
 CORNER_INSET = 0.12
 """The base's front corner stands this far (m) in from the leaf's free edge..."""
 CORNER_GAP = 0.05
-"""... and this far (m) off the leaf's inner face at ``REST_ANGLE``. Farther (0.09, 0.13), and
+"""... and this far (m) off the leaf's inner face at the swing's ``rest_angle``. Farther (0.09, 0.13), and
 the leaf meets the base lower (80°, 78° against 82°) and knocks it as hard (144, 148 N within
 a physics step against 139 N)."""
-REST_ANGLE = BLOCK_ANGLE - np.radians(2.0)
-"""Where the released leaf comes to rest on the base's corner (rad): 82–84° on 0.9–1.5 m
-Pull-CCW lever doors (docs/FINDINGS.md)."""
-SETTLE_TIME = 2.0
-"""How long the hand holds the leaf at ``BLOCK_ANGLE`` (s) so that the base settles on its
-pose before the hand lets go."""
+REST_TOLERANCE = np.radians(20.0)
+"""While the hand unhooks, a leaf the LiDAR reads more than this (rad) below the swing's
+``rest_angle`` is not held by the base: a base still turning when the hand let go left a 0.9 m
+bar door swinging shut through 49° and 43° (0.4 s apart, 80–89 returns each)..."""
+REST_RETURNS = 20
+"""... where at least this many returns place it. One resting on the base's corner is seen at
+a graze, when at all: 7 returns at 67° on a 1.1 m bar door; and 4 returns on the leaf at 80°
+with 4 on the latch-side wall read 43° on a 0.75 m lever door."""
+PAST_CORNER = np.radians(8.0)
+"""Once the swing is done, a leaf the LiDAR reads this far (rad) below the swing's
+``rest_angle`` has not passed the base's corner, and would shut past it: the hand lets go
+there to push it on from inside. The LiDAR reads a held leaf 2–3° low."""
 HOLD_TOLERANCE = 0.1
-"""The hand may lag its target on the handle's arc by this much (m) once the swing is done:
-more, and the leaf is not where the block needs it."""
+"""Where the LiDAR does not see the leaf, the hand may lag its target on the handle's arc by
+this much (m) once the swing is done: more, and the leaf is not where the block needs it."""
 LET_GO_TIME = 0.6
 """How long the fingers take to open (s)."""
 UNHOOK_BACK = 0.12
@@ -88,13 +137,11 @@ MAX_STEER = 0.4
 """Largest turn rate (rad/s) while backing through."""
 
 
-def can_block(handle, width: float) -> bool:
-  """Whether the base can hold open a leaf of ``width`` (m) whose ``handle`` the hand holds:
-  not holding a bar, whose grasp stalls the swing near 70° (docs/FINDINGS.md), and only if
-  the doorway with the leaf at 90°, where the base's side pushes it backing through, is
-  ``PASS_MARGIN`` wider than the robot (0.75 m: 0.71 m)."""
-  bar = handle is not None and HandleType.parse(handle) is HandleType.BAR
-  return not bar and rs.clear_width(width, np.pi / 2) >= rs.ROBOT_WIDTH + PASS_MARGIN
+def can_block(width: float) -> bool:
+  """Whether the base can hold open a leaf of ``width`` (m): only if the doorway with the leaf
+  at 90°, where the base's side pushes it backing through, is ``PASS_MARGIN`` wider than the
+  robot (0.75 m: 0.71 m)."""
+  return rs.clear_width(width, np.pi / 2) >= rs.ROBOT_WIDTH + PASS_MARGIN
 
 
 def leaf_axes(angle: float, rotation: int, u0, a0) -> tuple[np.ndarray, np.ndarray]:
@@ -103,15 +150,15 @@ def leaf_axes(angle: float, rotation: int, u0, a0) -> tuple[np.ndarray, np.ndarr
   return r @ np.asarray(u0, float), r @ np.asarray(a0, float)
 
 
-def block_pose(hinge, width: float, rotation: int, u0, a0) -> np.ndarray:
+def block_pose(hinge, width: float, rotation: int, u0, a0, swing: Swing = HOOKED) -> np.ndarray:
   """The base pose (x, y, yaw; door frame) that stops a leaf of ``width`` hinged at ``hinge``
-  from closing: turned ``BLOCK_YAW`` toward the hinge side, its front corner on the leaf's
-  side of the doorway, ``CORNER_INSET`` in from the free edge and ``CORNER_GAP`` off the inner
-  face of the leaf as it stands at ``REST_ANGLE``."""
-  u, a = leaf_axes(REST_ANGLE, rotation, u0, a0)
+  from closing: turned ``swing.yaw`` toward the hinge side, its front corner on the leaf's
+  side of the doorway, ``CORNER_INSET`` in from the free edge and ``CORNER_GAP`` off the
+  inner face of the leaf as it stands at ``swing.rest_angle``."""
+  u, a = leaf_axes(swing.rest_angle, rotation, u0, a0)
   corner = (np.asarray(hinge, float) + (width - CORNER_INSET) * u
             + (rs.DOOR_THICKNESS + CORNER_GAP) * a)
-  yaw = -rotation * BLOCK_YAW
+  yaw = -rotation * swing.yaw
   front_corner = rot_z(yaw)[:2, :2] @ np.array([rs.BASE_LENGTH_FRONT,
                                                 rotation * rs.ROBOT_WIDTH / 2])
   return np.r_[corner - front_corner, yaw]
@@ -125,10 +172,11 @@ def swung(pos, rot, hinge, by: float, rotation: int) -> tuple[np.ndarray, np.nda
   return out, rz @ rot
 
 
-def track_pose(pose, goal, cfg: APFConfig) -> tuple[float, float]:
+def track_pose(pose, goal, cfg: APFConfig, max_omega: float | None = None) -> tuple[float, float]:
   """(v, ω) that bring a differential-drive base at ``pose`` toward ``goal`` (x, y, yaw): ahead
   or back along its heading by the error there, turning by the heading error and by the error
-  across it (a differential drive corrects sideways only while it moves)."""
+  across it (a differential drive corrects sideways only while it moves), at most
+  ``max_omega`` (rad/s; default ``base.base_max_omega``)."""
   b = cfg.base
   x, y, yaw = pose
   c, s = np.cos(yaw), np.sin(yaw)
@@ -136,7 +184,8 @@ def track_pose(pose, goal, cfg: APFConfig) -> tuple[float, float]:
   ahead, across = c * dx + s * dy, -s * dx + c * dy
   v = float(np.clip(b.base_gain * ahead, -b.base_max_v, b.base_max_v))
   omega = b.heading_gain * float(wrap_angle(goal[2] - yaw)) + b.heading_gain * across * np.sign(v)
-  return v, float(np.clip(omega, -b.base_max_omega, b.base_max_omega))
+  limit = b.base_max_omega if max_omega is None else max_omega
+  return v, float(np.clip(omega, -limit, limit))
 
 
 class ReverseThrough:
@@ -165,7 +214,7 @@ class ReverseThrough:
         return Step(cmd, FAILED, f"the arm did not fold back in {FOLD_TIME:.0f} s")
       return Step(cmd)
     if self.phase == "turn":
-      # Turned BLOCK_YAW toward the hinge side, the short way round to facing back is away
+      # Turned 70–80° toward the hinge side, the short way round to facing back is away
       # from the door: it sweeps the base's side onto the leaf's inner face.
       omega = float(np.clip(cfg.base.heading_gain * away, -TURN_SPEED, TURN_SPEED))
       cmd, _ = joint_move(r, Q_INIT, cfg, base=(0.0, omega))

@@ -46,15 +46,16 @@ def _about_hinge(points_door, hinge, closed_dir, rotation: int):
           rotation * np.arctan2(u[0] * v[:, 1] - u[1] * v[:, 0], v @ u))
 
 
-def leaf_angle(points_door, hinge, closed_dir, rotation: int, width: float) -> float | None:
+def leaf_angle(points_door, hinge, closed_dir, rotation: int, width: float,
+               min_returns: int = MIN_RETURNS) -> float | None:
   """The leaf's angle (rad, 0 closed) from LiDAR returns ``points_door`` (N, 2): the median
   angle about ``hinge`` of those in its sweep, measured from ``closed_dir`` (the closed leaf's
-  direction from the hinge) in the sense ``rotation`` (ψx·ψy) the leaf opens; None when too
-  few returns fall there to say."""
+  direction from the hinge) in the sense ``rotation`` (ψx·ψy) the leaf opens; None when fewer
+  than ``min_returns`` fall there to say."""
   radius, phi = _about_hinge(points_door, hinge, closed_dir, rotation)
   inside = ((radius > HINGE_CLEARANCE) & (radius < width - EDGE_CLEARANCE)
             & (phi > SWEEP[0]) & (phi < SWEEP[1]))
-  if inside.sum() < MIN_RETURNS:
+  if inside.sum() < min_returns:
     return None
   return float(np.median(phi[inside]))
 

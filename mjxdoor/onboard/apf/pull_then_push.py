@@ -90,6 +90,10 @@ class PullThenPush:
     """... and the hinge and width it measured, if it saw the leaf."""
     self.blocked = False
     """Whether the base holds the leaf open (``leaf_block``): the pass then backs through."""
+    self.resting: float | None = None
+    """The blocked leaf's last angle by the LiDAR while the hand unhooks, where it saw it."""
+    self.block_swing = leaf_block.swing_for(handle)
+    """How far the hand swings the leaf for the block, and how the base goes round."""
 
   def begin(self, r: Readings, *args, **kw):
     self.pull.begin(r, *args, **kw)
@@ -112,13 +116,21 @@ class PullThenPush:
   @property
   def watches_leaf(self) -> bool:
     """Whether ``step`` wants the LiDAR's scan: from the pull's end until the door is open."""
-    return self.phase in ("wrap", "release", "back", "around", "push")
+    return self.phase in ("wrap", "unhook", "release", "back", "around", "push")
+
+  def _leaf_angle(self, r: Readings, scan,
+                  min_returns: int = leaf_scan.MIN_RETURNS) -> float | None:
+    """The leaf's angle (rad) by the LiDAR, about the hinge it measured where it saw the leaf;
+    None without a scan or where fewer than ``min_returns`` returns show it."""
+    if scan is None:
+      return None
+    points = leaf_scan.scan_points_door(*scan, r.base_pose)
+    hinge, width = self.seen or (self.hinge, self.width)
+    return leaf_scan.leaf_angle(points, hinge, self.u0, self.rotation, width, min_returns)
 
   def _shut(self, r: Readings, scan) -> str | None:
     """A failure note if the LiDAR sees the released leaf shut, else None."""
-    points = leaf_scan.scan_points_door(*scan, r.base_pose)
-    hinge, width = self.seen or (self.hinge, self.width)
-    angle = leaf_scan.leaf_angle(points, hinge, self.u0, self.rotation, width)
+    angle = self._leaf_angle(r, scan)
     if angle is None or angle >= SHUT_ANGLE:
       return None
     return (f"pull door: the leaf swung shut ({np.degrees(angle):.0f}° by the LiDAR) "
@@ -220,34 +232,48 @@ class PullThenPush:
       self.release_angle = self.angle
       self.t_released = 0.0
       self.hold = h.pos_door.copy(), h.rot_door.copy()
-      if cfg.st4.pull_block and leaf_block.can_block(self.handle, self.width):
+      if cfg.st4.pull_block and leaf_block.can_block(self.width):
         self.base_start = r.base_pose.copy()
-        self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0, self.a0)
+        self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0,
+                                           self.a0, self.block_swing)
         self.swing = self.release_angle
         self._next("wrap")
       else:
         self._next("release")
     return None
 
-  def _block_step(self, r: Readings) -> Step:
-    """The block (``leaf_block``): swing the leaf on to ``BLOCK_ANGLE`` holding the handle
+  def _short_of_block(self, r: Readings, scan, err: float) -> bool:
+    """Whether the swing left the leaf short of the base's corner: by the LiDAR where it sees
+    the leaf, else by the hand's lag behind its target. After a policy's pull the grip has
+    slid along the lever, and the hand lagged 0.13–0.15 m with the leaf at 81–84°. The held
+    leaf shows 8–19 returns; a stray one (the latch-side wall) only pulls the reading down,
+    toward letting go."""
+    seen = self._leaf_angle(r, scan)
+    if seen is not None:
+      return seen < self.block_swing.rest_angle - leaf_block.PAST_CORNER
+    return err > leaf_block.HOLD_TOLERANCE
+
+  def _block_step(self, r: Readings, scan) -> Step:
+    """The block (``leaf_block``): swing the leaf on to the grasp's angle holding the handle
     while the base goes to the block pose, let go, unhook."""
-    cfg, lb = self.cfg, leaf_block
+    cfg, lb, plan = self.cfg, leaf_block, self.block_swing
     h = hand_state(r)
     if self.phase == "wrap":
       radius = float(np.linalg.norm(self.hold[0][:2] - self.hinge))
-      self.swing = min(self.swing + cfg.st4.open_speed * cfg.control_dt / radius, lb.BLOCK_ANGLE)
+      self.swing = min(self.swing + cfg.st4.open_speed * cfg.control_dt / radius, plan.angle)
       pos, rot = lb.swung(*self.hold, self.hinge, self.swing - self.release_angle, self.rotation)
-      span = lb.BLOCK_ANGLE - self.release_angle
+      span = plan.angle - self.release_angle
       # The base keeps pace with the hand's target, a little ahead of the hand: following the
       # hand's own way round instead, it lagged, and the arm ran out of reach on 1.5 m leaves.
       share = 1.0 if span <= 0 else (self.swing - self.release_angle) / span
       turn = float(wrap_angle(self.block[2] - self.base_start[2]))
       goal = self.base_start + share * np.r_[self.block[:2] - self.base_start[:2], turn]
-      cmd, err = self._go(r, h, pos, rot, base=lb.track_pose(r.base_pose, goal, cfg))
+      turn = cfg.base.hold_max_omega if plan.holding_turn else cfg.base.base_max_omega
+      cmd, err = self._go(r, h, pos, rot, base=lb.track_pose(r.base_pose, goal, cfg, turn))
       self.angle = self.swing
-      if self.swing >= lb.BLOCK_ANGLE and self.t >= lb.SETTLE_TIME + span * radius / cfg.st4.open_speed:
-        if err > lb.HOLD_TOLERANCE:
+      swung_for = span * radius / cfg.st4.open_speed
+      if self.swing >= plan.angle and self.t >= plan.settle_time + swung_for:
+        if self._short_of_block(r, scan, err):
           # Short of the block: let go where the leaf is and push it on from inside, as
           # without the block (a door without a closer still opens that way).
           start, now = self.hold[0][:2] - self.hinge, h.pos_door[:2] - self.hinge
@@ -258,7 +284,7 @@ class PullThenPush:
           self.t_released = 0.0
           self._next("release")
           return Step(cmd, note=f"pull door: the hand could not swing the leaf to "
-                      f"{np.degrees(lb.BLOCK_ANGLE):.0f}° ({err:.2f} m off the handle's arc): "
+                      f"{np.degrees(plan.angle):.0f}° ({err:.2f} m off the handle's arc): "
                       "letting go to push it on from inside")
         self.hold = h.pos_door.copy(), h.rot_door.copy()
         self._next("let go")
@@ -269,16 +295,26 @@ class PullThenPush:
       if self.t >= lb.LET_GO_TIME:
         self._next("unhook")
       return Step(cmd, gripper=GRIPPER_OPEN)
-    u, a = (np.r_[e, 0.0] for e in lb.leaf_axes(lb.BLOCK_ANGLE, self.rotation, self.u0, self.a0))
+    u, a = (np.r_[e, 0.0] for e in lb.leaf_axes(plan.angle, self.rotation, self.u0, self.a0))
     back = min(self.t / 1.0, 1.0)
     out = float(np.clip((self.t - 1.0) / 1.5, 0.0, 1.0))
     target = self.hold[0] - lb.UNHOOK_BACK * back * a + lb.UNHOOK_OUT * out * u
     cmd, _ = self._go(r, h, target, self.hold[1], base=(0.0, 0.0))
+    # Watched while the hand unhooks: a leaf the base does not hold swings shut in the LiDAR's
+    # open view. One resting on the base's corner is seen at a graze, or not at all.
+    seen = self._leaf_angle(r, scan, lb.REST_RETURNS)
+    if seen is not None:
+      self.resting = seen
+      if seen < plan.rest_angle - lb.REST_TOLERANCE:
+        return Step(Command.stop(), FAILED, "pull door: the leaf did not come to rest on the "
+                    f"base: {np.degrees(seen):.0f}° by the LiDAR {self.t:.1f} s into unhooking, "
+                    f"let go at {np.degrees(self.angle):.0f}°")
     if self.t >= lb.UNHOOK_TIME:
       self.phase, self.blocked = "done", True
       self.leaf = (self.hinge.copy(), self.hinge + self.width * u[:2])
+      lidar = "" if self.resting is None else f", {np.degrees(self.resting):.0f}° by the LiDAR"
       return Step(cmd, DONE, f"door at {np.degrees(self.angle):.0f}° (estimated), held open by "
-                  "the base")
+                  f"the base{lidar}")
     return Step(cmd, gripper=GRIPPER_OPEN)
 
   def step(self, r: Readings, scan=None) -> Step:
@@ -296,8 +332,8 @@ class PullThenPush:
         if self.seen and np.linalg.norm(self.seen[0] - self.hinge) > leaf_block.HINGE_DISAGREEMENT:
           self.hinge, self.width = self.seen
           self.block = leaf_block.block_pose(self.hinge, self.width, self.rotation, self.u0,
-                                             self.a0)
-      return self._block_step(r)
+                                             self.a0, self.block_swing)
+      return self._block_step(r, scan)
     self.t_released += cfg.control_dt
     if scan is not None and not self.measured:
       self.measured = True  # once, as the hand lets go: the leaf is still where the pull left it
