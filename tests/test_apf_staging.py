@@ -34,7 +34,7 @@ def _drive(staging: Staging, pose, dt: float = CFG.control_dt):
 # a few beyond them (turned either way, either side of the line, further off).
 @pytest.mark.parametrize("start", [(-0.21, 0.14, 0.66), (-0.25, -0.09, -0.66),
                                    (-0.01, 0.15, 0.84), (-0.30, -0.11, -0.61),
-                                   (-0.40, 0.30, 0.2), (-0.10, -0.25, 1.1), (-0.3, 0.05, 0.0)])
+                                   (-0.40, 0.30, 0.2), (-0.10, -0.25, 1.1), (-0.3, 0.12, 0.0)])
 def test_staging_ends_on_the_line_square_to_the_doorway_turning_only_clear_of_the_wall(start):
   staging = Staging(CFG, start, LINE)
   poses, commands = _drive(staging, start)
@@ -52,6 +52,24 @@ def test_staging_ends_on_the_line_square_to_the_doorway_turning_only_clear_of_th
   steps = np.abs(np.diff(np.vstack([[0.0, 0.0], commands]), axis=0))
   assert (steps[:, 0] <= LINEAR_ACCELERATION * CFG.control_dt + 1e-9).all()
   assert (steps[:, 1] <= TURN_ACCELERATION * CFG.control_dt + 1e-9).all()
+
+
+@pytest.mark.parametrize("start", [(-0.31, LINE + 0.04, 0.02), (-0.3, LINE - 0.06, -0.1),
+                                   (-0.25, LINE + 0.07, 0.0)])
+def test_a_base_a_few_centimetres_off_the_line_steers_onto_it_as_it_backs_out(start):
+  """Where the generalist's push of a 0.75 m door left the base (4 cm off, nearly square), and
+  further: no turn in place, and shallower than the full manoeuvre's depth, so that it drives
+  through sooner, before a closer brings the released leaf back into the lane."""
+  staging = Staging(CFG, start, LINE)
+  poses, commands = _drive(staging, start)
+  assert staging.done, staging.failed
+  x, y, yaw = poses[-1]
+  assert abs(y - LINE) <= 0.01 and abs(yaw) < 0.03
+  assert lined_up(poses[-1], LINE, CFG)
+  assert (commands[:, 0] < 0).all()  # backing out all the way: never toward the wall
+  assert x > -CFG.passing.staging_depth
+  full = Staging(CFG, (start[0], LINE + 0.12, 0.0), LINE)
+  assert len(commands) < 0.5 * len(_drive(full, (start[0], LINE + 0.12, 0.0))[1])
 
 
 def test_staging_gives_up_by_name_on_a_base_that_cannot_back_out_deep_enough():

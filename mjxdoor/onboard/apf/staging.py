@@ -6,7 +6,8 @@ jambs; driving on from there (pure pursuit, its heading capped) jammed a front c
 wall. A differential drive cannot slide sideways, so the base first backs straight out along
 its heading, the way it came, to ``passing.staging_depth`` behind the wall, where a turn in place
 clears the wall; then it turns to face the doorway's line (``base_planner.pass_line``),
-drives onto it, and turns square to the doorway: turn, drive, turn.
+drives onto it, and turns square to the doorway: turn, drive, turn. A base a few centimetres
+off the line and nearly square steers onto it as it backs out instead (``SHIFT_OFFSET``).
 
 Only for push doors: a pull door's open leaf stands on the robot's side of the wall, in the
 sweep of a turn in place.
@@ -28,6 +29,20 @@ BACK_OUT_MAX = 2.0
 turned 0.9 rad at the wall plane backs out 1.4 m)."""
 CREEP_SPEED = 0.03
 """Slowest speed (m/s) of the proportional approaches, so that they end."""
+SHIFT_OFFSET = 0.08
+"""A base at most this far off the line (m), ..."""
+SHIFT_YAW = 0.15
+"""... and turned at most this far (rad), lines up by backing straight out and steering onto
+the line as it goes (``shift``), instead of turn, drive, turn. A closer swings the released
+leaf back meanwhile: after the generalist's push of a 0.75 m door, 4 cm off the line, the
+full manoeuvre took 12 s and the leaf came back from 99° to 79°, into the lane."""
+SHIFT_GAIN = 8.0
+"""Heading (rad) per metre off the line that the shift steers to while it backs out, ..."""
+SHIFT_MAX_HEADING = 0.3
+"""... at most this (rad)."""
+SHIFT_SPEED = 0.1
+"""How fast the shift backs out (m/s): at 0.15 the heading lags the line, and 4 cm off the
+base reached the full depth before it was on it."""
 STAGING_TIME = 60.0
 """Longest the whole manoeuvre may take (s)."""
 LINEAR_ACCELERATION = 0.5
@@ -73,7 +88,10 @@ class Staging:
     """``line_y``: the doorway line to end on (door frame, m); ``square_only``: only turn
     square to the doorway, in place (a base already between the jambs)."""
     self.cfg, self.line_y = cfg, float(line_y)
-    self.phase, self.t = ("square" if square_only else "back"), 0.0
+    off, yaw = float(base_pose[1]) - self.line_y, float(wrap_angle(base_pose[2]))
+    small = abs(off) <= SHIFT_OFFSET and abs(yaw) <= SHIFT_YAW
+    self.phase = "square" if square_only else ("shift" if small else "back")
+    self.t = 0.0
     self.start = np.array(base_pose[:2], float)
     self.hold_yaw = float(base_pose[2])
     self.direction, self.side = 1.0, 0.0
@@ -124,7 +142,7 @@ class Staging:
 
   @property
   def backed_out(self) -> bool:
-    return self.phase != "back"
+    return self.phase not in ("back", "shift")
 
   def _wanted(self, base_pose) -> tuple[float, float]:
     cfg = self.cfg
@@ -134,6 +152,16 @@ class Staging:
     if self.t > STAGING_TIME:
       self.failed = f"could not line up with the doorway in {STAGING_TIME:.0f} s ({self.phase})"
       return 0.0, 0.0
+    if self.phase == "shift":
+      # Backing with the heading at δ moves the base sideways by v·sin δ (v < 0): a heading
+      # toward the side it is off carries it onto the line, and straightens as it gets there.
+      if abs(y) <= LINE_TOLERANCE and abs(float(wrap_angle(yaw))) < TURN_TOLERANCE:
+        self.phase = "done"
+        return 0.0, 0.0
+      if x + cfg.passing.staging_depth > 0:
+        heading = float(np.clip(SHIFT_GAIN * y, -SHIFT_MAX_HEADING, SHIFT_MAX_HEADING))
+        return -SHIFT_SPEED, self._turn(yaw, heading)
+      self.phase, self.hold_yaw = "back", yaw  # at the depth and not on the line: the whole way
     if self.phase == "back":
       left = x + cfg.passing.staging_depth
       if left > 0:
