@@ -689,22 +689,28 @@ def test_mjxdoor_apf_runs_st4_by_the_shipped_generalist_unless_told_another(monk
   assert GENERALIST.name == "door_any.npz" and GENERALIST.exists()
 
 
+def _blocked_run(opening: str, handle: str, width: float, closer_above: float, **kw):
+  """The whole task on a real door of seed 0 whose closer is stronger than ``closer_above``
+  (N·m): the result, each subtask's note, and the simulated robot. It must succeed."""
+  from mjxdoor import door_model
+  door = door_model.of("real", width, 0)
+  assert door.closer_moment > closer_above
+  robots = []
+  r = run_full(opening, handle, width, seed=0, masks="renderer", door=door,
+               on_step=lambda robot, t: robots or robots.append(robot), **kw)
+  assert r.success and not r.collided, r.task.reason
+  return r, {rec.name: rec.note for rec in r.task.records}, robots[0]
+
+
 def test_the_base_holds_a_closer_pull_door_open_and_backs_through():
   """A 1.1 m Pull-CCW lever door with a 13.8 N·m closer (real doors, seed 0). Let go at the
   pull's end (52°), its leaf was shut 3.6 s later, before the hand was round its edge. Now the
   hand swings it on to 85° while the base comes round to block it, lets go, and the base backs
   through with the leaf resting on its side, pressing it gently."""
-  from mjxdoor import door_model
   from mjxdoor import robot_spec as rs
-  door = door_model.of("real", 1.1, 0)
-  assert door.closer_moment > 13.0
-  robots = []
-  r = run_full("pull_ccw", "lever", 1.1, seed=0, masks="renderer", door=door,
-               on_step=lambda robot, t: robots or robots.append(robot))
-  assert r.success and not r.collided, r.task.reason
-  notes = {rec.name: rec.note for rec in r.task.records}
+  r, notes, robot = _blocked_run("pull_ccw", "lever", 1.1, closer_above=13.0)
   assert "held open by the base" in notes["ST4"] and "backed through" in notes["PASS"]
-  assert 1.0 < robots[0].leaf_on_base_peak < 0.5 * rs.LEAF_ON_BASE_MAX_FORCE
+  assert 1.0 < robot.leaf_on_base_peak < 0.5 * rs.LEAF_ON_BASE_MAX_FORCE
   assert r.max_clear_width > rs.ROBOT_WIDTH + 0.2
 
 
@@ -712,18 +718,11 @@ def test_the_base_holds_a_closer_bar_door_open_with_the_rigid_grasps_gentler_swi
   """A 0.9 m Pull-CW bar door with a closer (real doors, seed 0). A bar's rigid grasp stalls
   the swing near 70°: the hand swings the leaf to 68° while the base turns, at the holding
   limit, 70° round, and stops against the leaf; let go, the leaf stays on the base."""
-  from mjxdoor import door_model
   from mjxdoor import robot_spec as rs
-  door = door_model.of("real", 0.9, 0)
-  assert door.closer_moment > 9.0
-  robots = []
-  r = run_full("pull_cw", "bar", 0.9, seed=0, masks="renderer", door=door,
-               on_step=lambda robot, t: robots or robots.append(robot))
-  assert r.success and not r.collided, r.task.reason
-  notes = {rec.name: rec.note for rec in r.task.records}
+  r, notes, robot = _blocked_run("pull_cw", "bar", 0.9, closer_above=9.0)
   assert "door at 68°" in notes["ST4"] and "held open by the base" in notes["ST4"]
   assert "backed through" in notes["PASS"]
-  assert 1.0 < robots[0].leaf_on_base_peak < rs.LEAF_ON_BASE_MAX_FORCE
+  assert 1.0 < robot.leaf_on_base_peak < rs.LEAF_ON_BASE_MAX_FORCE
 
 
 def test_a_leaf_the_base_does_not_hold_fails_the_block_by_the_lidar(monkeypatch):
@@ -753,12 +752,10 @@ def test_after_a_policys_pull_the_lidar_says_whether_the_swing_reached_the_block
   """After the generalist's pull of the 0.9 m Pull-CCW lever door (seed 0, a closer) its grip
   has slid along the lever: swung on, the hand lags its target by 0.13 m, yet the leaf stands
   at 81°, past the base's corner (the LiDAR: 79°). The block goes on, and the base holds it."""
-  robots = []
-  r = _generalists_pull_of_the_09m_lever_door(
-      on_step=lambda robot, t: robots or robots.append(robot))
-  assert r.success and not r.collided, r.task.reason
-  assert "held open by the base" in next(rec.note for rec in r.task.records if rec.name == "ST4")
-  assert robots[0].leaf_on_base_peak > 1.0
+  from mjxdoor.sim.compare import GENERALIST
+  _, notes, robot = _blocked_run("pull_ccw", "lever", 0.9, closer_above=10.0,
+                                 policy=Policy.load(GENERALIST))
+  assert "held open by the base" in notes["ST4"] and robot.leaf_on_base_peak > 1.0
 
 
 def test_short_of_the_block_the_hand_lets_go_where_the_leaf_is_and_goes_round(monkeypatch):
