@@ -242,16 +242,18 @@ class PullThenPush:
         self._next("release")
     return None
 
-  def _short_of_block(self, r: Readings, scan, err: float) -> bool:
-    """Whether the swing left the leaf short of the base's corner: by the LiDAR where it sees
-    the leaf, else by the hand's lag behind its target. After a policy's pull the grip has
-    slid along the lever, and the hand lagged 0.13–0.15 m with the leaf at 81–84°. The held
-    leaf shows 8–19 returns; a stray one (the latch-side wall) only pulls the reading down,
-    toward letting go."""
+  def _short_of_block(self, r: Readings, scan, err: float) -> str | None:
+    """Why the swing left the leaf short of the base's corner, or None if it did not: by the
+    LiDAR where it sees the leaf, else by the hand's lag ``err`` (m) behind its target. After
+    a policy's pull the grip has slid along the lever, and the hand lagged 0.13–0.15 m with
+    the leaf at 81–84°. The held leaf shows 8–19 returns; a stray one (the latch-side wall)
+    only pulls the reading down, toward letting go."""
     seen = self._leaf_angle(r, scan)
     if seen is not None:
-      return seen < self.block_swing.rest_angle - leaf_block.PAST_CORNER
-    return err > leaf_block.HOLD_TOLERANCE
+      if seen < self.block_swing.rest_angle - leaf_block.PAST_CORNER:
+        return f"the LiDAR reads the leaf at {np.degrees(seen):.0f}°"
+      return None
+    return f"{err:.2f} m off the handle's arc" if err > leaf_block.HOLD_TOLERANCE else None
 
   def _block_step(self, r: Readings, scan) -> Step:
     """The block (``leaf_block``): swing the leaf on to the grasp's angle holding the handle
@@ -268,12 +270,13 @@ class PullThenPush:
       share = 1.0 if span <= 0 else (self.swing - self.release_angle) / span
       turn = float(wrap_angle(self.block[2] - self.base_start[2]))
       goal = self.base_start + share * np.r_[self.block[:2] - self.base_start[:2], turn]
-      turn = cfg.base.hold_max_omega if plan.holding_turn else cfg.base.base_max_omega
-      cmd, err = self._go(r, h, pos, rot, base=lb.track_pose(r.base_pose, goal, cfg, turn))
+      max_turn = cfg.base.hold_max_omega if plan.holding_turn else cfg.base.base_max_omega
+      cmd, err = self._go(r, h, pos, rot, base=lb.track_pose(r.base_pose, goal, cfg, max_turn))
       self.angle = self.swing
       swung_for = span * radius / cfg.st4.open_speed
       if self.swing >= plan.angle and self.t >= plan.settle_time + swung_for:
-        if self._short_of_block(r, scan, err):
+        short = self._short_of_block(r, scan, err)
+        if short:
           # Short of the block: let go where the leaf is and push it on from inside, as
           # without the block (a door without a closer still opens that way).
           start, now = self.hold[0][:2] - self.hinge, h.pos_door[:2] - self.hinge
@@ -284,8 +287,8 @@ class PullThenPush:
           self.t_released = 0.0
           self._next("release")
           return Step(cmd, note=f"pull door: the hand could not swing the leaf to "
-                      f"{np.degrees(plan.angle):.0f}° ({err:.2f} m off the handle's arc): "
-                      "letting go to push it on from inside")
+                      f"{np.degrees(plan.angle):.0f}° ({short}): letting go to push it on "
+                      "from inside")
         self.hold = h.pos_door.copy(), h.rot_door.copy()
         self._next("let go")
       return Step(cmd, note=f"door at {np.degrees(self.angle):.0f}° (estimated), the base "
